@@ -23,6 +23,8 @@ add_library(core STATIC
   kernels/sgemm.cpp
   kernels/conv2d.cpp
   kernels/conv2d_ref.cpp
+  kernels/conv2d_cv.cpp
+  kernels/conv2d_cv_bwdw.cpp
   kernels/conv_transpose2d.cpp
   kernels/deform_conv2d.cpp
   kernels/batch_norm.cpp

@@ -188,10 +188,54 @@ TEST_CASE("conv2d: fast kernels match the reference on random geometries", "[con
   }
 }
 
+TEST_CASE("conv2d: channel-vector kernels match the reference", "[conv2d]") {
+  // Output channels per group a multiple of 32 take the channel-vector forward (kernels/conv2d_cv.cpp);
+  // input channels per group a multiple of 32 with stride 1 take its backward-input. Widths cover every
+  // tile width (4..8 pixels, one tile narrower than 4) and border patches on both sides.
+  // n, cin, h, w, cout, kh, kw, sh, sw, ph, pw, dh, dw, groups, bias
+  const std::vector<Case> cases = {
+      {1, 32, 5, 34, 32, 3, 3, 1, 1, 1, 1, 1, 1, 1, true},   // 34 = 7 + 7 + 7 + 7 + 6
+      {2, 64, 6, 17, 64, 3, 3, 1, 1, 1, 1, 1, 1, 1, false},  // batch 2, two channel blocks
+      {1, 32, 4, 3, 32, 3, 3, 1, 1, 1, 1, 1, 1, 1, true},    // one tile narrower than 4
+      {1, 32, 3, 1, 32, 3, 3, 1, 1, 1, 1, 1, 1, 1, false},   // 1 pixel wide: every tap but one in padding
+      {1, 7, 9, 29, 64, 3, 3, 2, 2, 1, 1, 1, 1, 1, false},   // stride 2, odd input channels
+      {1, 6, 12, 40, 64, 7, 7, 2, 2, 3, 3, 1, 1, 1, false},  // ResNet-18 conv1
+      {1, 32, 6, 23, 32, 3, 3, 3, 1, 2, 0, 1, 1, 1, true},   // stride 3 x 1, uneven padding
+      {1, 32, 8, 26, 32, 3, 3, 1, 1, 2, 2, 2, 2, 1, false},  // dilation 2
+      {1, 32, 7, 21, 32, 5, 3, 1, 1, 1, 4, 1, 1, 1, true},   // rectangular, padding past the kernel
+      {1, 64, 5, 19, 32, 1, 1, 1, 1, 0, 0, 1, 1, 1, true},   // 1x1
+      {1, 40, 4, 11, 96, 1, 1, 2, 2, 0, 0, 1, 1, 1, false},  // 1x1 stride 2
+      {1, 64, 6, 13, 64, 3, 3, 1, 1, 1, 1, 1, 1, 2, true},   // groups 2 of 32
+      {1, 32, 3, 5, 32, 3, 3, 1, 1, 0, 0, 1, 1, 1, false},   // no padding: a 1 x 3 output
+      {1, 33, 9, 30, 32, 3, 3, 1, 1, 1, 1, 1, 1, 1, false},  // 33 input channels: forward only
+  };
+  for (size_t i = 0; i < cases.size(); ++i) check_against_ref(cases[i], 900 + 10 * i);
+  Generator gen(77);
+  for (int i = 0; i < 12; ++i) {
+    Case c{};
+    c.groups = gen.integer(1, 3);
+    c.cin = c.groups * (gen.integer(0, 2) ? 32 : gen.integer(1, 40));
+    c.cout = c.groups * 32 * gen.integer(1, 3);
+    c.n = gen.integer(1, 3);
+    c.kh = std::array<int64_t, 3>{1, 3, 5}[size_t(gen.integer(0, 3))];
+    c.kw = gen.integer(0, 3) ? c.kh : 3;
+    c.sh = c.sw = gen.integer(0, 3) ? 1 : 2;
+    c.dh = c.dw = gen.integer(0, 4) ? 1 : 2;
+    c.ph = gen.integer(0, c.kh / 2 + 2);
+    c.pw = gen.integer(0, c.kw / 2 + 2);
+    c.h = gen.integer(std::max<int64_t>(1, c.dh * (c.kh - 1) + 1 - 2 * c.ph), 9);
+    c.w = gen.integer(std::max<int64_t>(1, c.dw * (c.kw - 1) + 1 - 2 * c.pw), 45);
+    c.bias = gen.integer(0, 2) == 1;
+    check_against_ref(c, 7000 + uint64_t(i) * 13);
+  }
+}
+
 TEST_CASE("conv2d: float kernels give the same bits with 1 and 2 threads", "[conv2d]") {
-  // Few output channels (dot backward-weight) and many (GEMM backward-weight, columns split per thread).
+  // Few output channels (dot backward-weight), many (GEMM backward-weight, columns split per thread) and
+  // multiples of 32 (channel-vector kernels).
   for (const Case& c : {Case{2, 16, 23, 61, 24, 3, 3, 2, 1, 1, 1, 1, 1, 1, true},
-                        Case{1, 8, 20, 50, 40, 3, 3, 1, 1, 1, 1, 1, 1, 1, true}}) {
+                        Case{1, 8, 20, 50, 40, 3, 3, 1, 1, 1, 1, 1, 1, 1, true},
+                        Case{1, 32, 9, 37, 64, 3, 3, 1, 1, 1, 1, 1, 1, 1, true}}) {
     INFO(describe(c));
     const Conv2dParams p = params(c);
     const size_t nx = size_t(p.batch * p.in_channels * p.in_h * p.in_w);

@@ -15,6 +15,7 @@
 #endif
 #pragma GCC diagnostic pop
 
+#include "core/kernels/conv2d_cv.h"
 #include "core/kernels/loops.h"
 #include "core/kernels/sgemm.h"
 
@@ -772,6 +773,7 @@ void backward_weight_f32(const Conv2dParams& p, const float* input, const float*
 template <>
 void conv2d_forward<float>(const Conv2dParams& p, const float* input, const float* weight, const float* bias,
                            float* out) {
+  if (conv2d_cv_forward_applicable(p)) return conv2d_cv_forward(p, input, weight, bias, out);
   forward_f32(p, input, weight, bias, out);
 }
 template <>
@@ -782,6 +784,7 @@ void conv2d_forward<double>(const Conv2dParams& p, const double* input, const do
 template <>
 void conv2d_backward_input<float>(const Conv2dParams& p, const float* grad_out, const float* weight,
                                   float* grad_input) {
+  if (conv2d_cv_backward_input_applicable(p)) return conv2d_cv_backward_input(p, grad_out, weight, grad_input);
   backward_input_f32(p, grad_out, weight, grad_input);
 }
 template <>
@@ -794,7 +797,9 @@ void conv2d_backward_weight<float>(const Conv2dParams& p, const float* input, co
                                    float* grad_weight, float* grad_bias) {
   if (grad_weight) {
     // The GEMM form wins from 32 output channels per group on (measured); below, the in-place dot form.
-    if (p.out_per_group() >= 32) {
+    if (conv2d_cv_backward_weight_applicable(p)) {
+      conv2d_cv_backward_weight(p, input, grad_out, grad_weight);
+    } else if (p.out_per_group() >= 32) {
       backward_weight_gemm_f32(p, input, grad_out, grad_weight);
     } else {
       backward_weight_f32(p, input, grad_out, grad_weight);

@@ -18,6 +18,7 @@
 #pragma GCC diagnostic pop
 
 #include "core/kernels/loops.h"
+#include "core/kernels/simd.h"
 
 namespace depthmot::core::kernels {
 
@@ -68,9 +69,7 @@ void sgemm_ukernel_ref(int64_t kc, const float* a, const float* b, float* c, int
 #if defined(__AVX512F__)
 
 namespace {
-inline __mmask16 lanes(int64_t n) {
-  return n >= 16 ? __mmask16(0xFFFF) : n <= 0 ? __mmask16(0) : __mmask16((1u << n) - 1);
-}
+using simd::lanes;
 
 // B row p of the tile is at b + p * NR (packed) or rows[p] + offset (read in place).
 template <bool kRows>
@@ -396,8 +395,9 @@ void sdot_ukernel_rows(const SdotRows& s, int64_t rows, int64_t len, float* acc,
 #define DM_ACC(F)                                                                                         \
   F(0, 0)                                                                                                 \
   F(0, 1)                                                                                                 \
-  F(0, 2) F(0, 3) F(0, 4) F(0, 5) F(1, 0) F(1, 1) F(1, 2) F(1, 3) F(1, 4) F(1, 5) F(2, 0) F(2, 1) F(2, 2) \
-      F(2, 3) F(2, 4) F(2, 5) F(3, 0) F(3, 1) F(3, 2) F(3, 3) F(3, 4) F(3, 5)
+  F(0, 2)                                                                                                 \
+  F(0, 3) F(0, 4) F(0, 5) F(1, 0) F(1, 1) F(1, 2) F(1, 3) F(1, 4) F(1, 5) F(2, 0) F(2, 1) F(2, 2) F(2, 3) \
+      F(2, 4) F(2, 5) F(3, 0) F(3, 1) F(3, 2) F(3, 3) F(3, 4) F(3, 5)
 #define DM_LOAD(i, j) c##i##j = load_acc ? _mm512_load_ps(acc + 16 * (6 * i + j)) : _mm512_setzero_ps();
   DM_ACC(DM_LOAD)
 #undef DM_LOAD
@@ -518,37 +518,7 @@ size_t sgemm_packed_a_size(int64_t m, int64_t k) {
 }
 
 #if defined(__AVX512F__)
-namespace {
-// In-register transpose: r[i] becomes column i of the 16 x 16 block whose rows were r[0..15].
-inline void transpose16(__m512 r[16]) {
-  __m512 t[16];
-  for (int i = 0; i < 8; ++i) {
-    t[2 * i] = _mm512_unpacklo_ps(r[2 * i], r[2 * i + 1]);
-    t[2 * i + 1] = _mm512_unpackhi_ps(r[2 * i], r[2 * i + 1]);
-  }
-  auto lo = [](__m512 a, __m512 b) {
-    return _mm512_castpd_ps(_mm512_unpacklo_pd(_mm512_castps_pd(a), _mm512_castps_pd(b)));
-  };
-  auto hi = [](__m512 a, __m512 b) {
-    return _mm512_castpd_ps(_mm512_unpackhi_pd(_mm512_castps_pd(a), _mm512_castps_pd(b)));
-  };
-  for (int i = 0; i < 4; ++i) {
-    r[4 * i] = lo(t[4 * i], t[4 * i + 2]);
-    r[4 * i + 1] = hi(t[4 * i], t[4 * i + 2]);
-    r[4 * i + 2] = lo(t[4 * i + 1], t[4 * i + 3]);
-    r[4 * i + 3] = hi(t[4 * i + 1], t[4 * i + 3]);
-  }
-  for (int h = 0; h < 2; ++h)
-    for (int i = 0; i < 4; ++i) {
-      t[8 * h + i] = _mm512_shuffle_f32x4(r[8 * h + i], r[8 * h + i + 4], 0x88);
-      t[8 * h + i + 4] = _mm512_shuffle_f32x4(r[8 * h + i], r[8 * h + i + 4], 0xDD);
-    }
-  for (int i = 0; i < 8; ++i) {
-    r[i] = _mm512_shuffle_f32x4(t[i], t[i + 8], 0x88);
-    r[i + 8] = _mm512_shuffle_f32x4(t[i], t[i + 8], 0xDD);
-  }
-}
-}  // namespace
+using simd::transpose16;
 #endif
 
 void sgemm_pack_a(int64_t m, int64_t k, int64_t kc, const float* a, int64_t rs, int64_t cs, float alpha,
