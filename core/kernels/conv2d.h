@@ -20,6 +20,10 @@
 // Work is split over the OpenMP threads by output tiles (forward, backward-input) or by weight columns
 // (backward-weight); every element is summed in one fixed order, so results do not depend on the thread
 // count.
+// With AVX-512 and output (forward, backward-weight) or input (stride-1 backward-input) channels per group
+// a multiple of 32, the passes run the channel-vector kernels of conv2d_cv.h instead, which keep 32 channels
+// in the vector lanes and broadcast pixels straight from NCHW (faster on every DLA-34 / ResNet-18 layer
+// with such channel counts; see docs/benchmarks.md).
 // double: the reference loops (used by the float64 gradchecks).
 
 #include <cstdint>
