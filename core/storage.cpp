@@ -1,5 +1,7 @@
 #include "core/storage.h"
 
+#include <sys/mman.h>
+
 #include <cstdlib>
 #include <map>
 #include <mutex>
@@ -32,6 +34,23 @@ size_t round_size(size_t n) {
   return (n + step - 1) / step * step;
 }
 
+// Big blocks start on a 2 MiB boundary and ask for transparent huge pages: one TLB entry then covers
+// 2 MiB of an activation (convolutions read hundreds of channel planes at once), and first touch zeroes
+// a huge page at a time instead of faulting in 4 KiB pages one by one.
+constexpr size_t kHugePage = size_t(2) << 20, kHugeFrom = size_t(4) << 20;
+
+void* fresh_block(size_t size) {
+  void* p = nullptr;
+  if (size >= kHugeFrom) {
+    if (posix_memalign(&p, kHugePage, size) != 0) throw std::bad_alloc();
+    madvise(p, size / kHugePage * kHugePage, MADV_HUGEPAGE);  // advice only: failure is harmless
+    return p;
+  }
+  p = std::aligned_alloc(kAlignment, size);
+  if (!p) throw std::bad_alloc();
+  return p;
+}
+
 }  // namespace
 
 void* allocate(size_t nbytes, size_t* rounded_size) {
@@ -52,9 +71,7 @@ void* allocate(size_t nbytes, size_t* rounded_size) {
     ++c.stats.misses;
     c.stats.allocated_bytes += size;
   }
-  void* p = std::aligned_alloc(kAlignment, size);
-  if (!p) throw std::bad_alloc();
-  return p;
+  return fresh_block(size);
 }
 
 void deallocate(void* ptr, size_t rounded_size) {
