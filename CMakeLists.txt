@@ -17,11 +17,20 @@ add_compile_options(-Wall -Wextra)
 if(DEPTHMOT_NATIVE)
   add_compile_options(-march=native)
 endif()
+# GCC 12's SLP vectorizer miscompiles aggregates with std::array members under AVX-512: a defaulted
+# `Conv2dOptions o = {}` argument arrived with padding {1, 0} (regression test: "nn::Conv2d /
+# ConvTranspose2d keep the options they are given"). Our kernels vectorise with intrinsics and loop
+# vectorisation, which stay on.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+  add_compile_options(-fno-tree-slp-vectorize)
+endif()
 
 find_package(OpenMP REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 
 add_subdirectory(core)
+add_subdirectory(nn)
+add_subdirectory(depth)
 add_subdirectory(apps)
 
 if(DEPTHMOT_BUILD_TESTS)

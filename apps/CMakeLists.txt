@@ -1,6 +1,18 @@
 add_executable(depthmot-selfcheck selfcheck_main.cpp)
 target_link_libraries(depthmot-selfcheck PRIVATE core)
 
-add_executable(depthmot-bench bench_main.cpp bench_ops.cpp)
-target_include_directories(depthmot-bench PRIVATE ${PROJECT_SOURCE_DIR})
-target_link_libraries(depthmot-bench PRIVATE core)
+
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+
+add_library(apps_common STATIC models.cpp preprocess.cpp)
+target_include_directories(apps_common PUBLIC ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(apps_common PUBLIC depth nn core ${OpenCV_LIBS})
+
+add_executable(depthmot-inspect inspect_main.cpp)
+target_link_libraries(depthmot-inspect PRIVATE apps_common)
+
+add_executable(depthmot-infer infer_main.cpp)
+target_link_libraries(depthmot-infer PRIVATE apps_common)
+
+add_executable(depthmot-bench bench_main.cpp bench_ops.cpp bench_model.cpp)
+target_link_libraries(depthmot-bench PRIVATE apps_common)

@@ -24,6 +24,36 @@
 #include "core/core.h"
 
 namespace depthmot::apps {
+
+double now_ms() {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+// Writes `text` to `path` through a temporary file in the same directory and a rename.
+bool write_file_atomically(const std::string& path, const std::string& text) {
+  std::string tmp = path + ".tmp." + std::to_string(::getpid());
+  int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
+  if (fd < 0) return false;
+  bool ok = true;
+  for (size_t done = 0; ok && done < text.size();) {
+    ssize_t n = ::write(fd, text.data() + done, text.size() - done);
+    ok = n > 0;
+    if (ok) done += size_t(n);
+  }
+  ok = ok && ::fsync(fd) == 0;
+  ok = ::close(fd) == 0 && ok;
+  if (ok) ok = ::rename(tmp.c_str(), path.c_str()) == 0;
+  if (!ok) ::unlink(tmp.c_str());
+  return ok;
+}
+
 namespace {
 
 using namespace core;
@@ -152,17 +182,6 @@ int parse_options(int argc, char** argv, Options* o) {
   return 0;
 }
 
-double now_ms() {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now().time_since_epoch())
-      .count();
-}
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
 // Kaiming-uniform-like weights (what PyTorch's init gives), so activations stay O(1).
 Tensor weight_like(const Shape& sizes, int64_t fan_in, Generator& gen) {
   Tensor w = rand(sizes, DType::Float32, &gen);
@@ -268,24 +287,6 @@ std::string json_number(double v) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%.4f", v);
   return buf;
-}
-
-// Writes `text` to `path` through a temporary file in the same directory and a rename.
-bool write_file_atomically(const std::string& path, const std::string& text) {
-  std::string tmp = path + ".tmp." + std::to_string(::getpid());
-  int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
-  if (fd < 0) return false;
-  bool ok = true;
-  for (size_t done = 0; ok && done < text.size();) {
-    ssize_t n = ::write(fd, text.data() + done, text.size() - done);
-    ok = n > 0;
-    if (ok) done += size_t(n);
-  }
-  ok = ok && ::fsync(fd) == 0;
-  ok = ::close(fd) == 0 && ok;
-  if (ok) ok = ::rename(tmp.c_str(), path.c_str()) == 0;
-  if (!ok) ::unlink(tmp.c_str());
-  return ok;
 }
 
 std::string results_json(int threads, int runs, const std::vector<Result>& results) {
@@ -417,6 +418,7 @@ void usage(FILE* out) {
       "usage: depthmot-bench <command> [options]\n\n"
       "commands:\n"
       "  layers   conv / transposed-conv / DCN layers of DLA-34 and ResNet-18, forward and forward+backward\n"
+      "  model    whole networks (FairMOT DLA-34, DepthMOT), forward or forward+backward, peak memory\n"
       "  ops      elementwise, activation and reduction kernels\n\n"
       "`depthmot-bench <command> --help` describes a command's options.\n");
 }
@@ -437,6 +439,7 @@ int main(int argc, char** argv) {
     // Subcommands see their own name as argv[0].
     if (command == "layers") return depthmot::apps::bench_layers(argc - 1, argv + 1);
     if (command == "ops") return depthmot::apps::bench_ops(argc - 1, argv + 1);
+    if (command == "model") return depthmot::apps::bench_model(argc - 1, argv + 1);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "depthmot-bench %s: %s\n", command.c_str(), e.what());
     return 1;

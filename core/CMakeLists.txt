@@ -32,6 +32,7 @@ add_library(core STATIC
   kernels/upsample.cpp
   kernels/grid_sample.cpp
   io/safetensors.cpp
+  io/pth.cpp
 )
 target_include_directories(core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(core PUBLIC OpenMP::OpenMP_CXX Eigen3::Eigen)

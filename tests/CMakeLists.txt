@@ -25,8 +25,14 @@ add_executable(depthmot_tests
   test_batch_norm.cpp
   test_pool.cpp
   test_resize.cpp
+  test_pth.cpp
+  test_nn_module.cpp
+  test_nn_layers.cpp
+  test_networks.cpp
+  test_models.cpp
+  test_apps.cpp
 )
-target_link_libraries(depthmot_tests PRIVATE catch_main core Catch2::Catch2)
+target_link_libraries(depthmot_tests PRIVATE catch_main apps_common core nn depth Catch2::Catch2)
 target_compile_definitions(depthmot_tests PRIVATE DEPTHMOT_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures")
 catch_discover_tests(depthmot_tests)
 

@@ -312,6 +312,67 @@ def cmd_best(args):
         print(f"wrote {args.json}", file=sys.stderr)
 
 
+MODEL_GMAC = {"fairmot-dla34": 90.16, "depthmot-dla34": 128.30}  # at 1088x608, batch 1 (as depthmot-bench)
+
+
+def cmd_model(args):
+    """Same protocol as `depthmot-bench model`: seeded weights, random input, median of runs after 2 warm-ups."""
+    ensure_tunables()
+    import resource
+
+    import torch
+
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import torch_models
+
+    torch.set_num_threads(args.threads)
+    w, h = (int(v) for v in args.input_size.split("x"))
+    model = torch_models.build_fairmot() if args.arch == "fairmot-dla34" else torch_models.build_depthmot()
+    torch_models.fill_seeded(model, 1)
+    model.train(args.backward)
+    gen = torch.Generator().manual_seed(7)
+    x = torch.rand(args.batch, 3, h, w, generator=gen)
+
+    def run():
+        if args.arch == "fairmot-dla34":
+            return list(model(x).values())
+        out = model.detect_and_depth(x)
+        axisangle, translation, _ = model.pose(x, x, invert=False)
+        return list(out.values()) + [axisangle, translation]
+
+    cotangents = None
+    if args.backward:
+        with torch.no_grad():
+            cotangents = [torch.randn(o.shape, generator=gen) for o in run()]
+    times = []
+    for r in range(args.runs + 2):
+        for p in model.parameters():
+            p.grad = None
+        t0 = time.perf_counter()
+        if args.backward:
+            loss = sum((o * g).sum() for o, g in zip(run(), cotangents))
+            loss.backward()
+        else:
+            with torch.no_grad():
+                run()
+        ms = (time.perf_counter() - t0) * 1e3
+        print(f"run {r + 1}/{args.runs + 2}: {ms:.1f} ms{' (warm-up)' if r < 2 else ''}", file=sys.stderr, flush=True)
+        if r >= 2:
+            times.append(ms)
+    med = statistics.median(times)
+    macs = MODEL_GMAC[args.arch] * 1e9 * args.batch * (w * h) / (1088 * 608)
+    gflops = (3.0 if args.backward else 1.0) * 2 * macs / (med * 1e6)
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    kind = "forward+backward" if args.backward else "forward"
+    print(f"pytorch {torch.__version__} {args.arch} {args.input_size} batch {args.batch}, {args.threads} thread(s), "
+          f"{kind}: {med:.1f} ms (median of {args.runs}), {gflops:.1f} GFLOP/s, peak RSS {peak_mb:.0f} MB")
+    if args.json:
+        write_atomically(args.json, json.dumps({
+            "framework": f"pytorch {torch.__version__}", "arch": args.arch, "input_size": args.input_size,
+            "batch": args.batch, "threads": args.threads, "backward": args.backward, "ms": round(med, 3),
+            "gflops": round(gflops, 2), "peak_rss_mb": round(peak_mb, 1)}) + "\n")
+
+
 def positive(min_value):
     def parse(text):
         v = int(text)
@@ -339,6 +400,15 @@ def main():
     m.add_argument("files", nargs="+", help="JSON files written by `layers --json`")
     m.add_argument("--json", help="write the merged rows to this file (atomically)")
     m.set_defaults(fn=cmd_best)
+    d = sub.add_parser("model", help="time a whole network (as depthmot-bench model)")
+    d.add_argument("--arch", choices=sorted(MODEL_GMAC), default="fairmot-dla34")
+    d.add_argument("--input-size", default="1088x608", help="WxH, multiples of 32")
+    d.add_argument("--batch", type=positive(1), default=1)
+    d.add_argument("--backward", action="store_true", help="forward in training mode + backward")
+    d.add_argument("--threads", type=positive(1), default=2, help="torch.set_num_threads (default 2)")
+    d.add_argument("--runs", type=positive(1), default=7)
+    d.add_argument("--json", help="also write the result to this file (atomically)")
+    d.set_defaults(fn=cmd_model)
     args = parser.parse_args()
     args.fn(args)
 

@@ -1,0 +1,9 @@
+add_library(depth STATIC
+  resnet.cpp
+  depth_decoder.cpp
+  pose.cpp
+  dla_depth.cpp
+  geometry.cpp
+)
+target_include_directories(depth PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(depth PUBLIC nn core)

@@ -1,0 +1,111 @@
+// The command-line tools' building blocks: architectures by name, checkpoint loading with FairMOT's
+// conventions, and image preprocessing.
+
+#include <catch2/catch.hpp>
+
+#include <cstdio>
+#include <filesystem>
+#include <string>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "apps/models.h"
+#include "apps/preprocess.h"
+#include "core/core.h"
+#include "core/io/safetensors.h"
+#include "depth/dla_depth.h"
+#include "nn/dla.h"
+#include "nn/seeded.h"
+
+using namespace depthmot;
+using Catch::Matchers::Contains;
+
+namespace {
+
+std::string temp_path(const std::string& name) {
+  return (std::filesystem::temp_directory_path() / ("depthmot_test_apps_" + name)).string();
+}
+
+// A 40 x 30 BGR image with a distinct value per pixel and channel.
+cv::Mat test_image() {
+  cv::Mat img(30, 40, CV_8UC3);
+  for (int y = 0; y < img.rows; ++y)
+    for (int x = 0; x < img.cols; ++x)
+      img.at<cv::Vec3b>(y, x) = cv::Vec3b(uchar(x * 6), uchar(y * 8), uchar((x + y) % 256));
+  return img;
+}
+
+}  // namespace
+
+TEST_CASE("apps: load_image converts BGR to RGB / 255 and resizes plainly", "[apps]") {
+  const std::string path = temp_path("img.png");
+  const cv::Mat img = test_image();
+  REQUIRE(cv::imwrite(path, img));
+  const core::Tensor same = apps::load_image(path, 40, 30);
+  REQUIRE(same.sizes() == core::Shape{1, 3, 30, 40});
+  // Same size: the values themselves, channels reversed.
+  CHECK(same.at({0, 0, 5, 7}) == Approx(img.at<cv::Vec3b>(5, 7)[2] / 255.0));
+  CHECK(same.at({0, 2, 5, 7}) == Approx(img.at<cv::Vec3b>(5, 7)[0] / 255.0));
+  const core::Tensor half = apps::load_image(path, 20, 16);
+  REQUIRE(half.sizes() == core::Shape{1, 3, 16, 20});
+  std::remove(path.c_str());
+}
+
+TEST_CASE("apps: letterbox pads with 127.5 as FairMOT does", "[apps]") {
+  const std::string path = temp_path("lb.png");
+  REQUIRE(cv::imwrite(path, test_image()));
+  // 40 x 30 into 64 x 32: r = min(32 / 30, 64 / 40) = 1.0667 -> 43 x 32, dw = 10.5 -> left 10, right 11.
+  const core::Tensor t = apps::load_image(path, 64, 32, true);
+  REQUIRE(t.sizes() == core::Shape{1, 3, 32, 64});
+  for (int64_t c = 0; c < 3; ++c) {
+    CHECK(t.at({0, c, 16, 9}) == Approx(127.5 / 255.0));
+    CHECK(t.at({0, c, 16, 53}) == Approx(127.5 / 255.0));
+  }
+  CHECK(t.at({0, 0, 16, 10}) != Approx(127.5 / 255.0));
+  CHECK(t.at({0, 0, 16, 52}) != Approx(127.5 / 255.0));
+  std::remove(path.c_str());
+}
+
+TEST_CASE("apps: load_image names a file it cannot read", "[apps][errors]") {
+  CHECK_THROWS_WITH(apps::load_image("/nonexistent/x.png", 32, 32), Contains("/nonexistent/x.png"));
+}
+
+TEST_CASE("apps: make_model knows the architectures and rejects others", "[apps]") {
+  apps::Model fm = apps::make_model("fairmot-dla34");
+  REQUIRE(fm.fairmot);
+  CHECK(fm.module->state_dict().size() == 404);
+  apps::Model dm = apps::make_model("depthmot-dla34", 1);
+  REQUIRE(dm.depthmot);
+  CHECK(dm.module->state_dict().size() == 556);
+  CHECK(dm.depthmot->heads[0].second->named_parameters().back().second.size(0) == 1);
+  CHECK_THROWS_WITH(apps::make_model("yolo"), Contains("fairmot-dla34") && Contains("yolo"));
+}
+
+TEST_CASE("apps: a saved FairMOT checkpoint loads strictly and gives the same heads", "[apps]") {
+  apps::Model a = apps::make_model("fairmot-dla34");
+  nn::fill_seeded(*a.module, 11);
+  std::map<std::string, core::Tensor> tensors;
+  for (const auto& [name, t] : a.module->state_dict()) tensors[name] = t;
+  tensors["base.fc.weight"] = core::zeros({1000, 512, 1, 1});  // unused classifier: accepted
+  const std::string path = temp_path("fm.safetensors");
+  core::io::save_safetensors(path, tensors);
+
+  apps::Model b = apps::make_model("fairmot-dla34");
+  const std::string summary = apps::load_weights(b, path);
+  CHECK_THAT(summary, Contains("loaded 404 tensors"));
+  a.module->eval();
+  b.module->eval();
+  core::NoGradGuard no_grad;
+  const core::Tensor x = core::rand({1, 3, 64, 64});
+  const auto ya = a.fairmot->forward_heads(x), yb = b.fairmot->forward_heads(x);
+  for (const auto& [name, t] : ya) CHECK(t.to_vector<float>() == yb.at(name).to_vector<float>());
+
+  // A wrong-shape key and a missing key: strict names both, non-strict loads the rest.
+  tensors["hm.2.weight"] = core::zeros({2, 256, 1, 1});
+  tensors.erase("wh.2.bias");
+  core::io::save_safetensors(path, tensors);
+  apps::Model c = apps::make_model("fairmot-dla34");
+  CHECK_THROWS_WITH(apps::load_weights(c, path), Contains("hm.2.weight") && Contains("wh.2.bias"));
+  CHECK_THAT(apps::load_weights(c, path, false), Contains("loaded 402 tensors"));
+  std::remove(path.c_str());
+}
