@@ -32,6 +32,8 @@ add_library(core STATIC
   kernels/upsample.cpp
   kernels/grid_sample.cpp
   io/safetensors.cpp
+  io/zip.cpp
+  io/pickle.cpp
   io/pth.cpp
 )
 target_include_directories(core PUBLIC ${PROJECT_SOURCE_DIR})
