@@ -2,6 +2,7 @@
 
 #include <sys/mman.h>
 
+#include <atomic>
 #include <cstdlib>
 #include <map>
 #include <mutex>
@@ -100,12 +101,19 @@ AllocatorStats allocator_stats() {
   return c.stats;
 }
 
-Storage::Storage(size_t nbytes) : nbytes_(nbytes) {
+namespace {
+uint64_t next_storage_id() {
+  static std::atomic<uint64_t> counter{0};
+  return ++counter;
+}
+}  // namespace
+
+Storage::Storage(size_t nbytes) : nbytes_(nbytes), id_(next_storage_id()) {
   data_ = allocate(nbytes, &capacity_);
 }
 
 Storage::Storage(void* external, size_t nbytes, std::function<void(void*)> deleter)
-    : data_(external), nbytes_(nbytes), deleter_(std::move(deleter)) {}
+    : data_(external), nbytes_(nbytes), id_(next_storage_id()), deleter_(std::move(deleter)) {}
 
 Storage::~Storage() {
   if (capacity_) {

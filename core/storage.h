@@ -38,12 +38,16 @@ class Storage {
   /// Bumped by every in-place update through a Tensor; saved tensors use it to detect modification.
   uint64_t version() const { return version_; }
   void bump_version() { ++version_; }
+  /// Unique over the process's lifetime (never reused, unlike addresses): with version(), identifies
+  /// the contents for caches of derived data (packed convolution weights).
+  uint64_t id() const { return id_; }
 
  private:
   void* data_ = nullptr;
   size_t nbytes_ = 0;
   size_t capacity_ = 0;  // rounded size when owned, 0 when borrowed
   uint64_t version_ = 0;
+  uint64_t id_;
   std::function<void(void*)> deleter_;
 };
 

@@ -396,3 +396,32 @@ TEST_CASE("conv2d: argument errors name the shapes", "[conv2d][errors]") {
   REQUIRE_THROWS_WITH(conv2d(zeros({1, 3, 5, 5}, DType::Int64), w),
                       "[conv2d] expected a float32 or float64 input, got int64");
 }
+
+TEST_CASE("conv2d: inference reuses packed weights only while their contents are unchanged", "[conv2d]") {
+  // Under NoGradGuard the channel-vector forward keeps its packed copy of the weight, keyed by storage
+  // identity and version: in-place updates and new tensors must not see a stale copy.
+  Generator gen(31);
+  const Tensor x = randn({1, 8, 6, 10}, DType::Float32, &gen);
+  Tensor w = randn({32, 8, 3, 3}, DType::Float32, &gen);
+  Conv2dOptions o;
+  o.padding = {1, 1};
+  NoGradGuard no_grad;
+  auto reference = [&](const Tensor& weight) {
+    const Tensor x64 = x.to(DType::Float64), w64 = weight.to(DType::Float64);
+    return conv2d(x64, w64, Tensor(), o).to(DType::Float32).to_vector<float>();
+  };
+  auto close = [](const std::vector<float>& a, const std::vector<float>& b) {
+    double err = 0.0;
+    for (size_t i = 0; i < a.size(); ++i) err = std::max(err, std::abs(double(a[i]) - double(b[i])));
+    return err < 1e-4;
+  };
+  const std::vector<float> first = conv2d(x, w, Tensor(), o).to_vector<float>();
+  CHECK(close(first, reference(w)));
+  CHECK(conv2d(x, w, Tensor(), o).to_vector<float>() == first);  // cached: same bits
+  w.mul_(2.0);                                                     // in place: version bumps
+  CHECK(close(conv2d(x, w, Tensor(), o).to_vector<float>(), reference(w)));
+  const Tensor w2 = randn({32, 8, 3, 3}, DType::Float32, &gen);  // another tensor, maybe the same address
+  CHECK(close(conv2d(x, w2, Tensor(), o).to_vector<float>(), reference(w2)));
+  const Tensor view = cat({w2, w}, 0).narrow(0, 32, 32);  // same values as w at an offset of a new storage
+  CHECK(close(conv2d(x, view, Tensor(), o).to_vector<float>(), reference(w)));
+}

@@ -36,6 +36,11 @@ struct Conv2dParams {
   int64_t stride_h = 1, stride_w = 1, pad_h = 0, pad_w = 0, dil_h = 1, dil_w = 1;
   int64_t groups = 1;
   int64_t out_h = 1, out_w = 1;  // set by conv2d_output_size
+  /// Identity of the weight's contents (storage id, element offset, version; id 0 = unknown). When set,
+  /// the forward may reuse weights it packed before for the same contents (inference: the weights do not
+  /// change between frames); the caller guarantees that equal identities mean equal values.
+  uint64_t weight_id = 0, weight_version = 0;
+  int64_t weight_offset = 0;
 
   int64_t in_per_group() const { return in_channels / groups; }
   int64_t out_per_group() const { return out_channels / groups; }

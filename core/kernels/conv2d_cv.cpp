@@ -11,6 +11,12 @@
 // weights (at most 590 KB for 512 input channels x 3x3) in its L2.
 
 #include <algorithm>
+#include <array>
+#include <cstdlib>
+#include <list>
+#include <memory>
+#include <mutex>
+#include <new>
 #include <vector>
 
 #include "core/kernels/conv2d_cv.h"
@@ -34,6 +40,7 @@ struct CvConv {
   int64_t channels, src_h, src_w;
   const float* weight;
   bool flip;
+  const float* packed = nullptr;  // all blocks already packed ([block][tap][c][32]), or null
   const float* bias;
   float* out;
   int64_t m, out_h, out_w;
@@ -186,8 +193,8 @@ RowTiles row_tiles(const CvConv& cv) {
   RowTiles r;
   const auto [mn, mx] = std::minmax_element(cv.ox.begin(), cv.ox.end());
   // Deep reductions stream their weight block from L2 once per tile: 12-pixel tiles read it less often
-  // (measured faster from 256 channels on, slower below).
-  const int64_t width = cv.channels >= 256 ? 12 : 8;
+  // (measured faster for 3x3 from 256 channels on, slower below and for 1x1).
+  const int64_t width = cv.channels >= 256 && cv.oy.size() * cv.ox.size() > 1 ? 12 : 8;
   const int64_t count = (cv.out_w + width - 1) / width, base = cv.out_w / count, wider = cv.out_w % count;
   r.lo = *mn;
   for (int64_t x0 = 0, n = 0; n < count; x0 += base + (n < wider), ++n) {
@@ -241,7 +248,9 @@ void run_convs(const std::vector<CvConv>& convs) {
             slot_row.assign(size_t(kh), -1);
             std::fill(ring, ring + kh * cv.channels * pw, 0.0f);
           }
-          if (packed_block != std::make_pair(&cv, b)) {  // pack the block into this thread's L2
+          const int64_t block_floats = kh * kw * cv.channels * kCvBlock;
+          const float* a = cv.packed ? cv.packed + b * block_floats : a_block;
+          if (!cv.packed && packed_block != std::make_pair(&cv, b)) {  // pack into this thread's L2
             pack_weight_block(cv, b, a_block);
             packed_block = {&cv, b};
           }
@@ -287,7 +296,7 @@ void run_convs(const std::vector<CvConv>& convs) {
             for (int64_t r = 0; r < nrows; ++r)
               for (int64_t j = 0; j < kw; ++j) {
                 srcs[size_t(ntaps)] = row_at[r] + x0 * cv.sx + cv.ox[size_t(j)];
-                as[size_t(ntaps++)] = a_block + (taps_i[r] * kw + j) * cv.channels * kCvBlock;
+                as[size_t(ntaps++)] = a + (taps_i[r] * kw + j) * cv.channels * kCvBlock;
               }
             run_tile(ntaps, srcs.data(), as.data(), cv.channels, cs, cv.sx, out_row + x0, out_plane, np,
                      bias);
@@ -296,19 +305,88 @@ void run_convs(const std::vector<CvConv>& convs) {
       });
 }
 
+// Packed forward weights kept across calls for weights that do not change (inference), keyed by the
+// caller's contents identity (Conv2dParams::weight_id / version / offset) and the geometry. Least recently
+// used entries go once the total passes kCacheBytes.
+class PackedWeightCache {
+ public:
+  static constexpr size_t kCacheBytes = size_t(512) << 20;
+
+  // The packed weights of p (all groups, [group][block][tap][c][32]), packing them on a miss.
+  const float* get(const Conv2dParams& p, const float* weight) {
+    const std::array<int64_t, 8> key{int64_t(p.weight_id), int64_t(p.weight_version),
+                                     p.weight_offset,      p.out_channels,
+                                     p.in_per_group(),     p.kernel_h,
+                                     p.kernel_w,           p.groups};
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (auto it = entries_.begin(); it != entries_.end(); ++it)
+      if (it->key == key) {
+        entries_.splice(entries_.begin(), entries_, it);
+        return entries_.front().data.get();
+      }
+    const int64_t cig = p.in_per_group(), cog = p.out_per_group(), taps = p.kernel_h * p.kernel_w;
+    const int64_t block = kCvBlock * cig * taps, blocks = p.groups * cog / kCvBlock;
+    Entry e{key, std::unique_ptr<float[], void (*)(void*)>(nullptr, std::free), size_t(blocks * block) * 4};
+    e.data.reset(static_cast<float*>(std::aligned_alloc(64, (e.bytes + 63) / 64 * 64)));
+    if (!e.data) throw std::bad_alloc();
+    CvConv cv;
+    cv.channels = cig;
+    cv.m = cog;
+    cv.flip = false;
+    cv.oy.resize(size_t(p.kernel_h));
+    cv.ox.resize(size_t(p.kernel_w));
+    float* dst = e.data.get();
+    parallel_for(blocks, 1, [&](int64_t begin, int64_t end) {
+      CvConv c = cv;
+      for (int64_t i = begin; i < end; ++i) {
+        c.weight = weight + (i / (cog / kCvBlock)) * cog * cig * taps;
+        pack_weight_block(c, i % (cog / kCvBlock), dst + i * block);
+      }
+    });
+    bytes_ += e.bytes;
+    entries_.push_front(std::move(e));
+    while (bytes_ > kCacheBytes && entries_.size() > 1) {
+      bytes_ -= entries_.back().bytes;
+      entries_.pop_back();
+    }
+    return entries_.front().data.get();
+  }
+
+ private:
+  struct Entry {
+    std::array<int64_t, 8> key;
+    std::unique_ptr<float[], void (*)(void*)> data;
+    size_t bytes;
+  };
+  std::mutex mutex_;
+  std::list<Entry> entries_;
+  size_t bytes_ = 0;
+};
+
+PackedWeightCache& packed_weight_cache() {
+  static PackedWeightCache* cache = new PackedWeightCache();  // never destroyed (used until exit)
+  return *cache;
+}
+
 }  // namespace
 
 bool conv2d_cv_forward_applicable(const Conv2dParams& p) {
-  return p.out_per_group() % kCvBlock == 0 && p.kernel_h <= 64 && p.out_h > 0 && p.out_w > 0;
+  // A deep 1x1 conv over a large image is a plain GEMM streaming whole input rows, which the implicit-GEMM
+  // kernel does faster (measured: 256 -> 128 at 152 x 272); small images and shallow 1x1 convs stay here.
+  const bool deep_1x1 = p.kernel_h * p.kernel_w == 1 && p.stride_h == 1 && p.stride_w == 1 &&
+                        p.in_per_group() >= 256 && p.out_h * p.out_w >= 4096;
+  return !deep_1x1 && p.out_per_group() % kCvBlock == 0 && p.kernel_h <= 64 && p.out_h > 0 && p.out_w > 0;
 }
 
 void conv2d_cv_forward(const Conv2dParams& p, const float* input, const float* weight, const float* bias,
                        float* out) {
   const int64_t cig = p.in_per_group(), cog = p.out_per_group(), taps = p.kernel_h * p.kernel_w;
+  const float* packed = p.weight_id ? packed_weight_cache().get(p, weight) : nullptr;
   std::vector<CvConv> convs;
   for (int64_t n = 0; n < p.batch; ++n)
     for (int64_t g = 0; g < p.groups; ++g) {
       CvConv cv;
+      cv.packed = packed ? packed + g * cog * cig * taps : nullptr;
       cv.src = input + (n * p.in_channels + g * cig) * p.in_h * p.in_w;
       cv.channels = cig;
       cv.src_h = p.in_h;

@@ -1,5 +1,6 @@
 #include "core/ops/conv.h"
 
+#include "core/autograd/grad_mode.h"
 #include "core/autograd/node.h"
 #include "core/check.h"
 #include "core/kernels/conv2d.h"
@@ -64,8 +65,14 @@ kernels::Conv2dParams check_conv2d(const Tensor& input, const Tensor& weight, co
 }  // namespace
 
 Tensor conv2d(const Tensor& input, const Tensor& weight, const Tensor& bias, const Conv2dOptions& options) {
-  const kernels::Conv2dParams p = check_conv2d(input, weight, bias, options);
+  kernels::Conv2dParams p = check_conv2d(input, weight, bias, options);
   const Tensor x = input.contiguous(), w = weight.contiguous();
+  if (!grad_mode_enabled() && w.is_same(weight)) {
+    // Inference: let the kernel keep its packed copy of these weights (keyed by contents identity).
+    p.weight_id = weight.storage()->id();
+    p.weight_version = weight.storage()->version();
+    p.weight_offset = weight.offset();
+  }
   const Tensor b = bias.defined() ? bias.contiguous() : Tensor();
   Tensor out = empty({p.batch, p.out_channels, p.out_h, p.out_w}, input.dtype());
   if (p.batch > 0) {
