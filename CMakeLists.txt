@@ -31,6 +31,7 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 add_subdirectory(core)
 add_subdirectory(nn)
 add_subdirectory(depth)
+add_subdirectory(train)
 add_subdirectory(apps)
 
 if(DEPTHMOT_BUILD_TESTS)

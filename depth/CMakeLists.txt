@@ -4,6 +4,8 @@ add_library(depth STATIC
   pose.cpp
   dla_depth.cpp
   geometry.cpp
+  camera.cpp
+  losses.cpp
 )
 target_include_directories(depth PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(depth PUBLIC nn core)

@@ -1,4 +1,4 @@
-# Fails when a differentiable op named in the core engine or kernels issue lacks its "gradcheck: <op>" test.
+# Fails when a differentiable op named in the core engine, kernels or losses issue lacks its "gradcheck: <op>" test.
 # Usage: cmake -DTEST_EXE=path/to/depthmot_tests -P gradcheck_coverage.cmake
 set(required
   add sub mul div neg pow exp log sqrt rsqrt abs clamp sigmoid tanh relu elu log_sigmoid softplus
@@ -6,7 +6,8 @@ set(required
   gather index_select scatter_add softmax log_softmax nll_loss cross_entropy
   view reshape flatten permute transpose slice narrow select expand unsqueeze squeeze contiguous clone to
   conv2d conv_transpose2d deform_conv2d batch_norm2d max_pool2d avg_pool2d upsample_nearest2d upsample_bilinear2d
-  grid_sample)
+  grid_sample
+  focal reg_l1 id_ce ssim photometric backproject transform_from_axis_angle project smoothness uncertainty)
 execute_process(COMMAND ${TEST_EXE} --list-test-names-only "[gradcheck]" OUTPUT_VARIABLE listed RESULT_VARIABLE rc)
 if(NOT rc EQUAL 0 AND NOT rc GREATER 0)
   message(FATAL_ERROR "could not list tests of ${TEST_EXE}")
