@@ -32,6 +32,7 @@ add_subdirectory(core)
 add_subdirectory(nn)
 add_subdirectory(depth)
 add_subdirectory(train)
+add_subdirectory(tracker)
 add_subdirectory(apps)
 
 if(DEPTHMOT_BUILD_TESTS)

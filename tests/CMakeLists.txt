@@ -33,8 +33,9 @@ add_executable(depthmot_tests
   test_apps.cpp
   test_det_losses.cpp
   test_depth_losses.cpp
+  test_tracker_blocks.cpp
 )
-target_link_libraries(depthmot_tests PRIVATE catch_main apps_common train core nn depth Catch2::Catch2)
+target_link_libraries(depthmot_tests PRIVATE catch_main apps_common train tracker core nn depth Catch2::Catch2)
 target_compile_definitions(depthmot_tests PRIVATE DEPTHMOT_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures")
 catch_discover_tests(depthmot_tests)
 

@@ -1,0 +1,188 @@
+#include "tracker/lap.h"
+
+#include <algorithm>
+#include <cmath>
+#include <functional>
+#include <stdexcept>
+#include <string>
+
+namespace depthmot::tracker {
+
+namespace {
+
+// Shortest-augmenting-path Hungarian with potentials (O(n^2 m)) on a finite n x m matrix, n <= m.
+// Returns row -> column.
+std::vector<int> solve_rows_le_cols(const Eigen::MatrixXd& c) {
+  const int n = static_cast<int>(c.rows()), m = static_cast<int>(c.cols());
+  const double inf = std::numeric_limits<double>::infinity();
+  // 1-based with a virtual column 0, as in the textbook formulation.
+  std::vector<double> u(n + 1, 0.0), v(m + 1, 0.0), minv(m + 1);
+  std::vector<int> p(m + 1, 0), way(m + 1, 0);
+  std::vector<char> used(m + 1);
+  for (int i = 1; i <= n; ++i) {
+    p[0] = i;
+    int j0 = 0;
+    std::fill(minv.begin(), minv.end(), inf);
+    std::fill(used.begin(), used.end(), 0);
+    do {
+      used[j0] = 1;
+      const int i0 = p[j0];
+      double delta = inf;
+      int j1 = -1;
+      for (int j = 1; j <= m; ++j) {
+        if (used[j]) continue;
+        const double cur = c(i0 - 1, j - 1) - u[i0] - v[j];
+        if (cur < minv[j]) {
+          minv[j] = cur;
+          way[j] = j0;
+        }
+        if (minv[j] < delta) {
+          delta = minv[j];
+          j1 = j;
+        }
+      }
+      for (int j = 0; j <= m; ++j) {
+        if (used[j]) {
+          u[p[j]] += delta;
+          v[j] -= delta;
+        } else {
+          minv[j] -= delta;
+        }
+      }
+      j0 = j1;
+    } while (p[j0] != 0);
+    do {
+      const int j1 = way[j0];
+      p[j0] = p[j1];
+      j0 = j1;
+    } while (j0 != 0);
+  }
+  std::vector<int> row_to_col(n, -1);
+  for (int j = 1; j <= m; ++j)
+    if (p[j] != 0) row_to_col[p[j] - 1] = j - 1;
+  return row_to_col;
+}
+
+void check_entries(const Eigen::MatrixXd& cost, const char* op) {
+  for (Eigen::Index i = 0; i < cost.rows(); ++i)
+    for (Eigen::Index j = 0; j < cost.cols(); ++j) {
+      const double v = cost(i, j);
+      if (std::isnan(v) || v == -std::numeric_limits<double>::infinity())
+        throw std::invalid_argument(std::string("[") + op +
+                                    "] expected entries that are finite or +inf, got " + std::to_string(v) +
+                                    " at (" + std::to_string(i) + ", " + std::to_string(j) + ")");
+    }
+}
+
+}  // namespace
+
+std::vector<std::pair<int, int>> linear_sum_assignment(const Eigen::MatrixXd& cost) {
+  check_entries(cost, "linear_sum_assignment");
+  if (!cost.allFinite())
+    throw std::invalid_argument("[linear_sum_assignment] expected finite entries, got +inf");
+  std::vector<std::pair<int, int>> out;
+  if (cost.size() == 0) return out;
+  if (cost.rows() <= cost.cols()) {
+    const std::vector<int> x = solve_rows_le_cols(cost);
+    for (int i = 0; i < static_cast<int>(x.size()); ++i) out.emplace_back(i, x[i]);
+  } else {
+    const Eigen::MatrixXd t = cost.transpose();
+    const std::vector<int> x = solve_rows_le_cols(t);
+    for (int j = 0; j < static_cast<int>(x.size()); ++j) out.emplace_back(x[j], j);
+    std::sort(out.begin(), out.end());
+  }
+  return out;
+}
+
+LapResult lapjv(const Eigen::MatrixXd& cost, double cost_limit, bool extend_cost) {
+  check_entries(cost, "lapjv");
+  if (std::isnan(cost_limit)) throw std::invalid_argument("[lapjv] expected a cost_limit, got NaN");
+  const int r = static_cast<int>(cost.rows()), c = static_cast<int>(cost.cols());
+  if (r != c && !extend_cost)
+    throw std::invalid_argument("[lapjv] expected a square matrix or extend_cost, got " + std::to_string(r) +
+                                " x " + std::to_string(c));
+  LapResult res;
+  res.x.assign(r, -1);
+  res.y.assign(c, -1);
+  if (r == 0 || c == 0) return res;
+
+  if (cost_limit < std::numeric_limits<double>::infinity()) {
+    // lap's embedding: [[C, L/2], [L/2, 0]] of size (r+c). Entries above the limit (and +inf) can never be
+    // part of an optimum (unmatching such a pair saves c - L > 0), so they are replaced by a finite value
+    // above the limit to keep the potentials well conditioned.
+    double above = cost_limit + std::max(1.0, std::abs(cost_limit));
+    if (!std::isfinite(above)) above = std::numeric_limits<double>::max();
+    const int n = r + c;
+    Eigen::MatrixXd ext = Eigen::MatrixXd::Constant(n, n, cost_limit / 2);
+    ext.bottomRightCorner(c, r).setZero();
+    for (int i = 0; i < r; ++i)
+      for (int j = 0; j < c; ++j) ext(i, j) = cost(i, j) > cost_limit ? above : cost(i, j);
+    const std::vector<int> x = solve_rows_le_cols(ext);
+    for (int i = 0; i < r; ++i)
+      if (x[i] < c) {
+        res.x[i] = x[i];
+        res.y[x[i]] = i;
+      }
+  } else {
+    // Unlimited: optimal complete rectangular assignment. +inf entries are replaced by a value larger than
+    // any sum of finite entries (so they are used only when unavoidable) and reported as unassigned.
+    double big = 1.0;
+    for (int i = 0; i < r; ++i)
+      for (int j = 0; j < c; ++j)
+        if (std::isfinite(cost(i, j))) big += std::abs(cost(i, j));
+    big *= 2.0 * (std::min(r, c) + 1);
+    Eigen::MatrixXd fin = cost.unaryExpr([big](double v) { return std::isfinite(v) ? v : big; });
+    for (const auto& [i, j] : linear_sum_assignment(fin)) {
+      if (!std::isfinite(cost(i, j))) continue;
+      res.x[i] = j;
+      res.y[j] = i;
+    }
+  }
+  for (int i = 0; i < r; ++i)
+    if (res.x[i] >= 0) res.cost += cost(i, res.x[i]);
+  return res;
+}
+
+Assignment linear_assignment(const Eigen::MatrixXd& cost, double thresh) {
+  Assignment out;
+  const LapResult lr = lapjv(cost, thresh, true);
+  for (int i = 0; i < static_cast<int>(lr.x.size()); ++i) {
+    if (lr.x[i] >= 0)
+      out.matches.emplace_back(i, lr.x[i]);
+    else
+      out.unmatched_rows.push_back(i);
+  }
+  for (int j = 0; j < static_cast<int>(lr.y.size()); ++j)
+    if (lr.y[j] < 0) out.unmatched_cols.push_back(j);
+  return out;
+}
+
+double brute_force_assignment_objective(const Eigen::MatrixXd& cost, double cost_limit) {
+  const int r = static_cast<int>(cost.rows()), c = static_cast<int>(cost.cols());
+  if (r > 8 || c > 8)
+    throw std::invalid_argument("[brute_force_assignment_objective] expected at most 8 x 8, got " +
+                                std::to_string(r) + " x " + std::to_string(c));
+  const bool limited = cost_limit < std::numeric_limits<double>::infinity();
+  const int need = limited ? 0 : std::min(r, c);
+  double best = std::numeric_limits<double>::infinity();
+  std::vector<char> col_used(c, 0);
+  // Depth-first over rows: each row is left unmatched (limited case only) or matched to a free column.
+  std::function<void(int, int, double)> rec = [&](int i, int matched, double acc) {
+    if (matched + (r - i) < need) return;
+    if (i == r) {
+      best = std::min(best, acc);
+      return;
+    }
+    rec(i + 1, matched, acc);
+    for (int j = 0; j < c; ++j) {
+      if (col_used[j]) continue;
+      col_used[j] = 1;
+      rec(i + 1, matched + 1, acc + (limited ? cost(i, j) - cost_limit : cost(i, j)));
+      col_used[j] = 0;
+    }
+  };
+  rec(0, 0, 0.0);
+  return r == 0 || c == 0 ? 0.0 : best;
+}
+
+}  // namespace depthmot::tracker

@@ -1,0 +1,48 @@
+#pragma once
+// Linear assignment with the semantics of the `lap` package as used by the trackers (trackers.md 0.3).
+#include <Eigen/Core>
+#include <limits>
+#include <utility>
+#include <vector>
+
+namespace depthmot::tracker {
+
+struct LapResult {
+  std::vector<int> x;  // row -> assigned column, or -1
+  std::vector<int> y;  // column -> assigned row, or -1
+  double cost = 0;     // sum of cost(i, x[i]) over assigned rows (original matrix entries)
+};
+
+// Same semantics as `lap.lapjv(cost, extend_cost, cost_limit)` for an r x c matrix:
+// * finite cost_limit: the matrix is embedded in an (r+c) x (r+c) one, top-left = cost, top-right and
+//   bottom-left = cost_limit / 2, bottom-right = 0, and that square problem is solved exactly. The
+//   returned matching therefore minimises sum(cost_ij - cost_limit) over matched pairs: only entries
+//   < cost_limit are ever matched and the limit acts inside the optimisation (not a post-filter).
+// * cost_limit = +inf: with extend_cost the matrix is zero-padded to max(r, c) square (= the optimal
+//   rectangular assignment, every row or every column assigned); without it r must equal c.
+// Entries may be +inf (never matched when the limit is finite; with an infinite limit, +inf entries are
+// avoided whenever possible and pairs left on them are reported as unassigned). NaN / -inf throw.
+// Ties (entries equal to the limit, equal-cost optima) are resolved by this solver's internals, which
+// differ from lap's JV; as in the spec they are undefined. Empty matrices give all -1.
+LapResult lapjv(const Eigen::MatrixXd& cost, double cost_limit = std::numeric_limits<double>::infinity(),
+                bool extend_cost = true);
+
+struct Assignment {
+  std::vector<std::pair<int, int>> matches;  // (row, col), ascending row
+  std::vector<int> unmatched_rows;           // ascending
+  std::vector<int> unmatched_cols;           // ascending
+};
+
+// ByteTrack / BoT-SORT / SparseTrack / DepthMOT matching.linear_assignment(cost, thresh):
+// lapjv(cost, cost_limit = thresh, extend_cost = true); matched pairs all have cost < thresh.
+Assignment linear_assignment(const Eigen::MatrixXd& cost, double thresh);
+
+// Exact minimum-cost rectangular assignment (scipy.optimize.linear_sum_assignment semantics: min(r, c)
+// pairs, ascending row), finite entries only. Used by the SORT family and as the square LAP core.
+std::vector<std::pair<int, int>> linear_sum_assignment(const Eigen::MatrixXd& cost);
+
+// Brute-force reference for tests (r, c <= 8): the minimum of sum(cost_ij - cost_limit) over all partial
+// matchings (cost_limit finite), or the minimum total cost of a complete min(r, c) matching (infinite).
+double brute_force_assignment_objective(const Eigen::MatrixXd& cost, double cost_limit);
+
+}  // namespace depthmot::tracker
