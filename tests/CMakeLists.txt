@@ -34,6 +34,7 @@ add_executable(depthmot_tests
   test_det_losses.cpp
   test_depth_losses.cpp
   test_tracker_blocks.cpp
+  test_byte_tracker.cpp
 )
 target_link_libraries(depthmot_tests PRIVATE catch_main apps_common train tracker core nn depth Catch2::Catch2)
 target_compile_definitions(depthmot_tests PRIVATE DEPTHMOT_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures")

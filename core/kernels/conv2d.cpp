@@ -784,7 +784,8 @@ void conv2d_forward<double>(const Conv2dParams& p, const double* input, const do
 template <>
 void conv2d_backward_input<float>(const Conv2dParams& p, const float* grad_out, const float* weight,
                                   float* grad_input) {
-  if (conv2d_cv_backward_input_applicable(p)) return conv2d_cv_backward_input(p, grad_out, weight, grad_input);
+  if (conv2d_cv_backward_input_applicable(p))
+    return conv2d_cv_backward_input(p, grad_out, weight, grad_input);
   backward_input_f32(p, grad_out, weight, grad_input);
 }
 template <>
