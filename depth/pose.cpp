@@ -10,27 +10,20 @@
 
 namespace depthmot::depth {
 
-namespace {
-core::Conv2dOptions pad_opts(int64_t padding) {
-  core::Conv2dOptions o;
-  o.padding = {padding, padding};
-  return o;
-}
-}  // namespace
-
 PoseDecoder::PoseDecoder(int64_t enc_channels, int64_t num_input_features, int64_t frames,
                          core::Generator* gen)
     : nn::Module("PoseDecoder"), num_frames(frames) {
   if (num_input_features != 1)
     throw std::invalid_argument("[PoseDecoder] expected num_input_features 1 (DepthMOT's forward), got " +
                                 std::to_string(num_input_features));
-  squeeze =
-      register_module("squeeze", std::make_shared<nn::Conv2d>(enc_channels, 256, 1, pad_opts(0), true, gen));
-  pose_0 = register_module(
-      "pose_0", std::make_shared<nn::Conv2d>(256 * num_input_features, 256, 3, pad_opts(1), true, gen));
-  pose_1 = register_module("pose_1", std::make_shared<nn::Conv2d>(256, 256, 3, pad_opts(1), true, gen));
-  pose_2 =
-      register_module("pose_2", std::make_shared<nn::Conv2d>(256, 6 * frames, 1, pad_opts(0), true, gen));
+  squeeze = register_module(
+      "squeeze", std::make_shared<nn::Conv2d>(enc_channels, 256, 1, nn::conv_options(1, 0), true, gen));
+  pose_0 = register_module("pose_0", std::make_shared<nn::Conv2d>(256 * num_input_features, 256, 3,
+                                                                  nn::conv_options(1, 1), true, gen));
+  pose_1 =
+      register_module("pose_1", std::make_shared<nn::Conv2d>(256, 256, 3, nn::conv_options(1, 1), true, gen));
+  pose_2 = register_module(
+      "pose_2", std::make_shared<nn::Conv2d>(256, 6 * frames, 1, nn::conv_options(1, 0), true, gen));
   register_module("relu", std::make_shared<nn::ReLU>());
 }
 

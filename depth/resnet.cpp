@@ -13,13 +13,6 @@ namespace depthmot::depth {
 
 namespace {
 
-core::Conv2dOptions conv_opts(int64_t stride, int64_t padding) {
-  core::Conv2dOptions o;
-  o.stride = {stride, stride};
-  o.padding = {padding, padding};
-  return o;
-}
-
 // torchvision: kaiming_normal_(weight, mode="fan_out", nonlinearity="relu"), std = sqrt(2 / fan_out).
 void kaiming_normal_fan_out(const Tensor& w, core::Generator* gen) {
   const double fan_out = double(w.numel()) / double(w.size(1));
@@ -29,7 +22,7 @@ void kaiming_normal_fan_out(const Tensor& w, core::Generator* gen) {
 
 std::shared_ptr<nn::Conv2d> make_conv(int64_t in, int64_t out, int64_t k, int64_t stride, int64_t pad,
                                       core::Generator* gen) {
-  auto c = std::make_shared<nn::Conv2d>(in, out, k, conv_opts(stride, pad), false, gen);
+  auto c = std::make_shared<nn::Conv2d>(in, out, k, nn::conv_options(stride, pad), false, gen);
   kaiming_normal_fan_out(c->weight, gen);
   return c;
 }

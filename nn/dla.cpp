@@ -13,18 +13,11 @@ namespace depthmot::nn {
 
 namespace {
 
-core::Conv2dOptions conv_opts(int64_t stride, int64_t padding) {
-  core::Conv2dOptions o;
-  o.stride = {stride, stride};
-  o.padding = {padding, padding};
-  return o;
-}
-
 // Conv (no bias) -> BN -> ReLU, keys 0 and 1 (DLA's base_layer and _make_conv_level with one conv).
 std::shared_ptr<Sequential> conv_bn_relu(int64_t in, int64_t out, int64_t kernel, int64_t stride,
                                          core::Generator* gen) {
   auto seq = std::make_shared<Sequential>();
-  seq->push_back(std::make_shared<Conv2d>(in, out, kernel, conv_opts(stride, kernel / 2), false, gen));
+  seq->push_back(std::make_shared<Conv2d>(in, out, kernel, conv_options(stride, kernel / 2), false, gen));
   seq->push_back(std::make_shared<BatchNorm2d>(out));
   seq->push_back(std::make_shared<ReLU>());
   return seq;
@@ -36,9 +29,9 @@ std::shared_ptr<Sequential> conv_bn_relu(int64_t in, int64_t out, int64_t kernel
 // Backbone
 
 BasicBlock::BasicBlock(int64_t in, int64_t out, int64_t stride, core::Generator* gen) : Module("BasicBlock") {
-  conv1 = register_module("conv1", std::make_shared<Conv2d>(in, out, 3, conv_opts(stride, 1), false, gen));
+  conv1 = register_module("conv1", std::make_shared<Conv2d>(in, out, 3, conv_options(stride, 1), false, gen));
   bn1 = register_module("bn1", std::make_shared<BatchNorm2d>(out));
-  conv2 = register_module("conv2", std::make_shared<Conv2d>(out, out, 3, conv_opts(1, 1), false, gen));
+  conv2 = register_module("conv2", std::make_shared<Conv2d>(out, out, 3, conv_options(1, 1), false, gen));
   bn2 = register_module("bn2", std::make_shared<BatchNorm2d>(out));
 }
 
@@ -53,7 +46,7 @@ Tensor BasicBlock::forward(const Tensor& x, const Tensor& residual) {
 }
 
 Root::Root(int64_t in, int64_t out, core::Generator* gen) : Module("Root") {
-  conv = register_module("conv", std::make_shared<Conv2d>(in, out, 1, conv_opts(1, 0), false, gen));
+  conv = register_module("conv", std::make_shared<Conv2d>(in, out, 1, conv_options(1, 0), false, gen));
   bn = register_module("bn", std::make_shared<BatchNorm2d>(out));
 }
 
@@ -84,7 +77,7 @@ Tree::Tree(int64_t levels_, int64_t in, int64_t out, int64_t stride, bool level_
   if (stride > 1) downsample = register_module("downsample", std::make_shared<MaxPool2d>(stride, stride));
   if (in != out) {
     project = register_module("project", std::make_shared<Sequential>());
-    project->push_back(std::make_shared<Conv2d>(in, out, 1, conv_opts(1, 0), false, gen));
+    project->push_back(std::make_shared<Conv2d>(in, out, 1, conv_options(1, 0), false, gen));
     project->push_back(std::make_shared<BatchNorm2d>(out));
   }
 }
@@ -117,7 +110,7 @@ DLA::DLA(bool with_fc, core::Generator* gen) : Module("DLA") {
   level4 = register_module("level4", std::make_shared<Tree>(2, c[3], c[4], 2, true, 0, gen));
   level5 = register_module("level5", std::make_shared<Tree>(1, c[4], c[5], 2, true, 0, gen));
   if (with_fc)
-    fc = register_module("fc", std::make_shared<Conv2d>(c[5], 1000, 1, conv_opts(1, 0), true, gen));
+    fc = register_module("fc", std::make_shared<Conv2d>(c[5], 1000, 1, conv_options(1, 0), true, gen));
 }
 
 std::vector<Tensor> DLA::forward_levels(const Tensor& x) {
@@ -226,9 +219,9 @@ std::vector<Tensor> DLAUp::forward(std::vector<Tensor> layers) {
 std::shared_ptr<Sequential> make_head(const std::string& name, int64_t in, int64_t head_conv, int64_t classes,
                                       core::Generator* gen) {
   auto seq = std::make_shared<Sequential>();
-  auto c0 = seq->push_back(std::make_shared<Conv2d>(in, head_conv, 3, conv_opts(1, 1), true, gen));
+  auto c0 = seq->push_back(std::make_shared<Conv2d>(in, head_conv, 3, conv_options(1, 1), true, gen));
   seq->push_back(std::make_shared<ReLU>());
-  auto c2 = seq->push_back(std::make_shared<Conv2d>(head_conv, classes, 1, conv_opts(1, 0), true, gen));
+  auto c2 = seq->push_back(std::make_shared<Conv2d>(head_conv, classes, 1, conv_options(1, 0), true, gen));
   core::NoGradGuard no_grad;
   if (name.find("hm") != std::string::npos) {
     c2->bias.fill_(-2.19);

@@ -37,7 +37,25 @@ void check_groups(const char* op, int64_t in, int64_t out, int64_t groups) {
            groups);
 }
 
+core::Pool2dOptions pool_options(int64_t kernel, int64_t stride, int64_t padding, bool ceil_mode) {
+  core::Pool2dOptions o;
+  o.kernel = {kernel, kernel};
+  o.stride = {stride, stride};
+  o.padding = {padding, padding};
+  o.ceil_mode = ceil_mode;
+  return o;
+}
+
 }  // namespace
+
+core::Conv2dOptions conv_options(int64_t stride, int64_t padding, int64_t dilation, int64_t groups) {
+  core::Conv2dOptions o;
+  o.stride = {stride, stride};
+  o.padding = {padding, padding};
+  o.dilation = {dilation, dilation};
+  o.groups = groups;
+  return o;
+}
 
 // ---- Conv2d --------------------------------------------------------------------------------------------
 
@@ -151,12 +169,9 @@ DCN::DCN(int64_t in_channels, int64_t out_channels, int64_t kernel, int64_t stri
   weight = register_parameter("weight", uniform({out_channels, in_channels, kernel, kernel}, bound, gen));
   bias = register_parameter("bias", core::zeros({out_channels}));
   // DCNv2 gives the offset conv the stride and padding but not the dilation.
-  core::Conv2dOptions o;
-  o.stride = {stride, stride};
-  o.padding = {padding, padding};
   conv_offset_mask = register_module(
-      "conv_offset_mask",
-      std::make_shared<Conv2d>(in_channels, deformable_groups * 3 * kernel * kernel, kernel, o, true, gen));
+      "conv_offset_mask", std::make_shared<Conv2d>(in_channels, deformable_groups * 3 * kernel * kernel,
+                                                   kernel, conv_options(stride, padding), true, gen));
   core::NoGradGuard no_grad;  // init_offset
   conv_offset_mask->weight.zero_();
   conv_offset_mask->bias.zero_();
@@ -167,11 +182,7 @@ Tensor DCN::forward(const Tensor& x) {
   const std::vector<Tensor> parts = core::chunk(out, 3, 1);
   const Tensor offset = core::cat({parts[0], parts[1]}, 1);
   const Tensor mask = core::sigmoid(parts[2]);
-  core::Conv2dOptions o;
-  o.stride = {stride, stride};
-  o.padding = {padding, padding};
-  o.dilation = {dilation, dilation};
-  return core::deform_conv2d(x, offset, mask, weight, bias, o);
+  return core::deform_conv2d(x, offset, mask, weight, bias, conv_options(stride, padding, dilation));
 }
 
 // ---- Linear --------------------------------------------------------------------------------------------
@@ -210,12 +221,7 @@ MaxPool2d::MaxPool2d(int64_t kernel, int64_t stride, int64_t padding, bool ceil_
 }
 
 Tensor MaxPool2d::forward(const Tensor& x) {
-  core::Pool2dOptions o;
-  o.kernel = {kernel, kernel};
-  o.stride = {stride, stride};
-  o.padding = {padding, padding};
-  o.ceil_mode = ceil_mode;
-  return core::max_pool2d(x, o);
+  return core::max_pool2d(x, pool_options(kernel, stride, padding, ceil_mode));
 }
 
 AvgPool2d::AvgPool2d(int64_t kernel, int64_t stride, int64_t padding, bool ceil_mode, bool count_include_pad)
@@ -230,12 +236,7 @@ AvgPool2d::AvgPool2d(int64_t kernel, int64_t stride, int64_t padding, bool ceil_
 }
 
 Tensor AvgPool2d::forward(const Tensor& x) {
-  core::Pool2dOptions o;
-  o.kernel = {kernel, kernel};
-  o.stride = {stride, stride};
-  o.padding = {padding, padding};
-  o.ceil_mode = ceil_mode;
-  return core::avg_pool2d(x, o, count_include_pad);
+  return core::avg_pool2d(x, pool_options(kernel, stride, padding, ceil_mode), count_include_pad);
 }
 
 Upsample::Upsample(double scale_factor, Mode mode, bool align_corners)

@@ -24,6 +24,10 @@ namespace depthmot::nn {
 
 // The option structs are taken by const reference: GCC 12.2 with -march=native (AVX-512) miscompiles
 // building them as by-value arguments (SLP vectorisation writes stride[0] into padding[0]).
+/// Square-geometry convolution options (what PyTorch's int arguments mean): stride, padding, dilation,
+/// groups.
+core::Conv2dOptions conv_options(int64_t stride, int64_t padding, int64_t dilation = 1, int64_t groups = 1);
+
 class Conv2d : public Module {
  public:
   Conv2d(int64_t in_channels, int64_t out_channels, std::array<int64_t, 2> kernel,
