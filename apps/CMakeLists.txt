@@ -2,11 +2,12 @@ add_executable(depthmot-selfcheck selfcheck_main.cpp)
 target_link_libraries(depthmot-selfcheck PRIVATE core)
 
 
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio video calib3d)
 
-add_library(apps_common STATIC models.cpp preprocess.cpp)
+add_library(apps_common STATIC models.cpp preprocess.cpp progress.cpp files.cpp decode.cpp track_io.cpp render.cpp gmc.cpp
+  track_pipeline.cpp)
 target_include_directories(apps_common PUBLIC ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(apps_common PUBLIC depth nn core ${OpenCV_LIBS})
+target_link_libraries(apps_common PUBLIC depth nn tracker core ${OpenCV_LIBS})
 
 add_executable(depthmot-inspect inspect_main.cpp)
 target_link_libraries(depthmot-inspect PRIVATE apps_common)
@@ -14,5 +15,8 @@ target_link_libraries(depthmot-inspect PRIVATE apps_common)
 add_executable(depthmot-infer infer_main.cpp)
 target_link_libraries(depthmot-infer PRIVATE apps_common)
 
-add_executable(depthmot-bench bench_main.cpp bench_ops.cpp bench_model.cpp)
+add_executable(depthmot-track track_main.cpp)
+target_link_libraries(depthmot-track PRIVATE apps_common)
+
+add_executable(depthmot-bench bench_main.cpp bench_ops.cpp bench_model.cpp bench_tracker.cpp)
 target_link_libraries(depthmot-bench PRIVATE apps_common)

@@ -25,35 +25,6 @@
 
 namespace depthmot::apps {
 
-double now_ms() {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now().time_since_epoch())
-      .count();
-}
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-// Writes `text` to `path` through a temporary file in the same directory and a rename.
-bool write_file_atomically(const std::string& path, const std::string& text) {
-  std::string tmp = path + ".tmp." + std::to_string(::getpid());
-  int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
-  if (fd < 0) return false;
-  bool ok = true;
-  for (size_t done = 0; ok && done < text.size();) {
-    ssize_t n = ::write(fd, text.data() + done, text.size() - done);
-    ok = n > 0;
-    if (ok) done += size_t(n);
-  }
-  ok = ok && ::fsync(fd) == 0;
-  ok = ::close(fd) == 0 && ok;
-  if (ok) ok = ::rename(tmp.c_str(), path.c_str()) == 0;
-  if (!ok) ::unlink(tmp.c_str());
-  return ok;
-}
-
 namespace {
 
 using namespace core;
@@ -399,10 +370,7 @@ int bench_layers(int argc, char** argv) {
   std::fprintf(stderr, "done in %.1f s\n", (now_ms() - start) / 1e3);
 
   if (!o.json.empty()) {
-    if (!write_file_atomically(o.json, results_json(o.threads, o.runs, results))) {
-      std::fprintf(stderr, "depthmot-bench layers: cannot write '%s'\n", o.json.c_str());
-      return 1;
-    }
+    write_file_atomic(o.json, results_json(o.threads, o.runs, results));
     std::fprintf(stderr, "wrote %s\n", o.json.c_str());
   }
   return failed ? 1 : 0;
@@ -419,6 +387,7 @@ void usage(FILE* out) {
       "commands:\n"
       "  layers   conv / transposed-conv / DCN layers of DLA-34 and ResNet-18, forward and forward+backward\n"
       "  model    whole networks (FairMOT DLA-34, DepthMOT), forward or forward+backward, peak memory\n"
+      "  tracker  association time per frame at 10 / 100 / 500 objects\n"
       "  ops      elementwise, activation and reduction kernels\n\n"
       "`depthmot-bench <command> --help` describes a command's options.\n");
 }
@@ -440,6 +409,7 @@ int main(int argc, char** argv) {
     if (command == "layers") return depthmot::apps::bench_layers(argc - 1, argv + 1);
     if (command == "ops") return depthmot::apps::bench_ops(argc - 1, argv + 1);
     if (command == "model") return depthmot::apps::bench_model(argc - 1, argv + 1);
+    if (command == "tracker") return depthmot::apps::bench_tracker(argc - 1, argv + 1);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "depthmot-bench %s: %s\n", command.c_str(), e.what());
     return 1;

@@ -149,10 +149,7 @@ int bench_model(int argc, char** argv) {
         "{\"framework\": \"depthmot\", \"arch\": \"%s\", \"input_size\": \"%s\", \"batch\": %d, "
         "\"threads\": %d, \"backward\": %s, \"ms\": %.3f, \"gflops\": %.2f, \"peak_rss_mb\": %.1f}\n",
         arch.c_str(), size.c_str(), batch, threads, backward ? "true" : "false", med, gflops, peak_mb);
-    if (!write_file_atomically(json, buf)) {
-      std::fprintf(stderr, "depthmot-bench model: cannot write '%s'\n", json.c_str());
-      return 1;
-    }
+    write_file_atomic(json, buf);
   }
   return 0;
 }

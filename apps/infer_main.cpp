@@ -37,16 +37,6 @@ void usage(FILE* out) {
       "  --threads N         OpenMP threads (default: all cores)\n");
 }
 
-bool parse_size(const std::string& s, int64_t* w, int64_t* h) {
-  const size_t x = s.find('x');
-  if (x == std::string::npos) return false;
-  char* end = nullptr;
-  *w = std::strtoll(s.c_str(), &end, 10);
-  if (end != s.c_str() + x) return false;
-  *h = std::strtoll(s.c_str() + x + 1, &end, 10);
-  return *end == '\0' && *w > 0 && *h > 0;
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -87,7 +77,7 @@ int main(int argc, char** argv) {
   }
   int64_t width = 0, height = 0;
   if (arch.empty() || weights.empty() || image.empty() || dump.empty() ||
-      !parse_size(size, &width, &height)) {
+      !depthmot::apps::parse_size(size, &width, &height)) {
     std::fprintf(stderr,
                  "depthmot-infer: --arch, --weights, --image, --input-size WxH and --dump are required\n\n");
     usage(stderr);

@@ -1,6 +1,7 @@
 #include "apps/preprocess.h"
 
 #include <cmath>
+#include <cstdlib>
 #include <stdexcept>
 
 #include <opencv2/imgcodecs.hpp>
@@ -11,9 +12,25 @@ namespace depthmot::apps {
 core::Tensor load_image(const std::string& path, int64_t width, int64_t height, bool letterbox) {
   const cv::Mat bgr = cv::imread(path, cv::IMREAD_COLOR);
   if (bgr.empty()) throw std::runtime_error("[load_image] cannot read '" + path + "' as an image");
+  return image_to_tensor(bgr, width, height, letterbox);
+}
+
+bool parse_size(const std::string& s, int64_t* w, int64_t* h) {
+  const size_t x = s.find('x');
+  if (x == std::string::npos) return false;
+  char* end = nullptr;
+  *w = std::strtoll(s.c_str(), &end, 10);
+  if (end != s.c_str() + x) return false;
+  *h = std::strtoll(s.c_str() + x + 1, &end, 10);
+  return *end == '\0' && *w > 0 && *h > 0;
+}
+
+core::Tensor image_to_tensor(const cv::Mat& bgr, int64_t width, int64_t height, bool letterbox) {
+  if (bgr.empty() || bgr.type() != CV_8UC3)
+    throw std::invalid_argument("[image_to_tensor] expected a non-empty 8-bit BGR image");
   if (width <= 0 || height <= 0)
-    throw std::invalid_argument("[load_image] expected a positive input size, got " + std::to_string(width) +
-                                "x" + std::to_string(height));
+    throw std::invalid_argument("[image_to_tensor] expected a positive input size, got " +
+                                std::to_string(width) + "x" + std::to_string(height));
   cv::Mat sized;
   if (!letterbox) {
     cv::resize(bgr, sized, cv::Size(int(width), int(height)), 0, 0, cv::INTER_LINEAR);

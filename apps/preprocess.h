@@ -1,7 +1,10 @@
 #pragma once
 // Network input from an image file: OpenCV reads BGR; the networks take RGB in [0, 1], NCHW.
 
+#include <cstdint>
 #include <string>
+
+#include <opencv2/core.hpp>
 
 #include "core/tensor.h"
 
@@ -14,5 +17,10 @@ namespace depthmot::apps {
 /// right likewise (round = Python's, half to even). Throws std::runtime_error naming the file when it cannot
 /// be read as an image.
 core::Tensor load_image(const std::string& path, int64_t width, int64_t height, bool letterbox = false);
+/// The same preprocessing on a BGR 8-bit image already in memory.
+core::Tensor image_to_tensor(const cv::Mat& bgr, int64_t width, int64_t height, bool letterbox = false);
+
+/// Parses "WxH" (both positive); false when malformed.
+bool parse_size(const std::string& s, int64_t* width, int64_t* height);
 
 }  // namespace depthmot::apps

@@ -35,6 +35,13 @@ add_executable(depthmot_tests
   test_depth_losses.cpp
   test_tracker_blocks.cpp
   test_byte_tracker.cpp
+  test_tracker_golden.cpp
+  test_depth_tracker.cpp
+  test_sort_tracker.cpp
+  test_gmc.cpp
+  test_track_io.cpp
+  test_decode.cpp
+  test_track_app.cpp
 )
 target_link_libraries(depthmot_tests PRIVATE catch_main apps_common train tracker core nn depth Catch2::Catch2)
 target_compile_definitions(depthmot_tests PRIVATE DEPTHMOT_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures")

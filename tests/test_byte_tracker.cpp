@@ -181,7 +181,7 @@ TEST_CASE("ByteTracker drops duplicate tracked/lost pairs", "[bytetrack]") {
   int counter = 0;
   auto make = [&](double x1, int start, int last) {
     auto t = std::make_shared<STrack>(Box::from_tlwh(x1, 0, 50, 100), 0.9);
-    t->activate(kf, start, counter);
+    t->activate(kf, StateLayout::kXyah, start, counter);
     t->frame_id = last;
     return t;
   };

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 // Keep a*b+c as two roundings (no FMA contraction) so values match numpy bit for bit.
 #pragma GCC optimize("fp-contract=off")
@@ -77,9 +78,48 @@ Eigen::MatrixXd iou_matrix(const std::vector<Box>& a, const std::vector<Box>& b,
   return iou_matrix_tlbr(to_tlbr_rows(a), to_tlbr_rows(b), plus_one);
 }
 
+void iou_distance_into(const std::vector<Box>& a, const std::vector<Box>& b, double* out) {
+  // Structure of arrays of a's tlbr and "+1" areas, reused across calls (per thread).
+  thread_local std::vector<double> soa;
+  const size_t n = a.size();
+  soa.resize(5 * n);
+  double *x1 = soa.data(), *y1 = x1 + n, *x2 = y1 + n, *y2 = x2 + n, *area = y2 + n;
+  for (size_t i = 0; i < n; ++i) {
+    x1[i] = a[i].x1;
+    y1[i] = a[i].y1;
+    x2[i] = a[i].x1 + a[i].w;
+    y2[i] = a[i].y1 + a[i].h;
+    area[i] = (x2[i] - x1[i] + 1) * (y2[i] - y1[i] + 1);
+  }
+  for (size_t k = 0; k < b.size(); ++k) {
+    const double bx1 = b[k].x1, by1 = b[k].y1, bx2 = b[k].x1 + b[k].w, by2 = b[k].y1 + b[k].h;
+    const double box_area = (bx2 - bx1 + 1) * (by2 - by1 + 1);
+    double* col = out + k * n;
+    // Branch-free form of the loop above (same operations, so the same bits where the pair overlaps).
+    for (size_t i = 0; i < n; ++i) {
+      const double iw = std::min(x2[i], bx2) - std::max(x1[i], bx1) + 1;
+      const double ih = std::min(y2[i], by2) - std::max(y1[i], by1) + 1;
+      const double inter = iw * ih;
+      const double ua = area[i] + box_area - inter;
+      col[i] = 1 - (iw > 0 && ih > 0 ? inter / ua : 0.0);
+    }
+  }
+}
+
 Eigen::MatrixXd iou_distance(const std::vector<Box>& a, const std::vector<Box>& b, bool plus_one) {
-  Eigen::MatrixXd iou = iou_matrix(a, b, plus_one);
-  return (1.0 - iou.array()).matrix();
+  if (!plus_one) return (1.0 - iou_matrix(a, b, false).array()).matrix();
+  Eigen::MatrixXd out(static_cast<Eigen::Index>(a.size()), static_cast<Eigen::Index>(b.size()));
+  iou_distance_into(a, b, out.data());
+  return out;
+}
+
+void fuse_score_inplace(Eigen::Ref<Eigen::MatrixXd> cost, const Eigen::VectorXd& det_scores) {
+  if (cost.size() == 0) return;
+  if (det_scores.size() != cost.cols())
+    throw std::invalid_argument("[fuse_score] expected one score per column (" + std::to_string(cost.cols()) +
+                                "), got " + std::to_string(det_scores.size()));
+  for (Eigen::Index j = 0; j < cost.cols(); ++j)
+    for (Eigen::Index i = 0; i < cost.rows(); ++i) cost(i, j) = 1 - (1 - cost(i, j)) * det_scores[j];
 }
 
 Eigen::MatrixXd fuse_score(const Eigen::MatrixXd& cost, const Eigen::VectorXd& det_scores) {
@@ -87,9 +127,8 @@ Eigen::MatrixXd fuse_score(const Eigen::MatrixXd& cost, const Eigen::VectorXd& d
   if (det_scores.size() != cost.cols())
     throw std::invalid_argument("[fuse_score] expected one score per column (" + std::to_string(cost.cols()) +
                                 "), got " + std::to_string(det_scores.size()));
-  Eigen::MatrixXd out(cost.rows(), cost.cols());
-  for (Eigen::Index j = 0; j < cost.cols(); ++j)
-    for (Eigen::Index i = 0; i < cost.rows(); ++i) out(i, j) = 1 - (1 - cost(i, j)) * det_scores[j];
+  Eigen::MatrixXd out = cost;
+  fuse_score_inplace(out, det_scores);
   return out;
 }
 

@@ -42,9 +42,13 @@ Eigen::MatrixXd iou_matrix_tlbr(const Eigen::MatrixXd& a, const Eigen::MatrixXd&
 
 // ByteTrack matching.iou_distance: 1 - IoU with the "+1" convention (plus_one selectable).
 Eigen::MatrixXd iou_distance(const std::vector<Box>& a, const std::vector<Box>& b, bool plus_one = true);
+// The "+1" iou_distance written to out (column-major a.size() x b.size(), out[i + j * a.size()]) without
+// allocating: the trackers' hot path.
+void iou_distance_into(const std::vector<Box>& a, const std::vector<Box>& b, double* out);
 
 // ByteTrack matching.fuse_score: cost'(i, j) = 1 - (1 - cost(i, j)) * det_scores[j];
 // cost is (tracks x detections), det_scores has one entry per column. Empty cost is returned unchanged.
 Eigen::MatrixXd fuse_score(const Eigen::MatrixXd& cost, const Eigen::VectorXd& det_scores);
+void fuse_score_inplace(Eigen::Ref<Eigen::MatrixXd> cost, const Eigen::VectorXd& det_scores);
 
 }  // namespace depthmot::tracker

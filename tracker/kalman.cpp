@@ -92,11 +92,13 @@ void KalmanFilterBase::multi_predict(std::vector<KfMean>& means, std::vector<KfC
   if (means.size() != covs.size())
     throw std::invalid_argument("[multi_predict] expected as many covariances as means, got " +
                                 std::to_string(covs.size()) + " and " + std::to_string(means.size()));
-  for (size_t i = 0; i < means.size(); ++i) {
-    const KfCov q = diag_sq(process_std(means[i]));
-    means[i] = f_mean(means[i]);
-    covs[i] = f_p_ft_left_first(covs[i]) + q;
-  }
+  for (size_t i = 0; i < means.size(); ++i) predict_batched(means[i], covs[i]);
+}
+
+void KalmanFilterBase::predict_batched(KfMean& mean, KfCov& cov) const {
+  const KfCov q = diag_sq(process_std(mean));
+  mean = f_mean(mean);
+  cov = f_p_ft_left_first(cov) + q;
 }
 
 void KalmanFilterBase::project(const KfMean& mean, const KfCov& cov, KfMeasurement& proj_mean,

@@ -35,6 +35,8 @@ class KalmanFilterBase {
   // Batched predict (STrack.multi_predict): same as predict for every (means[i], covs[i]); numpy evaluates
   // (F cov) F^T here instead of F (cov F^T), which can differ from predict() in the last bit.
   void multi_predict(std::vector<KfMean>& means, std::vector<KfCov>& covs) const;
+  // One element of multi_predict, in place (the trackers' batched predict without the copies).
+  void predict_batched(KfMean& mean, KfCov& cov) const;
   // Measurement-space projection: (H mean, H cov H^T + R(mean)).
   void project(const KfMean& mean, const KfCov& cov, KfMeasurement& proj_mean, KfMeasCov& proj_cov) const;
   // Correction: K = cov H^T S^-1 (Cholesky), mean += K (z - H mean), cov -= K S K^T.

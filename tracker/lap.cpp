@@ -63,7 +63,15 @@ std::vector<int> solve_rows_le_cols(const Eigen::MatrixXd& c) {
   return row_to_col;
 }
 
-void check_entries(const Eigen::MatrixXd& cost, const char* op) {
+void check_entries(const Eigen::Ref<const Eigen::MatrixXd>& cost, const char* op) {
+  // A branch-free scan first (column-major order); the position is looked up only on failure.
+  bool bad = false;
+  for (Eigen::Index j = 0; j < cost.cols(); ++j)
+    for (Eigen::Index i = 0; i < cost.rows(); ++i) {
+      const double v = cost(i, j);
+      bad |= !(v > -std::numeric_limits<double>::infinity());
+    }
+  if (!bad) return;
   for (Eigen::Index i = 0; i < cost.rows(); ++i)
     for (Eigen::Index j = 0; j < cost.cols(); ++j) {
       const double v = cost(i, j);
@@ -94,7 +102,7 @@ std::vector<std::pair<int, int>> linear_sum_assignment(const Eigen::MatrixXd& co
   return out;
 }
 
-LapResult lapjv(const Eigen::MatrixXd& cost, double cost_limit, bool extend_cost) {
+LapResult lapjv(const Eigen::Ref<const Eigen::MatrixXd>& cost, double cost_limit, bool extend_cost) {
   check_entries(cost, "lapjv");
   if (std::isnan(cost_limit)) throw std::invalid_argument("[lapjv] expected a cost_limit, got NaN");
   const int r = static_cast<int>(cost.rows()), c = static_cast<int>(cost.cols());
@@ -108,21 +116,59 @@ LapResult lapjv(const Eigen::MatrixXd& cost, double cost_limit, bool extend_cost
 
   if (cost_limit < std::numeric_limits<double>::infinity()) {
     // lap's embedding: [[C, L/2], [L/2, 0]] of size (r+c). Entries above the limit (and +inf) can never be
-    // part of an optimum (unmatching such a pair saves c - L > 0), so they are replaced by a finite value
-    // above the limit to keep the potentials well conditioned.
+    // part of an optimum (unmatching such a pair saves c - L > 0), so the problem splits into the connected
+    // components of the bipartite graph of the pairs with c <= L, each solved exactly on its own embedding:
+    // the same optimum in O(r c) plus tiny solves, instead of O((r + c)^3) (tracker costs give components
+    // of mostly one track and one detection). Inside a component, entries above the limit are replaced by
+    // a finite value above it to keep the potentials well conditioned.
     double above = cost_limit + std::max(1.0, std::abs(cost_limit));
     if (!std::isfinite(above)) above = std::numeric_limits<double>::max();
-    const int n = r + c;
-    Eigen::MatrixXd ext = Eigen::MatrixXd::Constant(n, n, cost_limit / 2);
-    ext.bottomRightCorner(c, r).setZero();
-    for (int i = 0; i < r; ++i)
-      for (int j = 0; j < c; ++j) ext(i, j) = cost(i, j) > cost_limit ? above : cost(i, j);
-    const std::vector<int> x = solve_rows_le_cols(ext);
-    for (int i = 0; i < r; ++i)
-      if (x[i] < c) {
-        res.x[i] = x[i];
-        res.y[x[i]] = i;
+    const int n = r + c;  // nodes: rows 0..r-1, columns r..n-1
+    std::vector<int> parent(n);
+    for (int k = 0; k < n; ++k) parent[k] = k;
+    auto find = [&parent](int k) {
+      while (parent[k] != k) k = parent[k] = parent[parent[k]];
+      return k;
+    };
+    for (int j = 0; j < c; ++j)
+      for (int i = 0; i < r; ++i)
+        if (cost(i, j) <= cost_limit) parent[find(i)] = find(r + j);
+    // Members of each component as ascending linked lists (head per root, next per node).
+    std::vector<int> head(n, -1), next(n, -1), tail(n, -1);
+    for (int k = 0; k < n; ++k) {
+      const int root = find(k);
+      (tail[root] < 0 ? head[root] : next[tail[root]]) = k;
+      tail[root] = k;
+    }
+    std::vector<int> rows, cols;
+    for (int root = 0; root < n; ++root) {
+      if (head[root] < 0) continue;
+      rows.clear();
+      cols.clear();
+      for (int k = head[root]; k >= 0; k = next[k]) (k < r ? rows : cols).push_back(k < r ? k : k - r);
+      if (rows.empty() || cols.empty()) continue;  // no candidate pair: stays unassigned
+      const int nr = static_cast<int>(rows.size()), nc = static_cast<int>(cols.size());
+      if (nr == 1 && nc == 1) {  // one pair: matched iff it beats leaving both unassigned
+        if (cost(rows[0], cols[0]) < cost_limit) {
+          res.x[rows[0]] = cols[0];
+          res.y[cols[0]] = rows[0];
+        }
+        continue;
       }
+      Eigen::MatrixXd ext = Eigen::MatrixXd::Constant(nr + nc, nr + nc, cost_limit / 2);
+      ext.bottomRightCorner(nc, nr).setZero();
+      for (int a = 0; a < nr; ++a)
+        for (int b = 0; b < nc; ++b) {
+          const double v = cost(rows[a], cols[b]);
+          ext(a, b) = v > cost_limit ? above : v;
+        }
+      const std::vector<int> x = solve_rows_le_cols(ext);
+      for (int a = 0; a < nr; ++a)
+        if (x[a] < nc) {
+          res.x[rows[a]] = cols[x[a]];
+          res.y[cols[x[a]]] = rows[a];
+        }
+    }
   } else {
     // Unlimited: optimal complete rectangular assignment. +inf entries are replaced by a value larger than
     // any sum of finite entries (so they are used only when unavoidable) and reported as unassigned.
@@ -143,7 +189,7 @@ LapResult lapjv(const Eigen::MatrixXd& cost, double cost_limit, bool extend_cost
   return res;
 }
 
-Assignment linear_assignment(const Eigen::MatrixXd& cost, double thresh) {
+Assignment linear_assignment(const Eigen::Ref<const Eigen::MatrixXd>& cost, double thresh) {
   Assignment out;
   const LapResult lr = lapjv(cost, thresh, true);
   for (int i = 0; i < static_cast<int>(lr.x.size()); ++i) {

@@ -24,8 +24,8 @@ struct LapResult {
 // avoided whenever possible and pairs left on them are reported as unassigned). NaN / -inf throw.
 // Ties (entries equal to the limit, equal-cost optima) are resolved by this solver's internals, which
 // differ from lap's JV; as in the spec they are undefined. Empty matrices give all -1.
-LapResult lapjv(const Eigen::MatrixXd& cost, double cost_limit = std::numeric_limits<double>::infinity(),
-                bool extend_cost = true);
+LapResult lapjv(const Eigen::Ref<const Eigen::MatrixXd>& cost,
+                double cost_limit = std::numeric_limits<double>::infinity(), bool extend_cost = true);
 
 struct Assignment {
   std::vector<std::pair<int, int>> matches;  // (row, col), ascending row
@@ -35,7 +35,7 @@ struct Assignment {
 
 // ByteTrack / BoT-SORT / SparseTrack / DepthMOT matching.linear_assignment(cost, thresh):
 // lapjv(cost, cost_limit = thresh, extend_cost = true); matched pairs all have cost < thresh.
-Assignment linear_assignment(const Eigen::MatrixXd& cost, double thresh);
+Assignment linear_assignment(const Eigen::Ref<const Eigen::MatrixXd>& cost, double thresh);
 
 // Exact minimum-cost rectangular assignment (scipy.optimize.linear_sum_assignment semantics: min(r, c)
 // pairs, ascending row), finite entries only. Used by the SORT family and as the square LAP core.
