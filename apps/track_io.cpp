@@ -448,7 +448,7 @@ std::string format_result_line(int frame, const TrackOutput& t, ResultFormat f, 
 
 ResultWriter::ResultWriter(std::string path, ResultFormat format, bool multi_class, int precision,
                            std::vector<int> categories)
-    : path_(std::move(path)),
+    : BufferedTextFile(std::move(path)),
       format_(format),
       multi_class_(multi_class),
       precision_(precision),
@@ -464,24 +464,17 @@ void ResultWriter::add(int frame, const std::vector<TrackOutput>& tracks) {
     block += format_result_line(frame, t, format_, multi_class_, precision_, categories_);
     block += '\n';
   }
-  text_ += block;
-  num_lines_ += tracks.size();
+  append(block, tracks.size());
 }
 
 void ResultWriter::add_line(const std::string& line) {
   if (line.find('\n') != std::string::npos)
     throw std::invalid_argument("[ResultWriter::add_line] expected a single line, got one containing '\\n'");
-  text_ += line;
-  text_ += '\n';
-  ++num_lines_;
-}
-
-void ResultWriter::commit() const {
-  write_file_atomic(path_, text_);
+  append(line + '\n', 1);
 }
 
 JsonLinesWriter::JsonLinesWriter(std::string path, int precision)
-    : path_(std::move(path)), precision_(precision) {
+    : BufferedTextFile(std::move(path)), precision_(precision) {
   if (precision_ < 0 || precision_ > 12)
     throw std::invalid_argument("[JsonLinesWriter] expected precision in [0, 12], got " +
                                 std::to_string(precision_));
@@ -513,12 +506,7 @@ void JsonLinesWriter::add(int frame, const std::vector<TrackOutput>& tracks) {
     s += '}';
   }
   s += "]}\n";
-  text_ += s;
-  ++num_lines_;
-}
-
-void JsonLinesWriter::commit() const {
-  write_file_atomic(path_, text_);
+  append(s, 1);
 }
 
 }  // namespace depthmot::apps

@@ -173,13 +173,33 @@ std::string format_result_line(int frame, const tracker::TrackOutput& t, ResultF
                                int precision = 2,
                                const std::vector<int>& categories = default_visdrone_categories());
 
+/// Text kept in memory and written to `path` atomically by commit() (never before; the destructor does not
+/// commit). commit() may be called again: each call rewrites the whole file.
+class BufferedTextFile {
+ public:
+  explicit BufferedTextFile(std::string path) : path_(std::move(path)) {}
+  size_t num_lines() const { return num_lines_; }
+  const std::string& path() const { return path_; }
+  /// The file content commit() would write.
+  const std::string& text() const { return text_; }
+  void commit() const { write_file_atomic(path_, text_); }
 
-/// Collects result lines in memory and writes them in one go. Nothing is written before commit(); the
-/// destructor does not commit, so a run that throws leaves no (or the previous) result file. commit() may
-/// be called more than once (each call rewrites the whole file with every line so far, e.g. as a
-/// checkpoint). An empty result (no lines) still produces an empty file, which evaluators expect for a
+ protected:
+  void append(const std::string& lines, size_t count) {
+    text_ += lines;
+    num_lines_ += count;
+  }
+
+ private:
+  std::string path_;
+  std::string text_;
+  size_t num_lines_ = 0;
+};
+
+/// Collects result lines in memory and writes them in one go. A run that throws leaves no (or the previous)
+/// result file. An empty result (no lines) still produces an empty file, which evaluators expect for a
 /// sequence without tracks.
-class ResultWriter {
+class ResultWriter : public BufferedTextFile {
  public:
   ResultWriter(std::string path, ResultFormat format, bool multi_class = false, int precision = 2,
                std::vector<int> categories = default_visdrone_categories());
@@ -189,43 +209,27 @@ class ResultWriter {
   void add(int frame, const std::vector<tracker::TrackOutput>& tracks);
   /// Appends a line verbatim (a trailing '\n' is added; the line must not contain '\n').
   void add_line(const std::string& line);
-  size_t num_lines() const { return num_lines_; }
-  const std::string& path() const { return path_; }
-  /// The file content commit() would write.
-  const std::string& text() const { return text_; }
-  /// Writes every line so far to path() atomically (write_file_atomic).
-  void commit() const;
 
  private:
-  std::string path_;
   ResultFormat format_;
   bool multi_class_;
   int precision_;
   std::vector<int> categories_;
-  std::string text_;
-  size_t num_lines_ = 0;
 };
 
 /// JSON Lines output: one object per add() call (normally one per frame, also for frames without tracks):
 /// {"frame":N,"tracks":[{"id":I,"box":[x,y,w,h],"score":S,"class":C,"depth":D},...]}
 /// Box and score with `precision` decimals, depth with `precision` decimals or null when not finite,
 /// no spaces. Same commit semantics as ResultWriter (nothing written before commit(), atomic).
-class JsonLinesWriter {
+class JsonLinesWriter : public BufferedTextFile {
  public:
   explicit JsonLinesWriter(std::string path, int precision = 2);
 
   /// Throws std::invalid_argument for frame < 1 or a non-finite box or score (leaving the writer unchanged).
   void add(int frame, const std::vector<tracker::TrackOutput>& tracks);
-  size_t num_lines() const { return num_lines_; }
-  const std::string& path() const { return path_; }
-  const std::string& text() const { return text_; }
-  void commit() const;
 
  private:
-  std::string path_;
   int precision_;
-  std::string text_;
-  size_t num_lines_ = 0;
 };
 
 }  // namespace depthmot::apps

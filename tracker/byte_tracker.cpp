@@ -1,5 +1,6 @@
 #include "tracker/byte_tracker.h"
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <stdexcept>
@@ -93,27 +94,56 @@ void multi_predict(const std::vector<STrackPtr>& tracks, const KalmanFilterBase&
   }
 }
 
+namespace {
+
+// Sorted ids of `tracks` in a per-thread buffer (these list operations run several times per frame: no
+// hash-set nodes to allocate).
+std::vector<int>& sorted_ids(const std::vector<STrackPtr>& tracks, int slot) {
+  thread_local std::vector<int> buffers[2];
+  std::vector<int>& ids = buffers[slot];
+  ids.clear();
+  for (const auto& t : tracks) ids.push_back(t->track_id);
+  std::sort(ids.begin(), ids.end());
+  return ids;
+}
+
+bool contains(const std::vector<int>& sorted, int id) {
+  return std::binary_search(sorted.begin(), sorted.end(), id);
+}
+
+}  // namespace
+
 std::vector<STrackPtr> joint_stracks(const std::vector<STrackPtr>& a, const std::vector<STrackPtr>& b) {
-  std::unordered_set<int> exists;
-  std::vector<STrackPtr> res;
+  std::vector<int>& exists = sorted_ids(a, 0);
+  std::vector<STrackPtr> res = a;
   res.reserve(a.size() + b.size());
-  for (const auto& t : a) {
-    exists.insert(t->track_id);
+  for (const auto& t : b) {
+    const auto it = std::lower_bound(exists.begin(), exists.end(), t->track_id);
+    if (it != exists.end() && *it == t->track_id) continue;
+    exists.insert(it, t->track_id);
     res.push_back(t);
   }
-  for (const auto& t : b)
-    if (exists.insert(t->track_id).second) res.push_back(t);
   return res;
 }
 
 namespace {
 
-// Python dict semantics of sub_stracks: position of the first occurrence, value of the last one.
-std::vector<STrackPtr> sub_by_ids(const std::vector<STrackPtr>& a, const std::unordered_set<int>& ids) {
-  std::unordered_map<int, size_t> slot;
+// Python dict semantics of sub_stracks: the members of a not removed, at the position of an id's first
+// occurrence with the value of its last one (lists hold each id once in practice: then a plain filter).
+template <typename Removed>
+std::vector<STrackPtr> sub_by_ids(const std::vector<STrackPtr>& a, Removed removed) {
+  const std::vector<int>& ids = sorted_ids(a, 1);
+  const bool unique = std::adjacent_find(ids.begin(), ids.end()) == ids.end();
   std::vector<STrackPtr> res;
+  res.reserve(a.size());
+  if (unique) {
+    for (const auto& t : a)
+      if (!removed(t->track_id)) res.push_back(t);
+    return res;
+  }
+  std::unordered_map<int, size_t> slot;
   for (const auto& t : a) {
-    if (ids.count(t->track_id)) continue;
+    if (removed(t->track_id)) continue;
     auto [it, inserted] = slot.emplace(t->track_id, res.size());
     if (inserted)
       res.push_back(t);
@@ -144,9 +174,8 @@ const STrackPtr& at(const Container& c, int i) {
 }  // namespace
 
 std::vector<STrackPtr> sub_stracks(const std::vector<STrackPtr>& a, const std::vector<STrackPtr>& b) {
-  std::unordered_set<int> ids;
-  for (const auto& t : b) ids.insert(t->track_id);
-  return sub_by_ids(a, ids);
+  const std::vector<int>& ids = sorted_ids(b, 0);
+  return sub_by_ids(a, [&](int id) { return contains(ids, id); });
 }
 
 void remove_duplicate_stracks(std::vector<STrackPtr>& tracked, std::vector<STrackPtr>& lost, double thresh) {
@@ -323,7 +352,7 @@ std::vector<TrackOutput> ByteTracker::update(const std::vector<Detection>& dets,
   tracked_stracks_ = joint_stracks(joint_stracks(still_tracked, activated), refind);
   lost_stracks_ = sub_stracks(lost_stracks_, tracked_stracks_);
   lost_stracks_.insert(lost_stracks_.end(), lost.begin(), lost.end());
-  lost_stracks_ = sub_by_ids(lost_stracks_, removed_ids_);
+  lost_stracks_ = sub_by_ids(lost_stracks_, [&](int id) { return removed_ids_.count(id) > 0; });
   for (const auto& t : removed) removed_ids_.insert(t->track_id);
   if (config_.remove_duplicates)
     remove_duplicate_stracks(tracked_stracks_, lost_stracks_, config_.duplicate_thresh);
