@@ -3,31 +3,15 @@
 
 #include <omp.h>
 
-#include <cmath>
 #include <cstdio>
-#include <cstdlib>
 #include <exception>
-#include <map>
-#include <memory>
-#include <optional>
-#include <sstream>
 #include <stdexcept>
-#include <string>
-#include <vector>
 
-#include "apps/bench.h"
-#include "apps/gmc.h"
-#include "apps/progress.h"
-#include "apps/render.h"
-#include "apps/track_io.h"
 #include "apps/track_pipeline.h"
-#include "tracker/byte_tracker.h"
-#include "tracker/sort.h"
 
 namespace {
 
-using namespace depthmot;
-using apps::TrackOptions;
+using depthmot::apps::TrackOptions;
 
 void usage(FILE* out) {
   std::fprintf(
@@ -94,7 +78,7 @@ void usage(FILE* out) {
 int main(int argc, char** argv) {
   TrackOptions o;
   try {
-    const int parsed = apps::parse_track_options(argc, argv, o);
+    const int parsed = depthmot::apps::parse_track_options(argc, argv, o);
     if (parsed == 1) {
       usage(stdout);
       return 0;
@@ -106,7 +90,7 @@ int main(int argc, char** argv) {
   }
   try {
     if (o.threads > 0) omp_set_num_threads(o.threads);
-    const apps::TrackSummary s = apps::run_tracking(o);
+    const depthmot::apps::TrackSummary s = depthmot::apps::run_tracking(o);
     if (!o.quiet) std::fprintf(stderr, "%s\n", s.describe().c_str());
     return 0;
   } catch (const std::exception& e) {
