@@ -18,5 +18,12 @@ target_link_libraries(depthmot-infer PRIVATE apps_common)
 add_executable(depthmot-track track_main.cpp)
 target_link_libraries(depthmot-track PRIVATE apps_common)
 
+add_library(eval_common STATIC eval_io.cpp eval_protocols.cpp)
+target_include_directories(eval_common PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(eval_common PUBLIC tracker_eval apps_common)
+
+add_executable(depthmot-eval eval_main.cpp)
+target_link_libraries(depthmot-eval PRIVATE eval_common)
+
 add_executable(depthmot-bench bench_main.cpp bench_ops.cpp bench_model.cpp bench_tracker.cpp)
 target_link_libraries(depthmot-bench PRIVATE apps_common)

@@ -9,4 +9,7 @@ namespace depthmot::apps {
 /// existing `path` is left untouched, and std::runtime_error "path: reason" is thrown.
 void write_file_atomic(const std::string& path, const std::string& data);
 
+/// `s` escaped for the inside of a JSON string (quotes, backslashes, control characters as \u00XX).
+std::string json_escape(const std::string& s);
+
 }  // namespace depthmot::apps

@@ -228,6 +228,37 @@ TEST_CASE("tracker lapjv equals brute force on random small matrices", "[tracker
 // ByteTrack: z0 = (100, 200, 0.5, 120), z1 = (103, 198, 0.52, 118);
 // BoT-SORT: z0 = (100, 200, 60, 120), z1 = (103, 198, 62, 118).
 
+TEST_CASE("tracker max_weight_matching equals the full assignment on sparse random weights", "[tracker]") {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int trial = 0; trial < 200; ++trial) {
+    const int r = 1 + trial % 9, c = 1 + (trial * 7) % 11;
+    const double density = 0.1 + 0.8 * u(rng);
+    Eigen::MatrixXd w = Eigen::MatrixXd::Zero(r, c);
+    for (int i = 0; i < r; ++i)
+      for (int j = 0; j < c; ++j)
+        if (u(rng) < density) w(i, j) = trial % 3 == 0 ? std::floor(4 * u(rng)) : u(rng);
+    const auto fast = max_weight_matching(w);
+    double fast_total = 0, full_total = 0;
+    std::vector<int> used_rows(r, 0), used_cols(c, 0);
+    for (const auto& [i, j] : fast) {
+      CHECK(w(i, j) > 0);
+      CHECK(++used_rows[i] == 1);
+      CHECK(++used_cols[j] == 1);
+      fast_total += w(i, j);
+    }
+    for (size_t k = 1; k < fast.size(); ++k) CHECK(fast[k - 1].first < fast[k].first);
+    for (const auto& [i, j] : linear_sum_assignment(-w)) full_total += w(i, j);
+    INFO("trial " << trial);
+    CHECK(fast_total == Approx(full_total).margin(1e-12));
+  }
+  CHECK(max_weight_matching(Eigen::MatrixXd::Zero(3, 0)).empty());
+  CHECK(max_weight_matching(Eigen::MatrixXd::Zero(2, 2)).empty());
+  Eigen::MatrixXd bad = Eigen::MatrixXd::Zero(1, 1);
+  bad(0, 0) = std::nan("");
+  CHECK_THROWS_WITH(max_weight_matching(bad), Catch::Contains("[max_weight_matching]"));
+}
+
 TEST_CASE("tracker ByteTrackKalman initiate/predict/update match the numpy reference", "[tracker]") {
   const ByteTrackKalman kf;
   KfMean m;

@@ -9,3 +9,13 @@ add_library(tracker STATIC
 )
 target_include_directories(tracker PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(tracker PUBLIC Eigen3::Eigen)
+
+# Tracking metrics identical to TrackEval (HOTA, CLEAR, Identity); Eigen only.
+add_library(tracker_eval STATIC
+  eval/metrics.cpp
+  eval/clear.cpp
+  eval/hota.cpp
+  eval/identity.cpp
+)
+target_include_directories(tracker_eval PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(tracker_eval PUBLIC tracker Eigen3::Eigen)

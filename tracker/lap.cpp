@@ -203,6 +203,49 @@ Assignment linear_assignment(const Eigen::Ref<const Eigen::MatrixXd>& cost, doub
   return out;
 }
 
+std::vector<std::pair<int, int>> max_weight_matching(const Eigen::Ref<const Eigen::MatrixXd>& w) {
+  const int r = static_cast<int>(w.rows()), c = static_cast<int>(w.cols());
+  std::vector<std::pair<int, int>> out;
+  if (r == 0 || c == 0) return out;
+  const int n = r + c;  // nodes: rows 0..r-1, columns r..n-1
+  std::vector<int> parent(static_cast<size_t>(n));
+  for (int k = 0; k < n; ++k) parent[static_cast<size_t>(k)] = k;
+  auto find = [&parent](int k) {
+    while (parent[static_cast<size_t>(k)] != k)
+      k = parent[static_cast<size_t>(k)] = parent[static_cast<size_t>(parent[static_cast<size_t>(k)])];
+    return k;
+  };
+  for (int j = 0; j < c; ++j)
+    for (int i = 0; i < r; ++i) {
+      const double v = w(i, j);
+      if (std::isnan(v))
+        throw std::invalid_argument("[max_weight_matching] expected numbers, got NaN at (" +
+                                    std::to_string(i) + ", " + std::to_string(j) + ")");
+      if (v > 0) parent[static_cast<size_t>(find(i))] = find(r + j);
+    }
+  std::vector<std::vector<int>> rows(static_cast<size_t>(n)), cols(static_cast<size_t>(n));
+  for (int i = 0; i < r; ++i) rows[static_cast<size_t>(find(i))].push_back(i);
+  for (int j = 0; j < c; ++j) cols[static_cast<size_t>(find(r + j))].push_back(j);
+  for (int root = 0; root < n; ++root) {
+    const auto& cr = rows[static_cast<size_t>(root)];
+    const auto& cc = cols[static_cast<size_t>(root)];
+    if (cr.empty() || cc.empty()) continue;
+    if (cr.size() == 1 && cc.size() == 1) {
+      out.emplace_back(cr[0], cc[0]);
+      continue;
+    }
+    Eigen::MatrixXd neg(static_cast<Eigen::Index>(cr.size()), static_cast<Eigen::Index>(cc.size()));
+    for (size_t a = 0; a < cr.size(); ++a)
+      for (size_t b = 0; b < cc.size(); ++b)
+        neg(static_cast<Eigen::Index>(a), static_cast<Eigen::Index>(b)) = -std::max(0.0, w(cr[a], cc[b]));
+    for (const auto& [a, b] : linear_sum_assignment(neg))
+      if (w(cr[static_cast<size_t>(a)], cc[static_cast<size_t>(b)]) > 0)
+        out.emplace_back(cr[static_cast<size_t>(a)], cc[static_cast<size_t>(b)]);
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
 double brute_force_assignment_objective(const Eigen::MatrixXd& cost, double cost_limit) {
   const int r = static_cast<int>(cost.rows()), c = static_cast<int>(cost.cols());
   if (r > 8 || c > 8)

@@ -41,6 +41,12 @@ Assignment linear_assignment(const Eigen::Ref<const Eigen::MatrixXd>& cost, doub
 // pairs, ascending row), finite entries only. Used by the SORT family and as the square LAP core.
 std::vector<std::pair<int, int>> linear_sum_assignment(const Eigen::MatrixXd& cost);
 
+// A maximum-weight matching using only entries > 0: (row, col) pairs, ascending row. The same total as
+// scipy's linear_sum_assignment(-w) with its zero-weight pairs dropped (which is how the evaluation metrics
+// use it), computed per connected component of the positive entries, so sparse weights (IoU scores) cost
+// about one pass over the matrix. Among equal-weight optima the choice is this solver's. NaN throws.
+std::vector<std::pair<int, int>> max_weight_matching(const Eigen::Ref<const Eigen::MatrixXd>& w);
+
 // Brute-force reference for tests (r, c <= 8): the minimum of sum(cost_ij - cost_limit) over all partial
 // matchings (cost_limit finite), or the minimum total cost of a complete min(r, c) matching (infinite).
 double brute_force_assignment_objective(const Eigen::MatrixXd& cost, double cost_limit);

@@ -1,0 +1,170 @@
+// No fused multiply-add: numpy rounds every product and sum, and results must be bit-identical.
+#pragma GCC optimize("fp-contract=off")
+
+#include "tracker/eval/metrics.h"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace depthmot::tracker::eval {
+
+const AlphaArray& hota_alphas() {
+  static const AlphaArray alphas = [] {
+    AlphaArray a{};
+    // numpy's arange fills start + i * step (not a running sum, not (i + 1) * step).
+    for (int i = 0; i < kNumAlphas; ++i) a[i] = 0.05 + i * 0.05;
+    return a;
+  }();
+  return alphas;
+}
+
+double box_iou(const Eigen::Vector4d& a, const Eigen::Vector4d& b) {
+  const double ax2 = a[0] + a[2], ay2 = a[1] + a[3];
+  const double bx2 = b[0] + b[2], by2 = b[1] + b[3];
+  const double inter = std::max(std::min(ax2, bx2) - std::max(a[0], b[0]), 0.0) *
+                       std::max(std::min(ay2, by2) - std::max(a[1], b[1]), 0.0);
+  const double area1 = (ax2 - a[0]) * (ay2 - a[1]);
+  const double area2 = (bx2 - b[0]) * (by2 - b[1]);
+  const double uni = area1 + area2 - inter;
+  if (area1 <= kEvalEps || area2 <= kEvalEps || uni <= kEvalEps) return 0.0;
+  return inter / uni;
+}
+
+Eigen::MatrixXd box_iou_matrix(const std::vector<Eigen::Vector4d>& gt_xywh,
+                               const std::vector<Eigen::Vector4d>& trk_xywh) {
+  const int r = static_cast<int>(gt_xywh.size()), c = static_cast<int>(trk_xywh.size());
+  Eigen::MatrixXd out(r, c);
+  for (int i = 0; i < r; ++i)
+    for (int j = 0; j < c; ++j) out(i, j) = box_iou(gt_xywh[i], trk_xywh[j]);
+  return out;
+}
+
+namespace detail {
+
+namespace {
+
+double pairwise_sum(const double* a, long long n) {
+  if (n < 8) {
+    double res = 0.0;
+    for (long long i = 0; i < n; ++i) res += a[i];
+    return res;
+  }
+  if (n <= 128) {
+    double r[8];
+    for (int j = 0; j < 8; ++j) r[j] = a[j];
+    long long i = 8;
+    for (; i < n - (n % 8); i += 8)
+      for (int j = 0; j < 8; ++j) r[j] += a[i + j];
+    double res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+    for (; i < n; ++i) res += a[i];
+    return res;
+  }
+  long long n2 = n / 2;
+  n2 -= n2 % 8;
+  return pairwise_sum(a, n2) + pairwise_sum(a + n2, n - n2);
+}
+
+}  // namespace
+
+double numpy_sum(const double* a, long long n) {
+  // numpy's reduction runs the pairwise sum over buffers of 8192 elements and adds the buffers in order.
+  constexpr long long kBuffer = 8192;
+  double res = pairwise_sum(a, std::min(n, kBuffer));
+  for (long long i = kBuffer; i < n; i += kBuffer) res += pairwise_sum(a + i, std::min(kBuffer, n - i));
+  return res;
+}
+
+void check_sequence(const SequenceData& seq, const char* op) {
+  const std::string name = std::string("[") + op + "] expected ";
+  const auto t = static_cast<size_t>(seq.num_timesteps);
+  if (seq.num_timesteps < 0 || seq.gt_ids.size() != t || seq.tracker_ids.size() != t ||
+      seq.similarity.size() != t)
+    throw std::invalid_argument(
+        name + "gt_ids, tracker_ids and similarity of num_timesteps = " + std::to_string(seq.num_timesteps) +
+        " entries, got " + std::to_string(seq.gt_ids.size()) + ", " + std::to_string(seq.tracker_ids.size()) +
+        ", " + std::to_string(seq.similarity.size()));
+  long long ngt = 0, ntrk = 0;
+  for (size_t k = 0; k < t; ++k) {
+    const auto& s = seq.similarity[k];
+    if (s.rows() != static_cast<Eigen::Index>(seq.gt_ids[k].size()) ||
+        s.cols() != static_cast<Eigen::Index>(seq.tracker_ids[k].size()))
+      throw std::invalid_argument(name + "a " + std::to_string(seq.gt_ids[k].size()) + " x " +
+                                  std::to_string(seq.tracker_ids[k].size()) + " similarity at timestep " +
+                                  std::to_string(k) + ", got " + std::to_string(s.rows()) + " x " +
+                                  std::to_string(s.cols()));
+    if (!s.allFinite())
+      throw std::invalid_argument(name + "finite similarities at timestep " + std::to_string(k) +
+                                  ", got NaN/inf");
+    for (int id : seq.gt_ids[k])
+      if (id < 0 || id >= seq.num_gt_ids)
+        throw std::invalid_argument(name + "gt ids in [0, " + std::to_string(seq.num_gt_ids) + "), got " +
+                                    std::to_string(id) + " at timestep " + std::to_string(k));
+    for (int id : seq.tracker_ids[k])
+      if (id < 0 || id >= seq.num_tracker_ids)
+        throw std::invalid_argument(name + "tracker ids in [0, " + std::to_string(seq.num_tracker_ids) +
+                                    "), got " + std::to_string(id) + " at timestep " + std::to_string(k));
+    ngt += static_cast<long long>(seq.gt_ids[k].size());
+    ntrk += static_cast<long long>(seq.tracker_ids[k].size());
+  }
+  if (ngt != seq.num_gt_dets || ntrk != seq.num_tracker_dets)
+    throw std::invalid_argument(name + "num_gt_dets / num_tracker_dets = " + std::to_string(ngt) + " / " +
+                                std::to_string(ntrk) + " (the id lists), got " +
+                                std::to_string(seq.num_gt_dets) + " / " +
+                                std::to_string(seq.num_tracker_dets));
+}
+
+}  // namespace detail
+
+double alpha_mean(const AlphaArray& a) {
+  return (0.0 + detail::numpy_sum(a.data(), kNumAlphas)) / kNumAlphas;
+}
+
+MetricsResult compute_metrics(const SequenceData& seq) {
+  return {compute_hota(seq), compute_clear(seq), compute_identity(seq)};
+}
+
+MetricsResult combine_sequences(const std::vector<MetricsResult>& seqs) {
+  std::vector<HotaResult> h;
+  std::vector<ClearResult> c;
+  std::vector<IdentityResult> i;
+  for (const auto& s : seqs) {
+    h.push_back(s.hota);
+    c.push_back(s.clear);
+    i.push_back(s.identity);
+  }
+  return {combine_sequences(h), combine_sequences(c), combine_sequences(i)};
+}
+
+std::map<std::string, double> summary_fields(const HotaResult& r) {
+  return {{"HOTA", alpha_mean(r.hota)},    {"DetA", alpha_mean(r.det_a)},
+          {"AssA", alpha_mean(r.ass_a)},   {"DetRe", alpha_mean(r.det_re)},
+          {"DetPr", alpha_mean(r.det_pr)}, {"AssRe", alpha_mean(r.ass_re)},
+          {"AssPr", alpha_mean(r.ass_pr)}, {"LocA", alpha_mean(r.loc_a)},
+          {"OWTA", alpha_mean(r.owta)},    {"HOTA(0)", r.hota0},
+          {"LocA(0)", r.loc_a0},           {"HOTALocA(0)", r.hota_loc_a0}};
+}
+
+std::map<std::string, double> summary_fields(const ClearResult& r) {
+  auto d = [](long long v) { return static_cast<double>(v); };
+  return {{"MOTA", r.mota},     {"MOTP", r.motp},    {"MODA", r.moda},    {"CLR_Re", r.clr_re},
+          {"CLR_Pr", r.clr_pr}, {"MTR", r.mtr},      {"PTR", r.ptr},      {"MLR", r.mlr},
+          {"sMOTA", r.smota},   {"CLR_TP", d(r.tp)}, {"CLR_FN", d(r.fn)}, {"CLR_FP", d(r.fp)},
+          {"IDSW", d(r.idsw)},  {"MT", d(r.mt)},     {"PT", d(r.pt)},     {"ML", d(r.ml)},
+          {"Frag", d(r.frag)}};
+}
+
+std::map<std::string, double> summary_fields(const IdentityResult& r) {
+  auto d = [](long long v) { return static_cast<double>(v); };
+  return {{"IDF1", r.idf1},    {"IDR", r.idr},      {"IDP", r.idp},
+          {"IDTP", d(r.idtp)}, {"IDFN", d(r.idfn)}, {"IDFP", d(r.idfp)}};
+}
+
+std::map<std::string, double> summary_fields(const MetricsResult& r) {
+  auto out = summary_fields(r.hota);
+  out.merge(summary_fields(r.clear));
+  out.merge(summary_fields(r.identity));
+  return out;
+}
+
+}  // namespace depthmot::tracker::eval
