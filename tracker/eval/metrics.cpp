@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <vector>
 
 namespace depthmot::tracker::eval {
 
@@ -33,10 +34,33 @@ double box_iou(const Eigen::Vector4d& a, const Eigen::Vector4d& b) {
 
 Eigen::MatrixXd box_iou_matrix(const std::vector<Eigen::Vector4d>& gt_xywh,
                                const std::vector<Eigen::Vector4d>& trk_xywh) {
-  const int r = static_cast<int>(gt_xywh.size()), c = static_cast<int>(trk_xywh.size());
-  Eigen::MatrixXd out(r, c);
-  for (int i = 0; i < r; ++i)
-    for (int j = 0; j < c; ++j) out(i, j) = box_iou(gt_xywh[i], trk_xywh[j]);
+  // box_iou over all pairs, branch-free on a structure of arrays of the gt boxes (the same operations, so
+  // the same bits), one output column at a time.
+  const size_t r = gt_xywh.size(), c = trk_xywh.size();
+  Eigen::MatrixXd out(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c));
+  std::vector<double> soa(5 * r);
+  double *x1 = soa.data(), *y1 = x1 + r, *x2 = y1 + r, *y2 = x2 + r, *area = y2 + r;
+  for (size_t i = 0; i < r; ++i) {
+    const Eigen::Vector4d& a = gt_xywh[i];
+    x1[i] = a[0];
+    y1[i] = a[1];
+    x2[i] = a[0] + a[2];
+    y2[i] = a[1] + a[3];
+    area[i] = (x2[i] - a[0]) * (y2[i] - a[1]);
+  }
+  for (size_t j = 0; j < c; ++j) {
+    const Eigen::Vector4d& b = trk_xywh[j];
+    const double bx2 = b[0] + b[2], by2 = b[1] + b[3];
+    const double area2 = (bx2 - b[0]) * (by2 - b[1]);
+    double* col = out.data() + j * r;
+    for (size_t i = 0; i < r; ++i) {
+      const double inter = std::max(std::min(x2[i], bx2) - std::max(x1[i], b[0]), 0.0) *
+                           std::max(std::min(y2[i], by2) - std::max(y1[i], b[1]), 0.0);
+      const double uni = area[i] + area2 - inter;
+      const bool zero = area[i] <= kEvalEps || area2 <= kEvalEps || uni <= kEvalEps;
+      col[i] = zero ? 0.0 : inter / uni;
+    }
+  }
   return out;
 }
 
