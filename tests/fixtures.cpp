@@ -1,5 +1,9 @@
 #include "fixtures.h"
 
+#include <unistd.h>
+
+#include <fstream>
+
 #include <sys/stat.h>
 
 #include <algorithm>
@@ -129,6 +133,28 @@ void require_rel_close(const core::Tensor& a, const core::Tensor& b, double rel,
   }
   INFO("max |a - b| = " << diff << ", max |b| = " << scale);
   REQUIRE(diff <= rel * scale + atol);
+}
+
+TempDir::TempDir(const std::string& tag) {
+  path = std::filesystem::temp_directory_path() / ("depthmot_" + tag + "_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(path);
+  std::filesystem::create_directories(path);
+}
+
+TempDir::~TempDir() {
+  std::error_code ec;
+  std::filesystem::remove_all(path, ec);
+}
+
+std::string TempDir::file(const std::string& name) const {
+  return (path / name).string();
+}
+
+std::string TempDir::write(const std::string& name, const std::string& text) const {
+  const std::filesystem::path p = path / name;
+  std::filesystem::create_directories(p.parent_path());
+  std::ofstream(p, std::ios::binary) << text;
+  return p.string();
 }
 
 }  // namespace depthmot::testing

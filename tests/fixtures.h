@@ -6,6 +6,7 @@
 // `<case>.<tensor>`, e.g. `c0.input`, `c0.weight`, `c0.out`, `c0.grad_out`, `c0.grad_input`; per-case
 // integer parameters are an int64 tensor `c0.params` whose layout the test documents.
 
+#include <filesystem>
 #include <map>
 #include <string>
 
@@ -30,5 +31,19 @@ core::Tensor fixture_tensor(const Fixture& fixture, const std::string& key);
 /// REQUIRE max |a - b| <= rel * max |b| + atol over all elements (a norm-wise check, compared in double).
 void require_rel_close(const core::Tensor& a, const core::Tensor& b, double rel = 1e-5, double atol = 1e-7);
 void require_close(const core::Tensor& actual, const core::Tensor& expected, double rtol, double atol);
+
+/// A fresh, empty folder under the system temp directory ("depthmot_<tag>_<pid>"), removed with its
+/// contents when the object goes out of scope.
+struct TempDir {
+  std::filesystem::path path;
+  explicit TempDir(const std::string& tag);
+  ~TempDir();
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  /// path / name as a string.
+  std::string file(const std::string& name) const;
+  /// Writes `text` to path / name (creating parent folders) and returns that path.
+  std::string write(const std::string& name, const std::string& text) const;
+};
 
 }  // namespace depthmot::testing

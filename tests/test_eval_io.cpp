@@ -14,32 +14,15 @@
 
 #include "apps/eval_io.h"
 #include "apps/eval_protocols.h"
+#include "fixtures.h"
 
 using namespace depthmot;
 using namespace depthmot::apps;
 using Catch::Matchers::Contains;
 namespace fs = std::filesystem;
+using depthmot::testing::TempDir;
 
 namespace {
-
-struct TempDir {
-  fs::path path;
-  explicit TempDir(const std::string& tag) {
-    path = fs::temp_directory_path() / ("depthmot_eval_io_" + tag + "_" + std::to_string(::getpid()));
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-  std::string write(const std::string& name, const std::string& text) const {
-    const fs::path p = path / name;
-    fs::create_directories(p.parent_path());
-    std::ofstream(p, std::ios::binary) << text;
-    return p.string();
-  }
-};
 
 std::string read_text(const std::string& path) {
   std::ifstream in(path);

@@ -16,27 +16,14 @@
 
 #include "apps/render.h"
 #include "apps/track_io.h"
+#include "fixtures.h"
 
 using namespace depthmot;
 using Catch::Matchers::Contains;
 namespace fs = std::filesystem;
+using depthmot::testing::TempDir;
 
 namespace {
-
-// A fresh, empty folder removed when the test ends.
-struct TempDir {
-  fs::path path;
-  explicit TempDir(const std::string& tag) {
-    path = fs::temp_directory_path() / ("depthmot_track_io_" + tag + "_" + std::to_string(::getpid()));
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-  std::string file(const std::string& name) const { return (path / name).string(); }
-};
 
 void write_text(const std::string& path, const std::string& text) {
   std::ofstream out(path, std::ios::binary);
