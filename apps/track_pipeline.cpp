@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <limits>
 #include <map>
 #include <memory>
 #include <optional>
@@ -274,6 +275,7 @@ class Network {
   struct Frame {
     std::vector<Detection> dets;
     FloatImage disparity;                 // original frame size (DepthMOT only)
+    FloatImage depth;                     // its depth, when --depth-value depth or --cmc pose needs it
     std::optional<Eigen::Matrix4d> pose;  // previous camera -> current camera (from frame 2 on)
   };
 
@@ -310,8 +312,8 @@ class Network {
     m.image_h = bgr.rows;
     map_to_image(raw, m);
     group_by_class(raw);
-    FloatImage depth_image;
-    if (has_depth() && o_.depth_value == "depth") depth_image = disparity_to_depth(f.disparity);
+    if (has_depth() && (o_.depth_value == "depth" || o_.cmc == "pose"))
+      f.depth = disparity_to_depth(f.disparity);
     for (const RawDetection& r : raw) {
       if (!(r.score > 0.1)) continue;               // below every tracker's low-score floor
       if (!(r.x2 > r.x1 && r.y2 > r.y1)) continue;  // degenerate ltrb (the official code passes them on)
@@ -320,7 +322,7 @@ class Network {
       d.score = r.score;
       d.cls = r.cls;
       if (has_depth())
-        d.depth = o_.depth_value == "depth" ? box_mean_disparity(depth_image, r.x1, r.y1, r.x2, r.y2)
+        d.depth = o_.depth_value == "depth" ? box_mean_disparity(f.depth, r.x1, r.y1, r.x2, r.y2)
                                             : box_depth(f.disparity, r.x1, r.y1, r.x2, r.y2);
       f.dets.push_back(d);
     }
@@ -341,10 +343,11 @@ Eigen::Matrix3d depthmot_intrinsics(int width, int height) {
   return K;
 }
 
+// The official output filter, each part off unless its option was given.
 bool keep_box(const TrackOptions& o, const TrackOutput& t) {
-  if (o.min_box_area >= 0 && !(t.box.w * t.box.h > o.min_box_area)) return false;
-  if (o.max_aspect_ratio >= 0 && t.box.w / t.box.h > o.max_aspect_ratio) return false;
-  return true;
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  return tracker::passes_output_filter(t, o.min_box_area >= 0 ? o.min_box_area : -kInf,
+                                       o.max_aspect_ratio >= 0 ? o.max_aspect_ratio : kInf);
 }
 
 }  // namespace
@@ -475,7 +478,7 @@ TrackSummary run_tracking(const TrackOptions& o) {
       ++summary.tracker_calls;
       summary.tracker_ms += now_ms() - t0;
     }
-    if (o.cmc == "pose") prev_depth = disparity_to_depth(net.disparity);
+    if (o.cmc == "pose") prev_depth = std::move(net.depth);
     for (const auto& t : out) ids.emplace(o.per_class ? t.cls : 0, t.track_id);
     results.add(f, out);
     if (json) json->add(f, out);
