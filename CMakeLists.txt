@@ -27,6 +27,7 @@ endif()
 
 find_package(OpenMP REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(Threads REQUIRED)
 
 add_subdirectory(core)
 add_subdirectory(nn)

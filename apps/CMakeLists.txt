@@ -4,10 +4,14 @@ target_link_libraries(depthmot-selfcheck PRIVATE core)
 
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio video calib3d)
 
-add_library(apps_common STATIC models.cpp preprocess.cpp progress.cpp files.cpp decode.cpp track_io.cpp render.cpp gmc.cpp
+# What every binary shares without OpenCV (depthmot-eval links only this and tracker_eval).
+add_library(apps_base STATIC files.cpp progress.cpp text.cpp seqinfo.cpp heap.cpp)
+target_include_directories(apps_base PUBLIC ${PROJECT_SOURCE_DIR})
+
+add_library(apps_common STATIC models.cpp preprocess.cpp decode.cpp track_io.cpp render.cpp gmc.cpp
   track_pipeline.cpp)
 target_include_directories(apps_common PUBLIC ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(apps_common PUBLIC depth nn tracker core ${OpenCV_LIBS})
+target_link_libraries(apps_common PUBLIC apps_base depth nn tracker core ${OpenCV_LIBS})
 
 add_executable(depthmot-inspect inspect_main.cpp)
 target_link_libraries(depthmot-inspect PRIVATE apps_common)
@@ -20,7 +24,7 @@ target_link_libraries(depthmot-track PRIVATE apps_common)
 
 add_library(eval_common STATIC eval_io.cpp eval_protocols.cpp)
 target_include_directories(eval_common PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(eval_common PUBLIC tracker_eval apps_common)
+target_link_libraries(eval_common PUBLIC tracker_eval apps_base)
 
 add_executable(depthmot-eval eval_main.cpp)
 target_link_libraries(depthmot-eval PRIVATE eval_common)

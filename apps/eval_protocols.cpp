@@ -1,11 +1,14 @@
 #include "apps/eval_protocols.h"
 
 #include <algorithm>
+#include <exception>
 #include <filesystem>
+#include <future>
 #include <set>
 #include <stdexcept>
 
 #include "apps/files.h"
+#include "apps/text.h"
 #include "tracker/lap.h"
 
 namespace depthmot::apps {
@@ -14,10 +17,6 @@ namespace fs = std::filesystem;
 namespace ev = tracker::eval;
 
 namespace {
-
-std::string at_line(const std::string& path, int line) {
-  return path + ":" + std::to_string(line) + ": ";
-}
 
 bool ends_with(const std::string& s, const std::string& suffix) {
   return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
@@ -68,9 +67,26 @@ void check_unique_per_frame(const std::vector<std::vector<EvalRow>>& frames, con
   }
 }
 
+// Runs the two readers on two threads; the first one's error wins when both fail (as if run in order).
+template <class First, class Second>
+std::pair<EvalFile, EvalFile> read_concurrently(First first, Second second) {
+  auto a = std::async(std::launch::async, std::move(first));
+  std::exception_ptr error;
+  EvalFile b;
+  try {
+    b = second();
+  } catch (...) {
+    error = std::current_exception();
+  }
+  EvalFile fa = a.get();
+  if (error) std::rethrow_exception(error);
+  return {std::move(fa), std::move(b)};
+}
+
 PreparedSequence prepare_mot(const SequenceFiles& f, const ProtocolOptions& opt) {
-  const EvalFile gt = read_mot_gt(f.gt_path);
-  const EvalFile res = read_results(f.res_path, /*check_class=*/true, /*check_duplicates=*/true);
+  const auto [gt, res] = read_concurrently(
+      [&] { return read_mot_gt(f.gt_path); },
+      [&] { return read_results(f.res_path, /*check_class=*/true, /*check_duplicates=*/true); });
   PreparedSequence out;
   EvalSequence s;
   s.name = f.name;
@@ -95,8 +111,9 @@ PreparedSequence prepare_mot(const SequenceFiles& f, const ProtocolOptions& opt)
 }
 
 PreparedSequence prepare_visdrone(const SequenceFiles& f, const ProtocolOptions& opt) {
-  const EvalFile gt = read_eval_file(f.gt_path, 8, "frame,id,x,y,w,h,score,category[,truncation,occlusion]");
-  EvalFile res = read_results(f.res_path, /*check_class=*/false, /*check_duplicates=*/false);
+  auto [gt, res] = read_concurrently(
+      [&] { return read_eval_file(f.gt_path, 8, "frame,id,x,y,w,h,score,category[,truncation,occlusion]"); },
+      [&] { return read_results(f.res_path, /*check_class=*/false, /*check_duplicates=*/false); });
   PreparedSequence out;
   int length = f.seq_length;
   out.length_source = "--seq-length";
@@ -163,11 +180,15 @@ PreparedSequence prepare_visdrone(const SequenceFiles& f, const ProtocolOptions&
 
 PreparedSequence prepare_uavdt(const SequenceFiles& f) {
   const bool whole = ends_with(fs::path(f.gt_path).filename().string(), "_gt_whole.txt");
-  const EvalFile gt = read_eval_file(
-      f.gt_path, 7,
-      whole ? "frame,id,x,y,w,h,out_of_view,occlusion,category" : "frame,id,x,y,w,h,score,in_view,occlusion");
-  check_unique_ids(gt);
-  const EvalFile res = read_results(f.res_path, /*check_class=*/false, /*check_duplicates=*/true);
+  const auto [gt, res] = read_concurrently(
+      [&] {
+        EvalFile g = read_eval_file(f.gt_path, 7,
+                                    whole ? "frame,id,x,y,w,h,out_of_view,occlusion,category"
+                                          : "frame,id,x,y,w,h,score,in_view,occlusion");
+        check_unique_ids(g);
+        return g;
+      },
+      [&] { return read_results(f.res_path, /*check_class=*/false, /*check_duplicates=*/true); });
   PreparedSequence out;
   EvalSequence s;
   s.name = f.name;

@@ -179,13 +179,13 @@ TEST_CASE("eval SequenceData: sorted id relabelling, per-frame IoU, counts", "[e
   CHECK(d.gt_ids[2] == std::vector<int>{1});
   CHECK(d.tracker_ids[0] == std::vector<int>{1, 0});  // 42 -> 0, 100 -> 1
   CHECK(d.tracker_ids[1] == std::vector<int>{0});
-  REQUIRE(d.similarity[0].rows() == 2);
-  REQUIRE(d.similarity[0].cols() == 2);
-  CHECK(d.similarity[0](0, 0) == Approx(0.5));
-  CHECK(d.similarity[0](1, 0) == 0);
-  CHECK(d.similarity[1].rows() == 0);
-  CHECK(d.similarity[1].cols() == 1);
-  CHECK(d.similarity[2].cols() == 0);
+  // Only positive IoUs are stored: gt 10 with tracker 100 (0.5); the 1 x 1 box 42 overlaps nothing.
+  REQUIRE(d.similarity[0].size() == 1);
+  CHECK(d.similarity[0][0].row == 0);
+  CHECK(d.similarity[0][0].col == 0);
+  CHECK(d.similarity[0][0].value == Approx(0.5));
+  CHECK(d.similarity[1].empty());
+  CHECK(d.similarity[2].empty());
 }
 
 TEST_CASE("eval --preproc: distractor matches removed, then gt class 1 with conf != 0 kept", "[eval-io]") {

@@ -8,12 +8,14 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <random>
 #include <sstream>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "tracker/eval/metrics.h"
+#include "tracker/eval/numpy_sum.h"
 #include "tracker/lap.h"
 
 using namespace depthmot::tracker::eval;
@@ -86,7 +88,8 @@ SequenceData load_case(const std::string& name) {
         raw_trk[t].push_back(r.id);
         tb.push_back(r.box);
       }
-    seq.similarity.push_back(box_iou_matrix(gb, tb));
+    seq.similarity.push_back(box_iou_sparse(gb, tb));
+    CHECK(seq.similarity.back().size() == sparse_similarity(box_iou_matrix(gb, tb)).size());
     gt_u.insert(gt_u.end(), raw_gt[t].begin(), raw_gt[t].end());
     trk_u.insert(trk_u.end(), raw_trk[t].begin(), raw_trk[t].end());
   }
@@ -215,8 +218,8 @@ SequenceData two_frame_sequence() {
   seq.gt_ids = {{0}, {0}};
   seq.tracker_ids = {{0}, {1}};
   const Eigen::Vector4d g(0, 0, 10, 10);
-  seq.similarity = {box_iou_matrix({g}, {Eigen::Vector4d(0, 0, 10, 10)}),
-                    box_iou_matrix({g}, {Eigen::Vector4d(0, 0, 10, 6)})};
+  seq.similarity = {box_iou_sparse({g}, {Eigen::Vector4d(0, 0, 10, 10)}),
+                    box_iou_sparse({g}, {Eigen::Vector4d(0, 0, 10, 6)})};
   return seq;
 }
 
@@ -311,8 +314,15 @@ TEST_CASE("metrics reject inconsistent SequenceData and combine empty lists", "[
   seq.tracker_ids[1] = {2};
   CHECK_THROWS_AS(compute_hota(seq), std::invalid_argument);
   seq = two_frame_sequence();
-  seq.similarity[0] = Eigen::MatrixXd::Zero(1, 2);
+  seq.similarity[0] = {{0, 1, 0.5}};  // column 1 outside the 1 x 1 matrix
   CHECK_THROWS_AS(compute_clear(seq), std::invalid_argument);
+  seq = two_frame_sequence();
+  seq.similarity[0] = {{0, 0, std::nan("")}};
+  CHECK_THROWS_AS(compute_hota(seq), std::invalid_argument);
+  seq = two_frame_sequence();
+  seq.add_timestep({0}, {0, 1}, Eigen::RowVector2d(0.0, 0.25));
+  seq.similarity[2].push_back(seq.similarity[2].front());  // not strictly ordered
+  CHECK_THROWS_AS(compute_identity(seq), std::invalid_argument);
   seq = two_frame_sequence();
   seq.num_gt_dets = 3;
   CHECK_THROWS_AS(compute_identity(seq), std::invalid_argument);
@@ -335,6 +345,51 @@ TEST_CASE("numpy pairwise summation order", "[eval-metrics]") {
   // 9 values: 8 accumulators then the tail.
   const double e9 = ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7])) + v[8];
   CHECK(detail::numpy_sum(v.data(), 9) == e9);
+}
+
+TEST_CASE("sparse numpy sums equal the dense sums bit for bit", "[eval-metrics]") {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int trial = 0; trial < 300; ++trial) {
+    const long long n = trial < 150 ? 1 + trial : 1 + static_cast<long long>(u(rng) * 30000);
+    const double density = trial % 4 == 0 ? 0.9 : 0.05 + 0.3 * u(rng);
+    std::vector<double> dense(static_cast<size_t>(n), 0.0), val;
+    std::vector<long long> pos;
+    for (long long i = 0; i < n; ++i)
+      if (u(rng) < density) {
+        dense[static_cast<size_t>(i)] = u(rng) * std::pow(10.0, std::floor(6 * u(rng)) - 3);
+        pos.push_back(i);
+        val.push_back(dense[static_cast<size_t>(i)]);
+      }
+    INFO("n " << n << " nonzeros " << pos.size());
+    CHECK(detail::sparse_numpy_sum(pos.data(), val.data(), pos.size(), n) ==
+          detail::numpy_sum(dense.data(), n));
+  }
+}
+
+TEST_CASE("box_iou_sparse keeps exactly the positive entries of box_iou_matrix", "[eval-metrics]") {
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int trial = 0; trial < 100; ++trial) {
+    std::vector<Eigen::Vector4d> g(static_cast<size_t>(trial % 13)), t(static_cast<size_t>((trial * 5) % 17));
+    auto random_box = [&] {  // some degenerate (zero-width) boxes
+      return Eigen::Vector4d(100 * u(rng), 100 * u(rng), u(rng) < 0.1 ? 0.0 : 40 * u(rng), 40 * u(rng));
+    };
+    for (auto& b : g) b = random_box();
+    for (auto& b : t)
+      b = !g.empty() && u(rng) < 0.2 ? g[static_cast<size_t>(u(rng) * 0.99 * g.size())] : random_box();
+    const Eigen::MatrixXd dense = box_iou_matrix(g, t);
+    const SparseSimilarity sparse = box_iou_sparse(g, t);
+    Eigen::MatrixXd rebuilt = Eigen::MatrixXd::Zero(dense.rows(), dense.cols());
+    for (size_t k = 0; k < sparse.size(); ++k) {
+      if (k > 0)
+        CHECK(std::make_pair(sparse[k - 1].row, sparse[k - 1].col) <
+              std::make_pair(sparse[k].row, sparse[k].col));
+      CHECK(sparse[k].value > 0);
+      rebuilt(sparse[k].row, sparse[k].col) = sparse[k].value;
+    }
+    CHECK(rebuilt == dense);  // bit-identical values, nothing positive left out
+  }
 }
 
 TEST_CASE("golden cases equal official TrackEval per sequence and combined", "[eval-metrics]") {

@@ -251,7 +251,16 @@ TEST_CASE("tracker max_weight_matching equals the full assignment on sparse rand
     for (const auto& [i, j] : linear_sum_assignment(-w)) full_total += w(i, j);
     INFO("trial " << trial);
     CHECK(fast_total == Approx(full_total).margin(1e-12));
+    // The edge-list form gives the same pairs (tie choices included), whatever the edge order.
+    std::vector<WeightedEdge> edges;
+    for (int j = c - 1; j >= 0; --j)
+      for (int i = 0; i < r; ++i)
+        if (w(i, j) != 0 || trial % 5 == 0) edges.push_back({i, j, w(i, j)});
+    CHECK(max_weight_matching(r, c, edges) == fast);
   }
+  CHECK(max_weight_matching(2, 3, {}).empty());
+  CHECK_THROWS_WITH(max_weight_matching(2, 3, {{2, 0, 1.0}}), Catch::Contains("[max_weight_matching]"));
+  CHECK_THROWS_WITH(max_weight_matching(2, 3, {{0, 0, std::nan("")}}), Catch::Contains("NaN"));
   CHECK(max_weight_matching(Eigen::MatrixXd::Zero(3, 0)).empty());
   CHECK(max_weight_matching(Eigen::MatrixXd::Zero(2, 2)).empty());
   Eigen::MatrixXd bad = Eigen::MatrixXd::Zero(1, 1);

@@ -18,4 +18,4 @@ add_library(tracker_eval STATIC
   eval/identity.cpp
 )
 target_include_directories(tracker_eval PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(tracker_eval PUBLIC tracker Eigen3::Eigen)
+target_link_libraries(tracker_eval PUBLIC tracker Eigen3::Eigen Threads::Threads)

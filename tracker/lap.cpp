@@ -204,43 +204,95 @@ Assignment linear_assignment(const Eigen::Ref<const Eigen::MatrixXd>& cost, doub
 }
 
 std::vector<std::pair<int, int>> max_weight_matching(const Eigen::Ref<const Eigen::MatrixXd>& w) {
-  const int r = static_cast<int>(w.rows()), c = static_cast<int>(w.cols());
-  std::vector<std::pair<int, int>> out;
-  if (r == 0 || c == 0) return out;
-  const int n = r + c;  // nodes: rows 0..r-1, columns r..n-1
-  std::vector<int> parent(static_cast<size_t>(n));
-  for (int k = 0; k < n; ++k) parent[static_cast<size_t>(k)] = k;
-  auto find = [&parent](int k) {
-    while (parent[static_cast<size_t>(k)] != k)
-      k = parent[static_cast<size_t>(k)] = parent[static_cast<size_t>(parent[static_cast<size_t>(k)])];
-    return k;
-  };
-  for (int j = 0; j < c; ++j)
-    for (int i = 0; i < r; ++i) {
+  std::vector<WeightedEdge> edges;
+  for (Eigen::Index i = 0; i < w.rows(); ++i)
+    for (Eigen::Index j = 0; j < w.cols(); ++j) {
       const double v = w(i, j);
       if (std::isnan(v))
         throw std::invalid_argument("[max_weight_matching] expected numbers, got NaN at (" +
                                     std::to_string(i) + ", " + std::to_string(j) + ")");
-      if (v > 0) parent[static_cast<size_t>(find(i))] = find(r + j);
+      if (v > 0) edges.push_back({static_cast<int>(i), static_cast<int>(j), v});
     }
-  std::vector<std::vector<int>> rows(static_cast<size_t>(n)), cols(static_cast<size_t>(n));
-  for (int i = 0; i < r; ++i) rows[static_cast<size_t>(find(i))].push_back(i);
-  for (int j = 0; j < c; ++j) cols[static_cast<size_t>(find(r + j))].push_back(j);
+  return max_weight_matching(static_cast<int>(w.rows()), static_cast<int>(w.cols()), edges);
+}
+
+std::vector<std::pair<int, int>> max_weight_matching(int r, int c, const std::vector<WeightedEdge>& edges) {
+  std::vector<std::pair<int, int>> out;
+  if (r < 0 || c < 0)
+    throw std::invalid_argument("[max_weight_matching] expected a non-negative size, got " +
+                                std::to_string(r) + " x " + std::to_string(c));
+  const int n = r + c;  // nodes: rows 0..r-1, columns r..n-1
+  thread_local std::vector<int> parent, start, fill, node_count, nodes, local;
+  thread_local std::vector<WeightedEdge> grouped;
+  parent.resize(static_cast<size_t>(n));
+  for (int k = 0; k < n; ++k) parent[static_cast<size_t>(k)] = k;
+  auto find = [](int k) {
+    while (parent[static_cast<size_t>(k)] != k)
+      k = parent[static_cast<size_t>(k)] = parent[static_cast<size_t>(parent[static_cast<size_t>(k)])];
+    return k;
+  };
+  size_t positive = 0;
+  for (const WeightedEdge& e : edges) {
+    if (e.row < 0 || e.row >= r || e.col < 0 || e.col >= c)
+      throw std::invalid_argument("[max_weight_matching] expected edges inside " + std::to_string(r) + " x " +
+                                  std::to_string(c) + ", got (" + std::to_string(e.row) + ", " +
+                                  std::to_string(e.col) + ")");
+    if (std::isnan(e.weight))
+      throw std::invalid_argument("[max_weight_matching] expected numbers, got NaN at (" +
+                                  std::to_string(e.row) + ", " + std::to_string(e.col) + ")");
+    if (e.weight > 0) {
+      parent[static_cast<size_t>(find(e.row))] = find(r + e.col);
+      ++positive;
+    }
+  }
+  if (positive == 0) return out;
+  // Edges per component (counting sort by root); a component with one edge is matched directly.
+  start.assign(static_cast<size_t>(n) + 1, 0);
+  for (const WeightedEdge& e : edges)
+    if (e.weight > 0) ++start[static_cast<size_t>(find(e.row)) + 1];
+  for (size_t k = 1; k < start.size(); ++k) start[k] += start[k - 1];
+  fill.assign(start.begin(), start.end());
+  grouped.resize(positive);
+  for (const WeightedEdge& e : edges)
+    if (e.weight > 0) grouped[static_cast<size_t>(fill[static_cast<size_t>(find(e.row))]++)] = e;
+  // Every node of a component with several edges, grouped by root, rows before columns, each ascending
+  // (the order the dense solve of a component sees, which fixes its choice among tied optima).
+  auto edges_of = [](int root) {
+    return start[static_cast<size_t>(root) + 1] - start[static_cast<size_t>(root)];
+  };
+  node_count.assign(static_cast<size_t>(n) + 1, 0);
+  for (int k = 0; k < n; ++k)
+    if (edges_of(find(k)) >= 2) ++node_count[static_cast<size_t>(find(k)) + 1];
+  for (size_t k = 1; k < node_count.size(); ++k) node_count[k] += node_count[k - 1];
+  fill.assign(node_count.begin(), node_count.end());
+  nodes.resize(static_cast<size_t>(node_count.back()));
+  local.resize(static_cast<size_t>(n));
+  for (int k = 0; k < n; ++k) {
+    const int root = find(k);
+    if (edges_of(root) < 2) continue;
+    nodes[static_cast<size_t>(fill[static_cast<size_t>(root)]++)] = k;
+  }
   for (int root = 0; root < n; ++root) {
-    const auto& cr = rows[static_cast<size_t>(root)];
-    const auto& cc = cols[static_cast<size_t>(root)];
-    if (cr.empty() || cc.empty()) continue;
-    if (cr.size() == 1 && cc.size() == 1) {
-      out.emplace_back(cr[0], cc[0]);
-      continue;
+    const int eb = start[static_cast<size_t>(root)], ee = start[static_cast<size_t>(root) + 1];
+    if (ee - eb == 1) {
+      const WeightedEdge& e = grouped[static_cast<size_t>(eb)];
+      out.emplace_back(e.row, e.col);
     }
-    Eigen::MatrixXd neg(static_cast<Eigen::Index>(cr.size()), static_cast<Eigen::Index>(cc.size()));
-    for (size_t a = 0; a < cr.size(); ++a)
-      for (size_t b = 0; b < cc.size(); ++b)
-        neg(static_cast<Eigen::Index>(a), static_cast<Eigen::Index>(b)) = -std::max(0.0, w(cr[a], cc[b]));
+    if (ee - eb < 2) continue;
+    const int nb = node_count[static_cast<size_t>(root)], ne = node_count[static_cast<size_t>(root) + 1];
+    int nr = 0, nc = 0;
+    for (int q = nb; q < ne; ++q) {
+      const int k = nodes[static_cast<size_t>(q)];
+      local[static_cast<size_t>(k)] = k < r ? nr++ : nc++;
+    }
+    Eigen::MatrixXd neg = Eigen::MatrixXd::Zero(nr, nc);
+    for (int q = eb; q < ee; ++q) {
+      const WeightedEdge& e = grouped[static_cast<size_t>(q)];
+      neg(local[static_cast<size_t>(e.row)], local[static_cast<size_t>(r + e.col)]) = -e.weight;
+    }
     for (const auto& [a, b] : linear_sum_assignment(neg))
-      if (w(cr[static_cast<size_t>(a)], cc[static_cast<size_t>(b)]) > 0)
-        out.emplace_back(cr[static_cast<size_t>(a)], cc[static_cast<size_t>(b)]);
+      if (neg(a, b) < 0)
+        out.emplace_back(nodes[static_cast<size_t>(nb + a)], nodes[static_cast<size_t>(nb + nr + b)] - r);
   }
   std::sort(out.begin(), out.end());
   return out;

@@ -47,6 +47,19 @@ std::vector<std::pair<int, int>> linear_sum_assignment(const Eigen::MatrixXd& co
 // about one pass over the matrix. Among equal-weight optima the choice is this solver's. NaN throws.
 std::vector<std::pair<int, int>> max_weight_matching(const Eigen::Ref<const Eigen::MatrixXd>& w);
 
+// One entry of a sparse weight matrix.
+struct WeightedEdge {
+  int row = 0, col = 0;
+  double weight = 0;
+};
+
+// The same matching (same pairs, same tie choices) for a rows x cols matrix given by its entries: at most
+// one edge per (row, col), absent entries are 0, edges with weight <= 0 are ignored. Costs
+// O(rows + cols + edges) plus the dense solves of the components with more than one edge. Throws on NaN
+// weights and positions out of range.
+std::vector<std::pair<int, int>> max_weight_matching(int rows, int cols,
+                                                     const std::vector<WeightedEdge>& edges);
+
 // Brute-force reference for tests (r, c <= 8): the minimum of sum(cost_ij - cost_limit) over all partial
 // matchings (cost_limit finite), or the minimum total cost of a complete min(r, c) matching (infinite).
 double brute_force_assignment_objective(const Eigen::MatrixXd& cost, double cost_limit);

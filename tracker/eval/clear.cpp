@@ -52,6 +52,13 @@ ClearResult compute_clear(const SequenceData& seq) {
   // -1 = NaN in TrackEval: last-ever matched tracker id (IDSW) and the match of the previous processed frame.
   std::vector<int> prev_id(ng, -1), prev_step_id(ng, -1);
   const double threshold = 0.5;
+  std::vector<WeightedEdge> edges;
+  struct Match {
+    int row, col;
+    double iou;
+  };
+  std::vector<Match> matched;
+  std::vector<char> was_tracked(static_cast<size_t>(ng));
 
   for (int t = 0; t < seq.num_timesteps; ++t) {
     const auto& gids = seq.gt_ids[t];
@@ -67,32 +74,37 @@ ClearResult compute_clear(const SequenceData& seq) {
       for (int g : gids) gt_count[g] += 1;
       continue;
     }
-    const Eigen::MatrixXd& s = seq.similarity[t];
-    Eigen::MatrixXd score(ngt, ntk);
-    for (Eigen::Index i = 0; i < ngt; ++i)
-      for (Eigen::Index j = 0; j < ntk; ++j) {
-        const double bonus = tids[j] == prev_step_id[gids[i]] ? 1000.0 : 0.0;
-        score(i, j) = s(i, j) < threshold - kEvalEps ? 0.0 : bonus + s(i, j);
-      }
-    std::vector<std::pair<int, int>> matched;
-    for (const auto& p : max_weight_matching(score))
-      if (score(p.first, p.second) > kEvalEps) matched.push_back(p);
+    // Pairs below the threshold score 0 and are never matched; the rest get the continuity bonus.
+    const SparseSimilarity& s = seq.similarity[t];
+    edges.clear();
+    for (const SimilarityEntry& e : s) {
+      if (e.value < threshold - kEvalEps) continue;
+      const double bonus =
+          tids[static_cast<size_t>(e.col)] == prev_step_id[gids[static_cast<size_t>(e.row)]] ? 1000.0 : 0.0;
+      edges.push_back({e.row, e.col, bonus + e.value});
+    }
+    // (row, col, IoU) of the matches, ascending row; every kept score exceeds eps.
+    matched.clear();
+    size_t q = 0;
+    for (const auto& [i, j] : max_weight_matching(static_cast<int>(ngt), static_cast<int>(ntk), edges)) {
+      while (s[q].row != i || s[q].col != j) ++q;
+      matched.push_back({i, j, s[q].value});
+    }
 
-    for (const auto& [i, j] : matched) {
-      const int g = gids[i], k = tids[j];
+    for (const auto& [i, j, v] : matched) {
+      const int g = gids[static_cast<size_t>(i)], k = tids[static_cast<size_t>(j)];
       if (prev_id[g] >= 0 && prev_id[g] != k) ++res.idsw;
     }
     for (int g : gids) gt_count[g] += 1;
-    std::vector<char> was_tracked(ng);
     for (int g = 0; g < ng; ++g) was_tracked[g] = prev_step_id[g] >= 0;
     std::fill(prev_step_id.begin(), prev_step_id.end(), -1);
     double motp = 0.0;
-    for (const auto& [i, j] : matched) {
-      const int g = gids[i], k = tids[j];
+    for (const auto& [i, j, v] : matched) {
+      const int g = gids[static_cast<size_t>(i)], k = tids[static_cast<size_t>(j)];
       matched_count[g] += 1;
       prev_id[g] = k;
       prev_step_id[g] = k;
-      motp += s(i, j);
+      motp += v;
     }
     for (int g = 0; g < ng; ++g)
       if (!was_tracked[g] && prev_step_id[g] >= 0) frag_count[g] += 1;

@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "tracker/eval/metrics.h"
+#include "tracker/eval/numpy_sum.h"
 #include "tracker/lap.h"
 
 namespace depthmot::tracker::eval {
@@ -24,44 +25,6 @@ void hota_final_fields(HotaResult& r) {
   r.hota0 = r.hota[0];
   r.loc_a0 = r.loc_a[0];
   r.hota_loc_a0 = r.hota0 * r.loc_a0;
-}
-
-// Row i of a column-major matrix, contiguous (numpy sums rows of its C-ordered arrays pairwise).
-double row_sum(const Eigen::MatrixXd& m, Eigen::Index i) {
-  std::vector<double> row(static_cast<size_t>(m.cols()));
-  for (Eigen::Index j = 0; j < m.cols(); ++j) row[static_cast<size_t>(j)] = m(i, j);
-  return detail::numpy_sum(row.data(), m.cols());
-}
-
-// numpy_sum of a length-n array that is zero except at the sorted positions idx (relative to base): the same
-// pairwise tree, with all-zero blocks contributing an exact 0.
-double sparse_pairwise_sum(const long long* idx, const double* val, size_t cnt, long long base, long long n) {
-  if (cnt == 0) return 0.0;
-  if (n <= 128) {
-    double buf[128] = {};
-    for (size_t e = 0; e < cnt; ++e) buf[idx[e] - base] = val[e];
-    return detail::numpy_sum(buf, n);
-  }
-  long long n2 = n / 2;
-  n2 -= n2 % 8;
-  const size_t split = static_cast<size_t>(std::lower_bound(idx, idx + cnt, base + n2) - idx);
-  return sparse_pairwise_sum(idx, val, split, base, n2) +
-         sparse_pairwise_sum(idx + split, val + split, cnt - split, base + n2, n - n2);
-}
-
-// detail::numpy_sum of a length-n array that is zero except at the ascending indices idx (values val):
-// pairwise sums over buffers of 8192 elements, added in order.
-double sparse_numpy_sum(const long long* idx, const double* val, size_t cnt, long long base, long long n) {
-  constexpr long long kBuffer = 8192;
-  double res = 0.0;
-  for (long long start = 0; start < n; start += kBuffer) {
-    const long long m = std::min(kBuffer, n - start);
-    const size_t lo = static_cast<size_t>(std::lower_bound(idx, idx + cnt, base + start) - idx);
-    const size_t hi = static_cast<size_t>(std::lower_bound(idx, idx + cnt, base + start + m) - idx);
-    const double block = sparse_pairwise_sum(idx + lo, val + lo, hi - lo, base + start, m);
-    res = start == 0 ? block : res + block;
-  }
-  return res;
 }
 
 }  // namespace
@@ -85,103 +48,134 @@ HotaResult compute_hota(const SequenceData& seq) {
   std::vector<double> gt_count(ng, 0.0), trk_count(nk, 0.0);
 
   // Pass 1: soft (normalised) co-occurrence of the gt id / tracker id pairs. TrackEval keeps dense
-  // ng x nk grids; only pairs that overlap in some frame can be nonzero, so they are kept sparse, keyed by
-  // their row-major grid index, with each pair's contributions summed in frame order as numpy does.
-  std::vector<std::pair<long long, double>> contrib;
+  // ng x nk grids; only pairs that overlap in some frame can be nonzero, so they are numbered as they
+  // appear (entry_pair) and each pair's contributions are summed in frame order as numpy does.
+  size_t num_entries = 0;
+  for (const auto& s : seq.similarity) num_entries += s.size();
+  detail::PairTable table(num_entries / 8 + 16);
+  std::vector<int> entry_pair(num_entries);
+  std::vector<double> acc;
+  std::vector<double> col_sum, row_sum, vals;
+  std::vector<int> cols;
+  size_t e0 = 0;
   for (int t = 0; t < seq.num_timesteps; ++t) {
-    const Eigen::MatrixXd& s = seq.similarity[t];
+    const SparseSimilarity& s = seq.similarity[t];
     const auto& gids = seq.gt_ids[t];
     const auto& tids = seq.tracker_ids[t];
-    const Eigen::Index r = s.rows(), c = s.cols();
-    Eigen::VectorXd col_sum = Eigen::VectorXd::Zero(c), rsum(r);
+    const size_t r = gids.size(), c = tids.size();
+    // similarity.sum(0): rows added in order, except that a single column is contiguous (pairwise).
+    col_sum.assign(c, 0.0);
     if (c == 1) {
-      // A single column is contiguous in numpy too: pairwise order.
-      if (r > 0) col_sum[0] = detail::numpy_sum(s.data(), r);
-    } else {
-      for (Eigen::Index i = 0; i < r; ++i)
-        for (Eigen::Index j = 0; j < c; ++j) col_sum[j] += s(i, j);
-    }
-    for (Eigen::Index i = 0; i < r; ++i) rsum[i] = row_sum(s, i);
-    for (Eigen::Index i = 0; i < r; ++i)
-      for (Eigen::Index j = 0; j < c; ++j) {
-        if (!(s(i, j) > 0.0)) continue;
-        const double denom = col_sum[j] + rsum[i] - s(i, j);
-        contrib.emplace_back(static_cast<long long>(gids[i]) * nk + tids[j],
-                             denom > kEvalEps ? s(i, j) / denom : 0.0);
+      vals.clear();
+      cols.clear();
+      for (const auto& e : s) {
+        cols.push_back(e.row);
+        vals.push_back(e.value);
       }
+      if (!s.empty()) col_sum[0] = detail::sparse_numpy_sum(cols.data(), vals.data(), s.size(), (long long)r);
+    } else {
+      for (const auto& e : s) col_sum[static_cast<size_t>(e.col)] += e.value;
+    }
+    // similarity.sum(1): each row pairwise.
+    row_sum.assign(r, 0.0);
+    for (size_t b = 0; b < s.size();) {
+      size_t e = b;
+      vals.clear();
+      cols.clear();
+      for (; e < s.size() && s[e].row == s[b].row; ++e) {
+        cols.push_back(s[e].col);
+        vals.push_back(s[e].value);
+      }
+      row_sum[static_cast<size_t>(s[b].row)] =
+          detail::sparse_numpy_sum(cols.data(), vals.data(), e - b, static_cast<long long>(c));
+      b = e;
+    }
+    for (size_t q = 0; q < s.size(); ++q) {
+      const SimilarityEntry& e = s[q];
+      const double v = e.value;
+      const double denom = col_sum[static_cast<size_t>(e.col)] + row_sum[static_cast<size_t>(e.row)] - v;
+      const int p = table.index(static_cast<long long>(gids[static_cast<size_t>(e.row)]) * nk +
+                                tids[static_cast<size_t>(e.col)]);
+      if (static_cast<size_t>(p) == acc.size()) acc.push_back(0.0);
+      acc[static_cast<size_t>(p)] += denom > kEvalEps ? v / denom : 0.0;
+      entry_pair[e0 + q] = p;
+    }
+    e0 += s.size();
     for (int g : gids) gt_count[g] += 1;
     for (int k : tids) trk_count[k] += 1;
   }
-  std::stable_sort(contrib.begin(), contrib.end(),
-                   [](const auto& a, const auto& b) { return a.first < b.first; });
-  std::vector<long long> keys;
-  std::vector<double> align;
-  for (const auto& [key, v] : contrib) {
-    if (keys.empty() || keys.back() != key) {
-      keys.push_back(key);
-      align.push_back(0.0);
-    }
-    align.back() += v;
+  // Pairs renumbered in ascending grid order (numpy's summation order over the dense grid).
+  const std::vector<long long>& first_seen = table.keys();
+  const size_t num_pairs = first_seen.size();
+  std::vector<int> by_key(num_pairs);
+  for (size_t p = 0; p < num_pairs; ++p) by_key[p] = static_cast<int>(p);
+  std::sort(by_key.begin(), by_key.end(), [&](int a, int b) { return first_seen[a] < first_seen[b]; });
+  std::vector<long long> keys(num_pairs);
+  std::vector<int> rank(num_pairs);
+  std::vector<double> align(num_pairs);
+  for (size_t q = 0; q < num_pairs; ++q) {
+    const size_t p = static_cast<size_t>(by_key[q]);
+    keys[q] = first_seen[p];
+    rank[p] = static_cast<int>(q);
+    align[q] = acc[p] / (gt_count[keys[q] / nk] + trk_count[keys[q] % nk] - acc[p]);
   }
-  contrib = {};
-  for (size_t p = 0; p < keys.size(); ++p) {
-    const double pm = align[p];
-    align[p] = pm / (gt_count[keys[p] / nk] + trk_count[keys[p] % nk] - pm);
-  }
-  auto pair_index = [&keys, nk](int g, int k) {
-    return static_cast<size_t>(
-        std::lower_bound(keys.begin(), keys.end(), static_cast<long long>(g) * nk + k) - keys.begin());
-  };
+  for (int& p : entry_pair) p = rank[static_cast<size_t>(p)];
 
-  // Pass 2: one matching per frame (maximising alignment * IoU), evaluated at every alpha.
+  // Pass 2: one matching per frame (maximising alignment * IoU), evaluated at every alpha. A pair
+  // counts at alpha iff IoU >= alpha - eps, a prefix of the ascending alphas.
   const AlphaArray& alphas = hota_alphas();
-  std::vector<std::array<int, kNumAlphas>> matches(keys.size(), std::array<int, kNumAlphas>{});
+  std::vector<std::array<int, kNumAlphas>> matches(num_pairs, std::array<int, kNumAlphas>{});
+  std::vector<WeightedEdge> edges;
   AlphaArray loc_sum{};
+  e0 = 0;
   for (int t = 0; t < seq.num_timesteps; ++t) {
-    const auto& gids = seq.gt_ids[t];
-    const auto& tids = seq.tracker_ids[t];
-    const long long ngt = static_cast<long long>(gids.size()), ntk = static_cast<long long>(tids.size());
+    const SparseSimilarity& s = seq.similarity[t];
+    const long long ngt = static_cast<long long>(seq.gt_ids[t].size());
+    const long long ntk = static_cast<long long>(seq.tracker_ids[t].size());
     if (ngt == 0 || ntk == 0) {
       for (int a = 0; a < kNumAlphas; ++a) (ngt == 0 ? res.fp[a] += ntk : res.fn[a] += ngt);
       continue;
     }
-    const Eigen::MatrixXd& s = seq.similarity[t];
-    // Pairs with zero similarity pass no alpha threshold, so only the positive scores need matching.
-    Eigen::MatrixXd score(ngt, ntk);
-    for (Eigen::Index i = 0; i < ngt; ++i)
-      for (Eigen::Index j = 0; j < ntk; ++j)
-        score(i, j) = s(i, j) > 0.0 ? align[pair_index(gids[i], tids[j])] * s(i, j) : 0.0;
-    const auto pairs = max_weight_matching(score);
-    for (int a = 0; a < kNumAlphas; ++a) {
-      long long n = 0;
-      double loc = 0.0;
-      for (const auto& [i, j] : pairs) {
-        if (!(s(i, j) >= alphas[a] - kEvalEps)) continue;
-        ++n;
-        loc += s(i, j);
-        matches[pair_index(gids[i], tids[j])][a] += 1;  // s > 0 here, so the pair is known
+    edges.clear();
+    for (size_t q = 0; q < s.size(); ++q)
+      edges.push_back({s[q].row, s[q].col, align[static_cast<size_t>(entry_pair[e0 + q])] * s[q].value});
+    std::array<long long, kNumAlphas> n{};
+    AlphaArray loc{};
+    // Matched pairs come in ascending row order, as scipy's; edges are ordered by row then column.
+    size_t q = 0;
+    for (const auto& [i, j] : max_weight_matching(static_cast<int>(ngt), static_cast<int>(ntk), edges)) {
+      while (s[q].row != i || s[q].col != j) ++q;
+      const double v = s[q].value;
+      auto& m = matches[static_cast<size_t>(entry_pair[e0 + q])];
+      for (int a = 0; a < kNumAlphas && v >= alphas[a] - kEvalEps; ++a) {
+        ++n[a];
+        loc[a] += v;
+        m[a] += 1;
       }
-      res.tp[a] += n;
-      res.fn[a] += ngt - n;
-      res.fp[a] += ntk - n;
-      if (n > 0) loc_sum[a] += loc;
     }
+    for (int a = 0; a < kNumAlphas; ++a) {
+      res.tp[a] += n[a];
+      res.fn[a] += ngt - n[a];
+      res.fp[a] += ntk - n[a];
+      if (n[a] > 0) loc_sum[a] += loc[a];
+    }
+    e0 += s.size();
   }
 
   // Association scores: numpy sums the dense row-major grid pairwise; zero entries are skipped exactly.
   const long long grid = static_cast<long long>(ng) * nk;
-  std::vector<double> ta(keys.size()), tr(keys.size()), tp(keys.size());
+  std::vector<double> ta(num_pairs), tr(num_pairs), tp(num_pairs);
   for (int a = 0; a < kNumAlphas; ++a) {
-    for (size_t p = 0; p < keys.size(); ++p) {
+    for (size_t p = 0; p < num_pairs; ++p) {
       const double m = matches[p][a], gc = gt_count[keys[p] / nk], tc = trk_count[keys[p] % nk];
       ta[p] = m * (m / std::max(1.0, gc + tc - m));
       tr[p] = m * (m / std::max(1.0, gc));
       tp[p] = m * (m / std::max(1.0, tc));
     }
     const double denom = std::max(1.0, static_cast<double>(res.tp[a]));
-    res.ass_a[a] = sparse_numpy_sum(keys.data(), ta.data(), keys.size(), 0, grid) / denom;
-    res.ass_re[a] = sparse_numpy_sum(keys.data(), tr.data(), keys.size(), 0, grid) / denom;
-    res.ass_pr[a] = sparse_numpy_sum(keys.data(), tp.data(), keys.size(), 0, grid) / denom;
+    res.ass_a[a] = detail::sparse_numpy_sum(keys.data(), ta.data(), num_pairs, grid) / denom;
+    res.ass_re[a] = detail::sparse_numpy_sum(keys.data(), tr.data(), num_pairs, grid) / denom;
+    res.ass_pr[a] = detail::sparse_numpy_sum(keys.data(), tp.data(), num_pairs, grid) / denom;
     res.loc_a[a] = std::max(1e-10, loc_sum[a]) / std::max(1e-10, static_cast<double>(res.tp[a]));
   }
   hota_final_fields(res);

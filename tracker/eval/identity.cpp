@@ -4,6 +4,7 @@
 #include <algorithm>
 
 #include "tracker/eval/metrics.h"
+#include "tracker/eval/numpy_sum.h"
 #include "tracker/lap.h"
 
 namespace depthmot::tracker::eval {
@@ -30,18 +31,37 @@ IdentityResult compute_identity(const SequenceData& seq) {
     res.idfp = seq.num_tracker_dets;
     return res;
   }
-  // w[g, k] = number of frames where gt id g and tracker id k overlap with IoU >= 0.5 (no eps here).
-  Eigen::MatrixXd w = Eigen::MatrixXd::Zero(seq.num_gt_ids, seq.num_tracker_ids);
-  for (int t = 0; t < seq.num_timesteps; ++t) {
-    const Eigen::MatrixXd& s = seq.similarity[t];
-    for (Eigen::Index i = 0; i < s.rows(); ++i)
-      for (Eigen::Index j = 0; j < s.cols(); ++j)
-        if (s(i, j) >= 0.5) w(seq.gt_ids[t][i], seq.tracker_ids[t][j]) += 1;
+  // w[g, k] = number of frames where gt id g and tracker id k overlap with IoU >= 0.5 (no eps here),
+  // kept for the pairs that occur.
+  detail::PairTable table;
+  std::vector<long long> count;
+  const long long nk = seq.num_tracker_ids;
+  for (int t = 0; t < seq.num_timesteps; ++t)
+    for (const SimilarityEntry& e : seq.similarity[t]) {
+      if (!(e.value >= 0.5)) continue;
+      const size_t p = static_cast<size_t>(table.index(seq.gt_ids[t][static_cast<size_t>(e.row)] * nk +
+                                                       seq.tracker_ids[t][static_cast<size_t>(e.col)]));
+      if (p == count.size()) count.push_back(0);
+      ++count[p];
+    }
+  std::vector<WeightedEdge> edges;
+  for (size_t p = 0; p < count.size(); ++p) {
+    const long long key = table.keys()[p];
+    edges.push_back({static_cast<int>(key / nk), static_cast<int>(key % nk), static_cast<double>(count[p])});
   }
   // TrackEval minimises IDFN + IDFP over an augmented (gt + tracker) square matrix; that total equals
   // #gt + #trk - 2 * sum(w over matched pairs), so the optimum is the maximum-weight id matching.
+  // Edges are passed in ascending (g, k) order, as the dense matrix would give them.
+  std::sort(edges.begin(), edges.end(), [](const WeightedEdge& a, const WeightedEdge& b) {
+    return a.row != b.row ? a.row < b.row : a.col < b.col;
+  });
   long long idtp = 0;
-  for (const auto& [g, k] : max_weight_matching(w)) idtp += static_cast<long long>(w(g, k));
+  for (const auto& [g, k] : max_weight_matching(seq.num_gt_ids, seq.num_tracker_ids, edges)) {
+    const auto it = std::lower_bound(
+        edges.begin(), edges.end(), std::make_pair(g, k),
+        [](const WeightedEdge& e, const std::pair<int, int>& x) { return std::make_pair(e.row, e.col) < x; });
+    idtp += static_cast<long long>(it->weight);
+  }
   res.idtp = idtp;
   res.idfn = seq.num_gt_dets - idtp;
   res.idfp = seq.num_tracker_dets - idtp;

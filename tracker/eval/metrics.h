@@ -39,6 +39,9 @@ double box_iou(const Eigen::Vector4d& gt_xywh, const Eigen::Vector4d& trk_xywh);
 // gt x tracker IoU matrix (rows = gt boxes, columns = tracker boxes); either list may be empty.
 Eigen::MatrixXd box_iou_matrix(const std::vector<Eigen::Vector4d>& gt_xywh,
                                const std::vector<Eigen::Vector4d>& trk_xywh);
+// The positive entries of box_iou_matrix(gt_xywh, trk_xywh) (same values), ordered by row then column.
+SparseSimilarity box_iou_sparse(const std::vector<Eigen::Vector4d>& gt_xywh,
+                                const std::vector<Eigen::Vector4d>& trk_xywh);
 
 // TrackEval's HOTA fields. Arrays per alpha; hota0 / loc_a0 / hota_loc_a0 are HOTA(0), LocA(0) and
 // HOTALocA(0) (values at alpha = 0.05).
