@@ -28,6 +28,7 @@ endif()
 find_package(OpenMP REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(Threads REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio video calib3d)
 
 add_subdirectory(core)
 add_subdirectory(nn)

@@ -2,16 +2,15 @@ add_executable(depthmot-selfcheck selfcheck_main.cpp)
 target_link_libraries(depthmot-selfcheck PRIVATE core)
 
 
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio video calib3d)
 
 # What every binary shares without OpenCV (depthmot-eval links only this and tracker_eval).
 add_library(apps_base STATIC files.cpp progress.cpp text.cpp seqinfo.cpp heap.cpp)
 target_include_directories(apps_base PUBLIC ${PROJECT_SOURCE_DIR})
 
 add_library(apps_common STATIC models.cpp preprocess.cpp decode.cpp track_io.cpp render.cpp gmc.cpp
-  track_pipeline.cpp)
+  track_pipeline.cpp synth_io.cpp)
 target_include_directories(apps_common PUBLIC ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(apps_common PUBLIC apps_base depth nn tracker core ${OpenCV_LIBS})
+target_link_libraries(apps_common PUBLIC apps_base train depth nn tracker core ${OpenCV_LIBS})
 
 add_executable(depthmot-inspect inspect_main.cpp)
 target_link_libraries(depthmot-inspect PRIVATE apps_common)
@@ -29,5 +28,8 @@ target_link_libraries(eval_common PUBLIC tracker_eval apps_base)
 add_executable(depthmot-eval eval_main.cpp)
 target_link_libraries(depthmot-eval PRIVATE eval_common)
 
-add_executable(depthmot-bench bench_main.cpp bench_ops.cpp bench_model.cpp bench_tracker.cpp)
-target_link_libraries(depthmot-bench PRIVATE apps_common)
+add_executable(depthmot-bench bench_main.cpp bench_ops.cpp bench_model.cpp bench_tracker.cpp bench_loader.cpp)
+target_link_libraries(depthmot-bench PRIVATE apps_common train)
+
+add_executable(depthmot-synth synth_main.cpp)
+target_link_libraries(depthmot-synth PRIVATE apps_common)

@@ -16,6 +16,9 @@ int bench_layers(int argc, char** argv);
 int bench_model(int argc, char** argv);
 /// `depthmot-bench ops`: elementwise, activation and reduction kernels (apps/bench_ops.cpp).
 int bench_ops(int argc, char** argv);
+/// `depthmot-bench loader`: batch build time and consumer wait of the training DataLoader
+/// (apps/bench_loader.cpp).
+int bench_loader(int argc, char** argv);
 /// `depthmot-bench tracker`: association time per frame of the trackers (apps/bench_tracker.cpp).
 int bench_tracker(int argc, char** argv);
 

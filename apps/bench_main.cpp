@@ -371,7 +371,8 @@ void usage(FILE* out) {
       "  layers   conv / transposed-conv / DCN layers of DLA-34 and ResNet-18, forward and forward+backward\n"
       "  model    whole networks (FairMOT DLA-34, DepthMOT), forward or forward+backward, peak memory\n"
       "  tracker  association time per frame at 10 / 100 / 500 objects\n"
-      "  ops      elementwise, activation and reduction kernels\n\n"
+      "  ops      elementwise, activation and reduction kernels\n"
+      "  loader   training batch loader: decode + augment time per batch, consumer wait with prefetching\n\n"
       "`depthmot-bench <command> --help` describes a command's options.\n");
 }
 
@@ -393,6 +394,7 @@ int main(int argc, char** argv) {
     if (command == "ops") return depthmot::apps::bench_ops(argc - 1, argv + 1);
     if (command == "model") return depthmot::apps::bench_model(argc - 1, argv + 1);
     if (command == "tracker") return depthmot::apps::bench_tracker(argc - 1, argv + 1);
+    if (command == "loader") return depthmot::apps::bench_loader(argc - 1, argv + 1);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "depthmot-bench %s: %s\n", command.c_str(), e.what());
     return 1;

@@ -6,6 +6,7 @@ add_library(depth STATIC
   geometry.cpp
   camera.cpp
   losses.cpp
+  metrics.cpp
 )
 target_include_directories(depth PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(depth PUBLIC nn core)

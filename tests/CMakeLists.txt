@@ -45,6 +45,10 @@ add_executable(depthmot_tests
   test_eval_metrics.cpp
   test_eval_io.cpp
   test_eval_protocol_golden.cpp
+  test_synth.cpp
+  test_datasets.cpp
+  test_jde_dataset.cpp
+  test_depth_metrics.cpp
 )
 target_link_libraries(depthmot_tests PRIVATE catch_main eval_common apps_common train tracker core nn depth Catch2::Catch2)
 target_compile_definitions(depthmot_tests PRIVATE DEPTHMOT_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures")

@@ -1,6 +1,13 @@
 add_library(train STATIC
   losses.cpp
   targets.cpp
+  datasets.cpp
+  jde_dataset.cpp
+  samples.cpp
+  loader.cpp
+  synth/world.cpp
+  synth/render.cpp
 )
-target_include_directories(train PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(train PUBLIC nn core)
+target_include_directories(train PUBLIC ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
+# OpenCV decodes and warps the training images (datasets, samples); the synthetic world needs only Eigen.
+target_link_libraries(train PUBLIC nn core Eigen3::Eigen Threads::Threads ${OpenCV_LIBS})

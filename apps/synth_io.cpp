@@ -1,0 +1,393 @@
+#include "apps/synth_io.h"
+
+#include <algorithm>
+#include <array>
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <exception>
+#include <filesystem>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <set>
+#include <stdexcept>
+#include <tuple>
+
+#include "apps/files.h"
+#include "apps/progress.h"
+#include "apps/text.h"
+#include "train/synth/render.h"
+
+namespace depthmot::apps {
+
+namespace synth = train::synth;
+
+namespace {
+
+[[noreturn]] void fail(const std::string& option, const std::string& expects, const std::string& got) {
+  throw std::invalid_argument(std::string("depthmot-synth: ") + option + " expects " + expects + ", got " +
+                              (got.empty() ? std::string("nothing") : got));
+}
+
+long long parse_int(const std::string& option, const std::string& s, long long lo, long long hi) {
+  errno = 0;
+  char* end = nullptr;
+  const long long v = s.empty() ? 0 : std::strtoll(s.c_str(), &end, 10);
+  if (s.empty() || end != s.c_str() + s.size() || errno == ERANGE || v < lo || v > hi)
+    fail(option, "an integer in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]", s);
+  return v;
+}
+
+double parse_real(const std::string& option, const std::string& s, double lo, double hi, bool open_lo) {
+  double v = 0;
+  if (!parse_double(s, v) || !std::isfinite(v) || v > hi || v < lo || (open_lo && v == lo)) {
+    char range[96];
+    std::snprintf(range, sizeof range, "a number in %s%g, %g]", open_lo ? "(" : "[", lo, hi);
+    fail(option, range, s);
+  }
+  return v;
+}
+
+std::string fmt(const char* format, double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, format, v);
+  return buf;
+}
+
+std::string sequence_name(int index) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "synth_%04d", index);
+  return buf;
+}
+
+std::string frame_file(int frame, const char* ext) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%07d.%s", frame, ext);
+  return buf;
+}
+
+std::string encode(const std::string& ext, const cv::Mat& image, const std::vector<int>& params,
+                   const std::string& path) {
+  std::vector<uchar> bytes;
+  if (!cv::imencode(ext, image, bytes, params)) throw std::runtime_error(path + ": cannot encode image");
+  return std::string(bytes.begin(), bytes.end());
+}
+
+synth::GroundImage load_ground(const std::string& path) {
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) throw std::runtime_error(path + ": missing ground image");
+  const cv::Mat bgr = cv::imread(path, cv::IMREAD_COLOR);
+  if (bgr.empty()) throw std::runtime_error(path + ": cannot read the ground image");
+  cv::Mat rgb;
+  cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+  synth::GroundImage g;
+  g.width = rgb.cols, g.height = rgb.rows;
+  g.rgb.resize(static_cast<size_t>(g.width) * g.height * 3);
+  for (int r = 0; r < g.height; ++r)
+    std::copy(rgb.ptr<uint8_t>(r), rgb.ptr<uint8_t>(r) + g.width * 3,
+              g.rgb.data() + static_cast<size_t>(r) * g.width * 3);
+  return g;
+}
+
+std::string encode_rgb(const synth::Frame& f, const std::vector<int>& params, const std::string& path) {
+  const cv::Mat rgb(f.height, f.width, CV_8UC3, const_cast<uint8_t*>(f.rgb.data()));
+  cv::Mat bgr;
+  cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
+  return encode(".jpg", bgr, params, path);
+}
+
+/// Depth as uint16 centimetres (0 for sky, no depth or beyond 655.35 m).
+std::string encode_depth(const synth::Frame& f, const std::vector<int>& params, const std::string& path) {
+  cv::Mat depth(f.height, f.width, CV_16UC1);
+  for (int r = 0; r < f.height; ++r) {
+    auto* d = depth.ptr<uint16_t>(r);
+    const float* z = f.depth.data() + static_cast<size_t>(r) * f.width;
+    for (int c = 0; c < f.width; ++c) {
+      const double cm = std::floor(100.0 * z[c] + 0.5);
+      d[c] = cm > 0 && cm <= 65535 ? static_cast<uint16_t>(cm) : 0;
+    }
+  }
+  return encode(".png", depth, params, path);
+}
+
+struct Row {
+  int frame;
+  train::Annotation a;
+};
+
+/// Integer box with rounded edges, at least 1 px, inside the image.
+std::array<long, 4> integer_box(const train::Annotation& a, int width, int height) {
+  long x0 = std::lround(a.x), y0 = std::lround(a.y);
+  long x1 = std::lround(a.x + a.w), y1 = std::lround(a.y + a.h);
+  x0 = std::min<long>(x0, width - 1), y0 = std::min<long>(y0, height - 1);
+  x1 = std::max(x1, x0 + 1), y1 = std::max(y1, y0 + 1);
+  return {x0, y0, x1 - x0, y1 - y0};
+}
+
+std::string json_counts(const std::map<std::string, int>& m) {
+  std::string s = "{";
+  for (const auto& [k, v] : m)
+    s += std::string(s.size() > 1 ? ", " : "") + "\"" + k + "\": " + std::to_string(v);
+  return s + "}";
+}
+
+}  // namespace
+
+std::string synth_usage() {
+  return "usage: depthmot-synth --out DIR [--seed S] [options]\n\n"
+         "Renders synthetic drone sequences (textured ground with roads, cuboid pedestrians, cars, vans,\n"
+         "trucks, buses) with exact depth and camera poses, in the VisDrone2019-MOT layout:\n"
+         "DIR/sequences/<seq>/0000001.jpg, DIR/annotations/<seq>.txt, plus DIR/depth/<seq>/0000001.png\n"
+         "(uint16, cm), DIR/poses/<seq>.txt (camera-to-world 3x4), DIR/calib/<seq>.txt (fx fy cx cy) and\n"
+         "DIR/manifest.json. The same options give byte-identical files.\n\n"
+         "  --out DIR            output folder (required)\n"
+         "  --seed S             random seed (default 0)\n"
+         "  --sequences K        number of sequences synth_0000.. (2)\n"
+         "  --frames N           frames per sequence, <= 100000 (100)\n"
+         "  --size WxH           image size (960x540)\n"
+         "  --objects M          road users per sequence, <= 10000; more = more crowded (40)\n"
+         "  --pedestrians P      fraction of pedestrians among them (0.35)\n"
+         "  --fps F              frame rate (30)\n"
+         "  --speed V            drone forward speed, m/s (6)\n"
+         "  --altitude A         mean drone height, m (40)\n"
+         "  --pitch D            mean camera depression below the horizon, degrees (50)\n"
+         "  --hfov D             horizontal field of view, degrees (70)\n"
+         "  --yaw-amplitude D    slow heading oscillation, degrees (12)\n"
+         "  --jerk X             sudden camera jerks: rotations up to X degrees per axis and translations "
+         "up\n"
+         "                       to 0.25 X m per axis, decaying over ~6 frames; 0 = none (0)\n"
+         "  --jerk-rate R        probability that a frame starts a jerk (0.05)\n"
+         "  --ground IMAGE       image spread over the ground (procedural ground outside it)\n"
+         "  --ground-extent E    its width on the ground, m, centred on the flight (300)\n"
+         "  --quality Q          JPEG quality (95)\n"
+         "  --help               this text\n";
+}
+
+SynthOptions parse_synth_args(const std::vector<std::string>& args) {
+  SynthOptions o;
+  bool have_out = false;
+  for (size_t i = 0; i < args.size(); ++i) {
+    const std::string& a = args[i];
+    if (a == "--help" || a == "-h") {
+      o.help = true;
+      continue;
+    }
+    if (a.rfind("--", 0) != 0) throw std::invalid_argument("depthmot-synth: unexpected argument " + a);
+    if (i + 1 >= args.size()) fail(a, "a value", "");
+    const std::string& v = args[++i];
+    if (a == "--out") {
+      if (v.empty()) fail(a, "a folder", v);
+      o.out = v, have_out = true;
+    } else if (a == "--seed") {
+      o.seed = static_cast<uint64_t>(parse_int(a, v, 0, (1ll << 62)));
+    } else if (a == "--sequences") {
+      o.sequences = static_cast<int>(parse_int(a, v, 1, 9999));
+    } else if (a == "--frames") {
+      o.frames = static_cast<int>(parse_int(a, v, 1, 100000));
+    } else if (a == "--size") {
+      const size_t x = v.find('x');
+      if (x == std::string::npos) fail(a, "WxH", v);
+      errno = 0;
+      char *e1 = nullptr, *e2 = nullptr;
+      const long w = std::strtol(v.c_str(), &e1, 10);
+      const long h = std::strtol(v.c_str() + x + 1, &e2, 10);
+      if (x == 0 || e1 != v.c_str() + x || e2 != v.c_str() + v.size() || x + 1 == v.size() ||
+          errno == ERANGE || w < 8 || h < 8 || w > 16384 || h > 16384)
+        fail(a, "WxH with sides in [8, 16384]", v);
+      o.width = static_cast<int>(w), o.height = static_cast<int>(h);
+    } else if (a == "--objects") {
+      o.objects = static_cast<int>(parse_int(a, v, 0, 10000));
+    } else if (a == "--pedestrians") {
+      o.pedestrians = parse_real(a, v, 0, 1, false);
+    } else if (a == "--fps") {
+      o.fps = parse_real(a, v, 0, 1000, true);
+    } else if (a == "--speed") {
+      o.speed = parse_real(a, v, 0, 200, false);
+    } else if (a == "--altitude") {
+      o.altitude = parse_real(a, v, 1, 5000, true);
+    } else if (a == "--pitch") {
+      o.pitch = parse_real(a, v, 0, 89.9, true);
+    } else if (a == "--hfov") {
+      o.hfov = parse_real(a, v, 1, 169, true);
+    } else if (a == "--yaw-amplitude") {
+      o.yaw_amplitude = parse_real(a, v, 0, 180, false);
+    } else if (a == "--jerk") {
+      o.jerk = parse_real(a, v, 0, 45, false);
+    } else if (a == "--jerk-rate") {
+      o.jerk_rate = parse_real(a, v, 0, 1, false);
+    } else if (a == "--ground") {
+      if (v.empty()) fail(a, "an image file", v);
+      o.ground = v;
+    } else if (a == "--ground-extent") {
+      o.ground_extent = parse_real(a, v, 0, 1e6, true);
+    } else if (a == "--quality") {
+      o.quality = static_cast<int>(parse_int(a, v, 1, 100));
+    } else {
+      throw std::invalid_argument("depthmot-synth: unknown option " + a + " (see --help)");
+    }
+  }
+  if (!have_out && !o.help) throw std::invalid_argument("depthmot-synth: --out DIR is required (see --help)");
+  // Object states are kept for every frame.
+  if (static_cast<int64_t>(o.frames) * std::max(o.objects, 1) > 20000000)
+    fail("--frames times --objects", "at most 20000000",
+         std::to_string(o.frames) + " x " + std::to_string(o.objects));
+  return o;
+}
+
+synth::WorldOptions synth_world_options(const SynthOptions& o, int index) {
+  synth::WorldOptions w;
+  w.seed =
+      static_cast<uint64_t>(synth::hash32(static_cast<uint32_t>(o.seed), static_cast<uint32_t>(o.seed >> 32),
+                                          static_cast<uint32_t>(index))) |
+      (static_cast<uint64_t>(index) << 32);
+  w.width = o.width, w.height = o.height, w.frames = o.frames, w.fps = o.fps, w.objects = o.objects;
+  w.pedestrian_fraction = o.pedestrians;
+  w.speed = o.speed, w.altitude = o.altitude, w.pitch_deg = o.pitch, w.hfov_deg = o.hfov;
+  w.yaw_amplitude_deg = o.yaw_amplitude;
+  w.jerk = o.jerk, w.jerk_rate = o.jerk_rate;
+  w.ground_image_extent = o.ground_extent;
+  return w;
+}
+
+std::vector<SynthSequenceSummary> write_synth_dataset(const SynthOptions& o, bool force_progress) {
+  if (o.out.empty()) throw std::invalid_argument("[write_synth_dataset] expected an output folder, got \"\"");
+  if (o.sequences < 1 || o.quality < 1 || o.quality > 100)
+    throw std::invalid_argument(
+        "[write_synth_dataset] expected sequences >= 1 and quality in [1, 100], got " +
+        std::to_string(o.sequences) + " and " + std::to_string(o.quality));
+  synth::GroundImage ground;
+  if (!o.ground.empty()) ground = load_ground(o.ground);
+  const std::string root = o.out + "/";
+  std::vector<SynthSequenceSummary> out;
+  std::vector<synth::World> worlds;
+  for (int s = 0; s < o.sequences; ++s) {  // all worlds first: option errors before any file is written
+    synth::WorldOptions wo = synth_world_options(o, s);
+    if (!o.ground.empty()) wo.has_ground_image = true, wo.ground_image = ground;
+    worlds.push_back(synth::make_world(wo));
+  }
+  ProgressBar bar("synth", static_cast<int64_t>(o.sequences) * o.frames, force_progress);
+  int64_t done = 0;
+  const std::vector<int> jpeg_params = {cv::IMWRITE_JPEG_QUALITY, o.quality};
+  const std::vector<int> png_params = {cv::IMWRITE_PNG_COMPRESSION, 1};
+  for (int s = 0; s < o.sequences; ++s) {
+    const synth::World& world = worlds[s];
+    SynthSequenceSummary sum;
+    sum.name = sequence_name(s);
+    sum.frames = world.frames();
+    sum.jerk_frames = world.jerk_frames;
+    for (const synth::ObjectState& obj : world.objects[0]) ++sum.objects[synth::class_name(obj.cls)];
+    std::vector<Row> rows;
+    std::set<int> annotated_ids;
+    // Frames in parallel (each rendered by one thread: nested regions are serial), written as they come.
+    const std::string image_dir = root + "sequences/" + sum.name, depth_dir = root + "depth/" + sum.name;
+    std::error_code ec;
+    std::filesystem::create_directories(image_dir, ec);
+    std::filesystem::create_directories(depth_dir, ec);
+    std::vector<std::vector<train::Annotation>> per_frame(world.frames());
+    std::exception_ptr error;
+#pragma omp parallel
+    {
+      synth::Frame f;  // one per thread, its buffers reused
+#pragma omp for schedule(dynamic, 1)
+      for (int i = 0; i < world.frames(); ++i) {
+        try {
+          synth::render_frame(world, i, f);
+          const std::string image_path = image_dir + "/" + frame_file(f.frame, "jpg");
+          const std::string depth_path = depth_dir + "/" + frame_file(f.frame, "png");
+          write_file_atomic(image_path, encode_rgb(f, jpeg_params, image_path));
+          write_file_atomic(depth_path, encode_depth(f, png_params, depth_path));
+          per_frame[i] = f.annotations;
+        } catch (...) {
+#pragma omp critical(synth_error)
+          if (!error) error = std::current_exception();
+        }
+#pragma omp critical(synth_progress)
+        bar.update(++done, sum.name);
+      }
+    }
+    if (error) std::rethrow_exception(error);
+    for (int i = 0; i < world.frames(); ++i) {
+      for (const train::Annotation& a : per_frame[i]) {
+        rows.push_back({i + 1, a});
+        annotated_ids.insert(static_cast<int>(a.id));
+      }
+    }
+    std::stable_sort(rows.begin(), rows.end(), [](const Row& a, const Row& b) {
+      return std::tie(a.a.id, a.frame) < std::tie(b.a.id, b.frame);
+    });
+    std::string ann;
+    for (const Row& r : rows) {
+      const auto b = integer_box(r.a, o.width, o.height);
+      char line[160];
+      std::snprintf(line, sizeof line, "%d,%lld,%ld,%ld,%ld,%ld,1,%d,%d,%d\n", r.frame,
+                    static_cast<long long>(r.a.id), b[0], b[1], b[2], b[3], r.a.cls, r.a.truncation,
+                    r.a.occlusion);
+      ann += line;
+    }
+    sum.rows = static_cast<int64_t>(rows.size());
+    for (const synth::ObjectState& obj : world.objects[0])
+      if (annotated_ids.count(obj.id)) ++sum.annotated[synth::class_name(obj.cls)];
+    std::string poses;
+    for (int i = 0; i < world.frames(); ++i) {
+      const Eigen::Matrix<double, 3, 4> m = world.poses[i].matrix();
+      poses += std::to_string(i + 1);
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 4; ++c) poses.append(" ").append(fmt("%.17g", m(r, c)));
+      poses += "\n";
+    }
+    const synth::Intrinsics& k = world.intrinsics;
+    const std::string calib = fmt("%.17g", k.fx) + " " + fmt("%.17g", k.fy) + " " + fmt("%.17g", k.cx) + " " +
+                              fmt("%.17g", k.cy) + "\n";
+    write_file_atomic(root + "annotations/" + sum.name + ".txt", ann);
+    write_file_atomic(root + "poses/" + sum.name + ".txt", poses);
+    write_file_atomic(root + "calib/" + sum.name + ".txt", calib);
+    out.push_back(std::move(sum));
+  }
+  bar.finish();
+
+  std::string j =
+      "{\n  \"tool\": \"depthmot-synth\",\n  \"version\": \"" + std::string(kSynthVersion) + "\",\n";
+  j += "  \"seed\": " + std::to_string(o.seed) + ",\n  \"options\": {";
+  j += "\"sequences\": " + std::to_string(o.sequences) + ", \"frames\": " + std::to_string(o.frames) +
+       ", \"width\": " + std::to_string(o.width) + ", \"height\": " + std::to_string(o.height) +
+       ", \"objects\": " + std::to_string(o.objects) + ", \"pedestrians\": " + fmt("%.10g", o.pedestrians) +
+       ", \"fps\": " + fmt("%.10g", o.fps) + ", \"speed\": " + fmt("%.10g", o.speed) +
+       ", \"altitude\": " + fmt("%.10g", o.altitude) + ", \"pitch\": " + fmt("%.10g", o.pitch) +
+       ", \"hfov\": " + fmt("%.10g", o.hfov) + ", \"yaw_amplitude\": " + fmt("%.10g", o.yaw_amplitude) +
+       ", \"jerk\": " + fmt("%.10g", o.jerk) + ", \"jerk_rate\": " + fmt("%.10g", o.jerk_rate) +
+       ", \"ground\": \"" + json_escape(o.ground) +
+       "\", \"ground_extent\": " + fmt("%.10g", o.ground_extent) +
+       ", \"quality\": " + std::to_string(o.quality) + "},\n";
+  j += "  \"conventions\": {\"world\": \"X east, Y north, Z up, ground Z = 0, metres\", "
+       "\"camera\": \"x right, y down, z forward (OpenCV)\", \"pose\": \"camera-to-world 3x4, row-major\", "
+       "\"pixel_centre\": \"(col + 0.5, row + 0.5)\", \"depth\": \"uint16 PNG, camera-frame z in cm, 0 = sky "
+       "/ "
+       "none / beyond 655.35 m\", \"categories\": {\"1\": \"pedestrian\", \"4\": \"car\", \"5\": \"van\", "
+       "\"6\": "
+       "\"truck\", \"9\": \"bus\"}},\n  \"sequences\": [";
+  for (size_t s = 0; s < out.size(); ++s) {
+    const SynthSequenceSummary& sum = out[s];
+    const synth::Intrinsics& k = worlds[s].intrinsics;
+    std::string jerks;
+    for (int f : sum.jerk_frames) jerks.append(jerks.empty() ? "" : ", ").append(std::to_string(f));
+    j += std::string(s ? "," : "") + "\n    {\"name\": \"" + sum.name +
+         "\", \"seed\": " + std::to_string(worlds[s].options.seed) +
+         ", \"frames\": " + std::to_string(sum.frames) + ", \"width\": " + std::to_string(o.width) +
+         ", \"height\": " + std::to_string(o.height) + ", \"fps\": " + fmt("%.10g", o.fps) +
+         ",\n     \"K\": [" + fmt("%.17g", k.fx) + ", 0, " + fmt("%.17g", k.cx) + ", 0, " +
+         fmt("%.17g", k.fy) + ", " + fmt("%.17g", k.cy) + ", 0, 0, 1]" + ",\n     \"jerk_frames\": [" +
+         jerks + "],\n     \"objects\": " + json_counts(sum.objects) +
+         ", \"annotated_objects\": " + json_counts(sum.annotated) +
+         ", \"annotation_rows\": " + std::to_string(sum.rows) +
+         ",\n     \"files\": {\"images\": \"sequences/" + sum.name + "/%07d.jpg\", \"depth\": \"depth/" +
+         sum.name + "/%07d.png\", \"annotations\": \"annotations/" + sum.name +
+         ".txt\", \"poses\": \"poses/" + sum.name + ".txt\", \"calib\": \"calib/" + sum.name + ".txt\"}}";
+  }
+  j += "\n  ]\n}\n";
+  write_file_atomic(root + "manifest.json", j);
+  return out;
+}
+
+}  // namespace depthmot::apps

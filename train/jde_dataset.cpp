@@ -1,0 +1,619 @@
+#include "train/jde_dataset.h"
+
+#include <algorithm>
+#include <cctype>
+#include <cerrno>
+#include <cmath>
+#include <cstdint>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <opencv2/imgcodecs.hpp>
+#include <sstream>
+#include <stdexcept>
+
+namespace depthmot::train {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string read_text(const std::string& path, const char* what) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) throw std::runtime_error(path + ": missing " + what);
+  std::ostringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+// ---------------------------------------------------------------------------------------------------
+// A small JSON reader: full syntax, but only objects and strings keep their contents.
+
+struct Json {
+  enum class Kind { Object, Array, String, Number, Bool, Null } kind = Kind::Null;
+  std::string str;
+  std::vector<std::pair<std::string, Json>> members;
+  size_t pos = 0;  // offset of the value in the text, for messages
+};
+
+const char* kind_name(Json::Kind k) {
+  switch (k) {
+    case Json::Kind::Object:
+      return "an object";
+    case Json::Kind::Array:
+      return "an array";
+    case Json::Kind::String:
+      return "a string";
+    case Json::Kind::Number:
+      return "a number";
+    case Json::Kind::Bool:
+      return "a boolean";
+    case Json::Kind::Null:
+      return "null";
+  }
+  return "?";
+}
+
+// "path:line:column" of a byte offset (1-based).
+std::string text_position(const std::string& path, const std::string& text, size_t pos) {
+  size_t line = 1, col = 1;
+  for (size_t i = 0; i < pos && i < text.size(); ++i) {
+    if (text[i] == '\n') {
+      ++line;
+      col = 1;
+    } else {
+      ++col;
+    }
+  }
+  return path + ":" + std::to_string(line) + ":" + std::to_string(col);
+}
+
+class JsonParser {
+ public:
+  JsonParser(const std::string& path, const std::string& text) : path_(path), text_(text) {}
+
+  Json parse_document() {
+    Json v = value(0);
+    skip_ws();
+    if (pos_ != text_.size()) fail("unexpected text after the JSON value");
+    return v;
+  }
+
+  [[noreturn]] void fail(const std::string& reason) const { fail_at(pos_, reason); }
+  [[noreturn]] void fail_at(size_t pos, const std::string& reason) const {
+    throw std::runtime_error(text_position(path_, text_, pos) + ": " + reason);
+  }
+
+ private:
+  void skip_ws() {
+    while (pos_ < text_.size() &&
+           (text_[pos_] == ' ' || text_[pos_] == '\t' || text_[pos_] == '\n' || text_[pos_] == '\r'))
+      ++pos_;
+  }
+
+  char peek() const { return pos_ < text_.size() ? text_[pos_] : '\0'; }
+
+  [[noreturn]] void fail_expected(const char* what) const {
+    if (pos_ >= text_.size()) fail(std::string("unexpected end of the file, expected ") + what);
+    fail(std::string("expected ") + what);
+  }
+
+  void expect(char c, const char* what) {
+    skip_ws();
+    if (peek() != c) fail_expected(what);
+    ++pos_;
+  }
+
+  bool literal(const char* word) {
+    const size_t n = std::char_traits<char>::length(word);
+    if (text_.compare(pos_, n, word) != 0) return false;
+    pos_ += n;
+    return true;
+  }
+
+  Json value(int depth) {
+    if (depth > 64) fail("nesting deeper than 64 levels");
+    skip_ws();
+    Json v;
+    v.pos = pos_;
+    const char c = peek();
+    if (c == '{') {
+      v.kind = Json::Kind::Object;
+      ++pos_;
+      skip_ws();
+      if (peek() == '}') {
+        ++pos_;
+        return v;
+      }
+      for (;;) {
+        skip_ws();
+        if (peek() != '"') fail_expected("a string key");
+        std::string key = string_body();
+        expect(':', "':' after an object key");
+        v.members.emplace_back(std::move(key), value(depth + 1));
+        skip_ws();
+        if (peek() == ',') {
+          ++pos_;
+          continue;
+        }
+        expect('}', "',' or '}' in an object");
+        return v;
+      }
+    }
+    if (c == '[') {
+      v.kind = Json::Kind::Array;
+      ++pos_;
+      skip_ws();
+      if (peek() == ']') {
+        ++pos_;
+        return v;
+      }
+      for (;;) {
+        value(depth + 1);  // array contents are not needed
+        skip_ws();
+        if (peek() == ',') {
+          ++pos_;
+          continue;
+        }
+        expect(']', "',' or ']' in an array");
+        return v;
+      }
+    }
+    if (c == '"') {
+      v.kind = Json::Kind::String;
+      v.str = string_body();
+      return v;
+    }
+    if (c == '-' || (c >= '0' && c <= '9')) {
+      v.kind = Json::Kind::Number;
+      number();
+      return v;
+    }
+    if (literal("true") || literal("false")) {
+      v.kind = Json::Kind::Bool;
+      return v;
+    }
+    if (literal("null")) return v;
+    if (c == '\0') fail("unexpected end of the file");
+    fail(std::string("unexpected character '") + c + "'");
+  }
+
+  void number() {
+    const size_t start = pos_;
+    if (peek() == '-') ++pos_;
+    auto digits = [&] {
+      const size_t s = pos_;
+      while (peek() >= '0' && peek() <= '9') ++pos_;
+      return pos_ > s;
+    };
+    if (!digits()) fail_at(start, "malformed number");
+    if (peek() == '.') {
+      ++pos_;
+      if (!digits()) fail_at(start, "malformed number");
+    }
+    if (peek() == 'e' || peek() == 'E') {
+      ++pos_;
+      if (peek() == '+' || peek() == '-') ++pos_;
+      if (!digits()) fail_at(start, "malformed number");
+    }
+  }
+
+  unsigned hex4() {
+    unsigned u = 0;
+    for (int i = 0; i < 4; ++i) {
+      const char h = peek();
+      unsigned d;
+      if (h >= '0' && h <= '9')
+        d = unsigned(h - '0');
+      else if (h >= 'a' && h <= 'f')
+        d = unsigned(h - 'a' + 10);
+      else if (h >= 'A' && h <= 'F')
+        d = unsigned(h - 'A' + 10);
+      else
+        fail("expected 4 hex digits after \\u");
+      u = u * 16 + d;
+      ++pos_;
+    }
+    return u;
+  }
+
+  static void put_utf8(std::string& out, unsigned cp) {
+    if (cp < 0x80) {
+      out += char(cp);
+    } else if (cp < 0x800) {
+      out += char(0xC0 | (cp >> 6));
+      out += char(0x80 | (cp & 0x3F));
+    } else if (cp < 0x10000) {
+      out += char(0xE0 | (cp >> 12));
+      out += char(0x80 | ((cp >> 6) & 0x3F));
+      out += char(0x80 | (cp & 0x3F));
+    } else {
+      out += char(0xF0 | (cp >> 18));
+      out += char(0x80 | ((cp >> 12) & 0x3F));
+      out += char(0x80 | ((cp >> 6) & 0x3F));
+      out += char(0x80 | (cp & 0x3F));
+    }
+  }
+
+  // At the opening quote; returns the unescaped text.
+  std::string string_body() {
+    const size_t start = pos_++;
+    std::string out;
+    for (;;) {
+      if (pos_ >= text_.size()) fail_at(start, "unterminated string");
+      const char c = text_[pos_++];
+      if (c == '"') return out;
+      if (static_cast<unsigned char>(c) < 0x20) fail_at(pos_ - 1, "control character in a string");
+      if (c != '\\') {
+        out += c;
+        continue;
+      }
+      const char e = peek();
+      ++pos_;
+      switch (e) {
+        case '"':
+          out += '"';
+          break;
+        case '\\':
+          out += '\\';
+          break;
+        case '/':
+          out += '/';
+          break;
+        case 'b':
+          out += '\b';
+          break;
+        case 'f':
+          out += '\f';
+          break;
+        case 'n':
+          out += '\n';
+          break;
+        case 'r':
+          out += '\r';
+          break;
+        case 't':
+          out += '\t';
+          break;
+        case 'u': {
+          unsigned cp = hex4();
+          if (cp >= 0xD800 && cp < 0xDC00 && literal("\\u")) {
+            const unsigned lo = hex4();
+            if (lo < 0xDC00 || lo >= 0xE000) fail("invalid UTF-16 surrogate pair");
+            cp = 0x10000 + ((cp - 0xD800) << 10) + (lo - 0xDC00);
+          }
+          put_utf8(out, cp);
+          break;
+        }
+        default:
+          fail_at(pos_ - 2, "invalid escape in a string");
+      }
+    }
+  }
+
+  const std::string& path_;
+  const std::string& text_;
+  size_t pos_ = 0;
+};
+
+// ---------------------------------------------------------------------------------------------------
+// Labels and images
+
+struct Report {
+  const JdeOptions& options;
+  LoadReport& report;
+  void add(const std::string& message, int64_t LoadReport::*counter) {
+    if (!options.skip_bad) throw std::runtime_error(message);
+    ++(report.*counter);
+    if (report.messages.size() < options.max_messages) report.messages.push_back(message);
+  }
+};
+
+bool parse_double(const std::string& token, double* out) {
+  char* end = nullptr;
+  errno = 0;
+  const double v = std::strtod(token.c_str(), &end);
+  if (end == token.c_str() || *end != '\0' || errno == ERANGE) return false;
+  *out = v;
+  return true;
+}
+
+// Reads one label file into pixel boxes; a missing file is an image without objects.
+std::vector<Annotation> read_labels(const std::string& path, ImageSize size, Report& rep) {
+  std::vector<Annotation> boxes;
+  std::ifstream f(path);
+  if (!f) return boxes;
+  std::string line;
+  int64_t lineno = 0;
+  while (std::getline(f, line)) {
+    ++lineno;
+    std::istringstream ss(line);
+    std::vector<std::string> tok;
+    for (std::string t; ss >> t;) tok.push_back(t);
+    if (tok.empty()) continue;
+    const std::string where = path + ":" + std::to_string(lineno) + ": ";
+    if (tok.size() != 6) {
+      rep.add(where + "expected 6 fields 'class id cx cy w h', got " + std::to_string(tok.size()),
+              &LoadReport::skipped_rows);
+      continue;
+    }
+    double v[6];
+    int bad = -1;
+    for (int i = 0; i < 6 && bad < 0; ++i)
+      if (!parse_double(tok[static_cast<size_t>(i)], &v[i]) || !std::isfinite(v[i])) bad = i;
+    std::string reason;
+    if (bad >= 0) {
+      reason = "expected a number, got '" + tok[static_cast<size_t>(bad)] + "'";
+    } else if (v[0] != std::floor(v[0]) || v[0] < 0 || v[0] > 1e6) {
+      reason = "expected a non-negative integer class, got '" + tok[0] + "'";
+    } else if (v[1] != std::floor(v[1]) || v[1] < -1 || v[1] > 9e15) {
+      reason = "expected an integer id >= -1, got '" + tok[1] + "'";
+    } else if (v[4] < 0 || v[5] < 0) {
+      reason = "expected w, h >= 0, got " + tok[4] + " " + tok[5];
+    }
+    if (!reason.empty()) {
+      rep.add(where + reason, &LoadReport::skipped_rows);
+      continue;
+    }
+    Annotation a;
+    a.cls = static_cast<int>(v[0]);
+    a.id = static_cast<int64_t>(v[1]);
+    a.x = static_cast<float>((v[2] - v[4] / 2) * size.width);
+    a.y = static_cast<float>((v[3] - v[5] / 2) * size.height);
+    a.w = static_cast<float>(v[4] * size.width);
+    a.h = static_cast<float>(v[5] * size.height);
+    boxes.push_back(a);
+  }
+  return boxes;
+}
+
+// The last run of digits of the file name without extension, or -1.
+int64_t file_number(const fs::path& p) {
+  const std::string stem = p.stem().string();
+  size_t end = stem.size();
+  while (end > 0 && !std::isdigit(static_cast<unsigned char>(stem[end - 1]))) --end;
+  size_t begin = end;
+  while (begin > 0 && std::isdigit(static_cast<unsigned char>(stem[begin - 1]))) --begin;
+  if (begin == end || end - begin > 9) return -1;
+  return std::stoll(stem.substr(begin, end - begin));
+}
+
+std::vector<std::string> read_list(const std::string& path) {
+  std::istringstream ss(read_text(path, "image list file"));
+  std::vector<std::string> out;
+  for (std::string line; std::getline(ss, line);) {
+    const size_t b = line.find_first_not_of(" \t\r\n");
+    if (b == std::string::npos) continue;
+    const size_t e = line.find_last_not_of(" \t\r\n");
+    out.push_back(line.substr(b, e - b + 1));
+  }
+  return out;
+}
+
+// Groups images into sequences (see the header) and fills the index.
+class IndexBuilder {
+ public:
+  explicit IndexBuilder(const JdeOptions& options) : options_(options) { index_.layout = "jde"; }
+
+  void add_list(const std::string& list_path, const std::string& root) {
+    Report rep{options_, index_.report};
+    for (const std::string& line : read_list(list_path)) {
+      const fs::path image = (fs::path(root) / line).lexically_normal();
+      const std::string image_str = image.string();
+      if (!fs::is_regular_file(image)) {
+        rep.add(image_str + ": missing image (listed in " + list_path + ")", &LoadReport::skipped_frames);
+        continue;
+      }
+      ImageSize size;
+      try {
+        size = image_size(image_str);
+      } catch (const std::runtime_error& e) {
+        rep.add(e.what(), &LoadReport::skipped_frames);
+        continue;
+      }
+      FrameRecord fr;
+      fr.image = image_str;
+      fr.frame = static_cast<int>(file_number(image));
+      fr.boxes = read_labels(jde_label_path(image_str), size, rep);
+      const std::string dir = image.parent_path().string();
+      auto it = seq_of_dir_.find(dir);
+      if (it == seq_of_dir_.end()) {
+        it = seq_of_dir_.emplace(dir, index_.sequences.size()).first;
+        SequenceRecord s;
+        s.name = image.parent_path().filename().string();
+        s.dir = dir;
+        index_.sequences.push_back(std::move(s));
+        sizes_.emplace_back();
+      }
+      index_.sequences[it->second].frames.push_back(std::move(fr));
+      sizes_[it->second].push_back(size);
+    }
+  }
+
+  DatasetIndex finish() {
+    for (size_t s = 0; s < index_.sequences.size(); ++s) {
+      SequenceRecord& seq = index_.sequences[s];
+      std::vector<FrameRecord>& frames = seq.frames;
+      std::vector<int> numbers;
+      for (const FrameRecord& f : frames) numbers.push_back(f.frame);
+      std::vector<int> sorted = numbers;
+      std::sort(sorted.begin(), sorted.end());
+      const bool numbered =
+          sorted.front() >= 0 && std::adjacent_find(sorted.begin(), sorted.end()) == sorted.end();
+      if (numbered) {
+        std::stable_sort(frames.begin(), frames.end(),
+                         [](const FrameRecord& a, const FrameRecord& b) { return a.frame < b.frame; });
+      } else {
+        for (size_t i = 0; i < frames.size(); ++i) frames[i].frame = static_cast<int>(i + 1);
+      }
+      const std::vector<ImageSize>& sz = sizes_[s];
+      const bool same = std::all_of(sz.begin(), sz.end(), [&](const ImageSize& a) {
+        return a.width == sz[0].width && a.height == sz[0].height;
+      });
+      if (same) {
+        seq.width = sz[0].width;
+        seq.height = sz[0].height;
+      }
+    }
+    return std::move(index_);
+  }
+
+ private:
+  const JdeOptions& options_;
+  DatasetIndex index_;
+  std::map<std::string, size_t> seq_of_dir_;
+  std::vector<std::vector<ImageSize>> sizes_;
+};
+
+uint32_t be16(const unsigned char* p) {
+  return uint32_t(p[0]) << 8 | p[1];
+}
+uint32_t be32(const unsigned char* p) {
+  return uint32_t(p[0]) << 24 | uint32_t(p[1]) << 16 | uint32_t(p[2]) << 8 | p[3];
+}
+uint32_t le32(const unsigned char* p) {
+  return uint32_t(p[3]) << 24 | uint32_t(p[2]) << 16 | uint32_t(p[1]) << 8 | p[0];
+}
+
+bool jpeg_size(std::ifstream& f, ImageSize* size) {
+  unsigned char b[8];
+  for (int guard = 0; guard < 100000; ++guard) {
+    int c = f.get();
+    if (c != 0xFF) return false;  // each segment starts with a marker
+    while (c == 0xFF) c = f.get();
+    if (c == EOF) return false;
+    if (c == 0xD8 || c == 0x01 || (c >= 0xD0 && c <= 0xD7)) continue;  // no length
+    if (c == 0xD9 || c == 0xDA) return false;                          // no frame header before the scan
+    if (!f.read(reinterpret_cast<char*>(b), 2)) return false;
+    const uint32_t len = be16(b);
+    if (len < 2) return false;
+    const bool sof = c >= 0xC0 && c <= 0xCF && c != 0xC4 && c != 0xC8 && c != 0xCC;
+    if (sof) {
+      if (len < 7 || !f.read(reinterpret_cast<char*>(b), 5)) return false;
+      size->height = static_cast<int>(be16(b + 1));
+      size->width = static_cast<int>(be16(b + 3));
+      return true;
+    }
+    f.seekg(static_cast<std::streamoff>(len - 2), std::ios::cur);
+  }
+  return false;
+}
+
+}  // namespace
+
+// -----------------------------------------------------------------------------------------------------
+
+bool read_image_header(const std::string& path, ImageSize* size) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) return false;
+  unsigned char h[26] = {};
+  f.read(reinterpret_cast<char*>(h), sizeof(h));
+  const std::streamsize n = f.gcount();
+  ImageSize s;
+  static const unsigned char kPng[8] = {0x89, 'P', 'N', 'G', 0x0D, 0x0A, 0x1A, 0x0A};
+  if (n >= 24 && std::equal(kPng, kPng + 8, h) && std::equal(h + 12, h + 16, "IHDR")) {
+    s.width = static_cast<int>(be32(h + 16));
+    s.height = static_cast<int>(be32(h + 20));
+  } else if (n >= 26 && h[0] == 'B' && h[1] == 'M') {
+    if (le32(h + 14) == 12) {  // BITMAPCOREHEADER: 16-bit sizes
+      s.width = h[18] | h[19] << 8;
+      s.height = h[20] | h[21] << 8;
+    } else {
+      s.width = static_cast<int32_t>(le32(h + 18));
+      s.height = std::abs(static_cast<int32_t>(le32(h + 22)));  // negative: top-down rows
+    }
+  } else if (n >= 2 && h[0] == 0xFF && h[1] == 0xD8) {
+    f.clear();
+    f.seekg(2);
+    if (!jpeg_size(f, &s)) return false;
+  } else {
+    return false;
+  }
+  if (s.width <= 0 || s.height <= 0) return false;
+  *size = s;
+  return true;
+}
+
+ImageSize image_size(const std::string& path) {
+  ImageSize s;
+  if (read_image_header(path, &s)) return s;
+  if (!fs::is_regular_file(path)) throw std::runtime_error(path + ": missing image");
+  const cv::Mat m = cv::imread(path, cv::IMREAD_UNCHANGED);
+  if (m.empty())
+    throw std::runtime_error(path + ": unreadable image (no JPEG / PNG / BMP header, OpenCV failed)");
+  return {m.cols, m.rows};
+}
+
+std::string jde_label_path(const std::string& image_path) {
+  const fs::path p(image_path);
+  int last = -1, i = 0;
+  for (const fs::path& c : p.parent_path()) {
+    if (c == "images") last = i;
+    ++i;
+  }
+  if (last < 0)
+    throw std::runtime_error(image_path + ": no 'images' folder in the path to derive the label file from");
+  fs::path out;
+  i = 0;
+  for (const fs::path& c : p.parent_path()) out /= (i++ == last ? fs::path("labels_with_ids") : c);
+  out /= p.filename();
+  out.replace_extension(".txt");
+  return out.string();
+}
+
+JdeConfig read_jde_config(const std::string& json_path) {
+  const std::string text = read_text(json_path, "data config file");
+  JsonParser parser(json_path, text);
+  const Json doc = parser.parse_document();
+  if (doc.kind != Json::Kind::Object) parser.fail_at(doc.pos, "expected a JSON object at the top level");
+  JdeConfig cfg;
+  bool has_root = false;
+  for (const auto& [key, value] : doc.members) {
+    if (key == "root") {
+      if (value.kind != Json::Kind::String)
+        parser.fail_at(value.pos, std::string("\"root\": expected a string, got ") + kind_name(value.kind));
+      cfg.root = value.str;
+      has_root = true;
+    } else if (value.kind == Json::Kind::Object) {
+      std::vector<std::pair<std::string, std::string>> lists;
+      for (const auto& [name, path] : value.members) {
+        if (path.kind != Json::Kind::String)
+          parser.fail_at(path.pos, std::string("\"") + key + "\".\"" + name +
+                                       "\": expected a list file path string, got " + kind_name(path.kind));
+        lists.emplace_back(name, path.str);
+      }
+      cfg.splits.emplace_back(key, std::move(lists));
+    }
+  }
+  if (!has_root) throw std::runtime_error(json_path + ": no \"root\" key");
+  return cfg;
+}
+
+DatasetIndex read_jde(const std::string& json_path, const std::string& base_dir, const JdeOptions& options) {
+  const JdeConfig cfg = read_jde_config(json_path);
+  const fs::path base = base_dir.empty() ? fs::path(json_path).parent_path() : fs::path(base_dir);
+  const auto split = std::find_if(cfg.splits.begin(), cfg.splits.end(),
+                                  [&](const auto& s) { return s.first == options.split; });
+  if (split == cfg.splits.end()) {
+    std::string keys;
+    for (const auto& s : cfg.splits) {
+      if (!keys.empty()) keys += ", ";
+      keys += s.first;
+    }
+    throw std::runtime_error(json_path + ": no split \"" + options.split + "\" (has: " + keys + ")");
+  }
+  const std::string root = (base / cfg.root).lexically_normal().string();
+  IndexBuilder builder(options);
+  for (const auto& [name, list] : split->second)
+    builder.add_list((base / list).lexically_normal().string(), root);
+  return builder.finish();
+}
+
+DatasetIndex read_jde_list(const std::string& list_path, const std::string& root, const JdeOptions& options) {
+  IndexBuilder builder(options);
+  builder.add_list(list_path, root);
+  return builder.finish();
+}
+
+}  // namespace depthmot::train
