@@ -49,6 +49,7 @@ add_executable(depthmot_tests
   test_datasets.cpp
   test_jde_dataset.cpp
   test_depth_metrics.cpp
+  test_synth_dataset.cpp
 )
 target_link_libraries(depthmot_tests PRIVATE catch_main eval_common apps_common train tracker core nn depth Catch2::Catch2)
 target_compile_definitions(depthmot_tests PRIVATE DEPTHMOT_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures")

@@ -6,6 +6,7 @@
 //
 // Conventions: boxes are tlwh in original image pixels (x, y = top-left corner); frame numbers are the
 // dataset's own, 1-based; ids are the dataset's own track ids (-1 = no identity).
+#include <array>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -28,14 +29,22 @@ struct FrameRecord {
   std::string image;  // path of the image file
   std::vector<Annotation> boxes;
   std::vector<Annotation> ignore;
+  /// Ground truth that only depthmot-synth output has (empty / false otherwise): the depth map (16-bit
+  /// PNG, camera-frame z in centimetres, 0 = none) and the camera-to-world pose (3x4, row-major; camera
+  /// axes x right, y down, z forward).
+  std::string depth;
+  bool has_pose = false;
+  std::array<double, 12> pose{};
 };
 
 /// One sequence: frames in ascending frame number (frames without an image file are absent).
 struct SequenceRecord {
   std::string name;
-  std::string dir;            // the sequence's image folder
-  double frame_rate = 30;     // seqinfo.ini when known, else 30 (VisDrone / UAVDT ship none)
-  int width = 0, height = 0;  // seqinfo.ini when known, else 0 (decoded lazily)
+  std::string dir;                // the sequence's image folder
+  double frame_rate = 30;         // seqinfo.ini when known, else 30 (VisDrone / UAVDT ship none)
+  int width = 0, height = 0;      // seqinfo.ini when known, else 0 (decoded lazily)
+  bool has_calib = false;         // pinhole intrinsics known (depthmot-synth's calib/<seq>.txt)
+  std::array<double, 4> calib{};  // fx, fy, cx, cy in pixels of the original frames (pixel i spans [i, i+1))
   std::vector<FrameRecord> frames;
 };
 

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -249,6 +250,72 @@ std::vector<std::pair<int, std::string>> list_frame_images(const std::string& di
   return {frames.begin(), frames.end()};
 }
 
+namespace {
+
+// Lines of whitespace- or comma-separated numbers: (line number, values), blank lines skipped.
+std::vector<std::pair<int, std::vector<double>>> read_number_lines(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw BadInput(path + ": cannot open file");
+  std::vector<std::pair<int, std::vector<double>>> out;
+  std::string text;
+  for (int line = 1; std::getline(in, text); ++line) {
+    for (char& c : text)
+      if (c == ',') c = ' ';
+    std::istringstream fields(text);
+    std::vector<double> v;
+    std::string f;
+    while (fields >> f) {
+      char* end = nullptr;
+      const double x = std::strtod(f.c_str(), &end);
+      if (*end != '\0' || !std::isfinite(x))
+        throw BadInput(where(path, line) + "non-numeric field '" + f + "'");
+      v.push_back(x);
+    }
+    if (!v.empty()) out.emplace_back(line, std::move(v));
+  }
+  return out;
+}
+
+// depthmot-synth's ground truth beside the VisDrone layout, when present: calib/<seq>.txt (fx fy cx cy),
+// depth/<seq>/<frame>.png and poses/<seq>.txt (frame, then the 12 numbers of the camera-to-world 3x4).
+template <class OnBad>
+void attach_synth_ground_truth(const std::string& root, SequenceRecord& seq, OnBad bad) {
+  const fs::path base(root);
+  const std::string calib = (base / "calib" / (seq.name + ".txt")).string();
+  if (fs::is_regular_file(calib)) {
+    const auto lines = read_number_lines(calib);
+    if (lines.empty() || lines[0].second.size() != 4 || lines[0].second[0] <= 0 || lines[0].second[1] <= 0)
+      throw BadInput(where(calib, lines.empty() ? 1 : lines[0].first) +
+                     "expected 'fx fy cx cy' with fx, fy > 0");
+    seq.has_calib = true;
+    for (size_t k = 0; k < 4; ++k) seq.calib[k] = lines[0].second[k];
+  }
+  std::map<int, FrameRecord*> by_frame;
+  for (FrameRecord& f : seq.frames) by_frame[f.frame] = &f;
+  const fs::path depth_dir = base / "depth" / seq.name;
+  if (fs::is_directory(depth_dir))
+    for (const auto& [frame, path] : list_frame_images(depth_dir.string()))
+      if (auto it = by_frame.find(frame); it != by_frame.end()) it->second->depth = path;
+  const std::string poses = (base / "poses" / (seq.name + ".txt")).string();
+  if (!fs::is_regular_file(poses)) return;
+  for (const auto& [line, v] : read_number_lines(poses)) {
+    try {
+      if (v.size() != 13 || v[0] < 1 || v[0] != std::floor(v[0]))
+        throw BadInput(where(poses, line) + "expected a frame number and 12 pose values, got " +
+                       std::to_string(v.size()) + " values");
+      const auto it = by_frame.find(int(v[0]));
+      if (it == by_frame.end())
+        throw BadInput(where(poses, line) + "frame " + std::to_string(int(v[0])) + " has no image");
+      it->second->has_pose = true;
+      for (size_t k = 0; k < 12; ++k) it->second->pose[k] = v[k + 1];
+    } catch (const BadInput& e) {
+      bad(e.what());
+    }
+  }
+}
+
+}  // namespace
+
 DatasetIndex load_visdrone(const std::string& root, const DatasetOptions& options) {
   const std::string seq_root = (fs::path(root) / "sequences").string();
   const std::string ann_root = (fs::path(root) / "annotations").string();
@@ -284,6 +351,7 @@ DatasetIndex load_visdrone(const std::string& root, const DatasetOptions& option
             bad(e.what());
           }
         }
+        attach_synth_ground_truth(root, seq, bad);
         return seq;
       });
 }

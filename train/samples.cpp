@@ -307,10 +307,14 @@ TrainingSample load_sample(const DatasetIndex& index, const SampleRef& ref, cons
   out.boxes = std::move(boxes);
   out.ignore = std::move(ignore);
 
-  // K of the input: the normalised K of the original frame through the resize (and flip).
-  const double fx = o.intrinsics[0] * out.orig_w * cur_map.sx, fy = o.intrinsics[1] * out.orig_h * cur_map.sy;
-  double cx = o.intrinsics[2] * out.orig_w * cur_map.sx + cur_map.tx;
-  const double cy = o.intrinsics[3] * out.orig_h * cur_map.sy + cur_map.ty;
+  // K of the input: the sequence's calibration (or the normalised default) through the resize (and flip).
+  const std::array<double, 4> k0 =
+      seq.has_calib ? seq.calib
+                    : std::array<double, 4>{o.intrinsics[0] * out.orig_w, o.intrinsics[1] * out.orig_h,
+                                            o.intrinsics[2] * out.orig_w, o.intrinsics[3] * out.orig_h};
+  const double fx = k0[0] * cur_map.sx, fy = k0[1] * cur_map.sy;
+  double cx = k0[2] * cur_map.sx + cur_map.tx;
+  const double cy = k0[3] * cur_map.sy + cur_map.ty;
   if (out.flipped) cx = o.width - cx;
   out.K =
       core::from_vector<float>({float(fx), 0.f, float(cx), 0.f, float(fy), float(cy), 0.f, 0.f, 1.f}, {3, 3});

@@ -72,7 +72,9 @@ struct SampleOptions {
   int max_objs = 500;  // K
   int down_ratio = 4;
   bool ltrb = true;
-  std::array<double, 4> intrinsics = {0.58, 1.92, 0.5, 0.5};  // fx/w, fy/h, cx/w, cy/h of the original frame
+  /// fx/w, fy/h, cx/w, cy/h of the original frame, used for sequences without a calibration
+  /// (SequenceRecord::has_calib, e.g. depthmot-synth's calib/<seq>.txt, takes precedence).
+  std::array<double, 4> intrinsics = {0.58, 1.92, 0.5, 0.5};
   uint64_t seed = 0;
 };
 
