@@ -112,6 +112,44 @@ std::string encode_depth(const synth::Frame& f, const std::vector<int>& params, 
   return encode(".png", depth, params, path);
 }
 
+// One tile of the preview sheet: the frame with its boxes and ids above its depth (inverse depth through
+// the turbo colour map, black where there is none), each scaled to at most 480 px wide.
+cv::Mat preview_tile(const synth::Frame& f) {
+  const cv::Mat rgb(f.height, f.width, CV_8UC3, const_cast<uint8_t*>(f.rgb.data()));
+  cv::Mat bgr, inv(f.height, f.width, CV_8UC1), depth;
+  cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
+  float zmin = 0, zmax = 0;
+  for (float z : f.depth)
+    if (z > 0) {
+      zmin = zmin == 0 ? z : std::min(zmin, z);
+      zmax = std::max(zmax, z);
+    }
+  // Inverse depth stretched over the frame's range: near = red, far = blue.
+  const double lo = zmax > 0 ? 1.0 / zmax : 0, hi = zmin > 0 ? 1.0 / zmin : 1;
+  for (int r = 0; r < f.height; ++r)
+    for (int c = 0; c < f.width; ++c) {
+      const float z = f.depth[static_cast<size_t>(r) * f.width + c];
+      inv.at<uint8_t>(r, c) =
+          z > 0 ? cv::saturate_cast<uint8_t>(1 + 254.0 * (1.0 / z - lo) / std::max(1e-12, hi - lo)) : 0;
+    }
+  cv::applyColorMap(inv, depth, cv::COLORMAP_TURBO);
+  depth.setTo(cv::Scalar(0, 0, 0), inv == 0);
+  const double scale = std::min(1.0, 480.0 / f.width);
+  for (const train::Annotation& a : f.annotations) {
+    const cv::Scalar colour = a.cls == 1 ? cv::Scalar(60, 220, 60) : cv::Scalar(40, 160, 255);
+    cv::rectangle(bgr, cv::Rect2f(a.x, a.y, a.w, a.h), colour, std::max(1, int(std::lround(1 / scale))));
+    cv::putText(bgr, std::to_string(a.id), cv::Point(int(a.x), std::max(10, int(a.y) - 2)),
+                cv::FONT_HERSHEY_SIMPLEX, 0.4 / scale, colour, std::max(1, int(std::lround(1 / scale))));
+  }
+  cv::putText(bgr, "frame " + std::to_string(f.frame), cv::Point(8, int(24 / scale)),
+              cv::FONT_HERSHEY_SIMPLEX, 0.6 / scale, cv::Scalar(255, 255, 255),
+              std::max(1, int(std::lround(2 / scale))));
+  cv::Mat tile;
+  cv::vconcat(bgr, depth, tile);
+  cv::resize(tile, tile, cv::Size(), scale, scale, cv::INTER_AREA);
+  return tile;
+}
+
 struct Row {
   int frame;
   train::Annotation a;
@@ -286,6 +324,10 @@ std::vector<SynthSequenceSummary> write_synth_dataset(const SynthOptions& o, boo
     std::filesystem::create_directories(image_dir, ec);
     std::filesystem::create_directories(depth_dir, ec);
     std::vector<std::vector<train::Annotation>> per_frame(world.frames());
+    // Four evenly spaced frames (all of a shorter sequence) for the preview sheet.
+    std::map<int, cv::Mat> preview;
+    for (int k = 0; k < std::min(4, world.frames()); ++k)
+      preview[world.frames() <= 4 ? k : k * (world.frames() - 1) / 3] = cv::Mat();
     std::exception_ptr error;
 #pragma omp parallel
     {
@@ -299,6 +341,7 @@ std::vector<SynthSequenceSummary> write_synth_dataset(const SynthOptions& o, boo
           write_file_atomic(image_path, encode_rgb(f, jpeg_params, image_path));
           write_file_atomic(depth_path, encode_depth(f, png_params, depth_path));
           per_frame[i] = f.annotations;
+          if (auto it = preview.find(i); it != preview.end()) it->second = preview_tile(f);
         } catch (...) {
 #pragma omp critical(synth_error)
           if (!error) error = std::current_exception();
@@ -308,6 +351,13 @@ std::vector<SynthSequenceSummary> write_synth_dataset(const SynthOptions& o, boo
       }
     }
     if (error) std::rethrow_exception(error);
+    std::vector<cv::Mat> tiles;
+    for (auto& kv : preview) tiles.push_back(kv.second);
+    cv::Mat sheet;
+    cv::hconcat(tiles, sheet);
+    std::filesystem::create_directories(root + "preview", ec);
+    const std::string preview_path = root + "preview/" + sum.name + ".jpg";
+    write_file_atomic(preview_path, encode(".jpg", sheet, {cv::IMWRITE_JPEG_QUALITY, 90}, preview_path));
     for (int i = 0; i < world.frames(); ++i) {
       for (const train::Annotation& a : per_frame[i]) {
         rows.push_back({i + 1, a});
@@ -383,7 +433,8 @@ std::vector<SynthSequenceSummary> write_synth_dataset(const SynthOptions& o, boo
          ", \"annotation_rows\": " + std::to_string(sum.rows) +
          ",\n     \"files\": {\"images\": \"sequences/" + sum.name + "/%07d.jpg\", \"depth\": \"depth/" +
          sum.name + "/%07d.png\", \"annotations\": \"annotations/" + sum.name +
-         ".txt\", \"poses\": \"poses/" + sum.name + ".txt\", \"calib\": \"calib/" + sum.name + ".txt\"}}";
+         ".txt\", \"poses\": \"poses/" + sum.name + ".txt\", \"calib\": \"calib/" + sum.name +
+         ".txt\", \"preview\": \"preview/" + sum.name + ".jpg\"}}";
   }
   j += "\n  ]\n}\n";
   write_file_atomic(root + "manifest.json", j);

@@ -15,6 +15,7 @@
 //   DIR/poses/<seq>.txt               `frame r11 r12 r13 t1 r21 r22 r23 t2 r31 r32 r33 t3` (camera-to-world
 //                                     3x4, row-major, %.17g), camera axes x right, y down, z forward
 //   DIR/calib/<seq>.txt               `fx fy cx cy` (pixels; pixel centres at col + 0.5, row + 0.5)
+//   DIR/preview/<seq>.jpg             a picture to look at: four frames with boxes and ids above their depth
 //   DIR/manifest.json                 tool version, seed, every option, conventions, per sequence: name,
 //                                     seed, frames, size, K, jerk frames, object counts, files
 // Every file is written atomically; the same options give byte-identical files. Files of an earlier run

@@ -375,7 +375,8 @@ TEST_CASE("synth writer produces the VisDrone layout, byte-identical for a seed"
   for (const auto& e : fs::recursive_directory_iterator(d1.path))
     if (e.is_regular_file()) files.push_back(fs::relative(e.path(), d1.path).string());
   std::sort(files.begin(), files.end());
-  CHECK(files.size() == 2u * (3 + 3 + 3) + 1);  // per sequence 3 jpg, 3 png, annotations, poses, calib
+  CHECK(files.size() == 2u * (3 + 3 + 3 + 1) + 1);  // per sequence 3 jpg, 3 png, annotations, poses, calib,
+                                                   // preview; the manifest
   bool any_difference = false;
   for (const std::string& name : files) {
     INFO(name);
