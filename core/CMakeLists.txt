@@ -31,6 +31,7 @@ add_library(core STATIC
   kernels/pool2d.cpp
   kernels/upsample.cpp
   kernels/grid_sample.cpp
+  io/json.cpp
   io/safetensors.cpp
   io/zip.cpp
   io/pickle.cpp

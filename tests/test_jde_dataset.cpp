@@ -231,10 +231,12 @@ TEST_CASE("jde dataset: JSON errors give the file, line and column", "[dataset]"
   CHECK(contains(err("{\"root\": [\"r\"]}"), "\"root\": expected a string, got an array"));
   CHECK(contains(err("{\"train\": {}}"), "c.json: no \"root\" key"));
   CHECK(contains(err("[1, 2]"), "c.json:1:1: expected a JSON object at the top level"));
-  CHECK(contains(err("{\"root\": \"r\", \"x\": 1.}"), "c.json:1:20: malformed number"));
-  CHECK(contains(err("{\"root\": \"unterminated}"), "c.json:1:10: unterminated string"));
-  CHECK(contains(err("{\"root\": \"r\"} extra"), "unexpected text after the JSON value"));
-  CHECK(contains(err("{\"root\": \"r\", "), "unexpected end of the file"));
+  CHECK(
+      contains(err("{\"root\": \"r\", \"x\": 1.}"), "c.json:1:22: expected a digit after the decimal point"));
+  CHECK(contains(err("{\"root\": \"unterminated}"), "c.json:1:24: unterminated string"));
+  CHECK(contains(err("{\"root\": \"r\"} extra"),
+                 "c.json:1:15: unexpected character after the top-level value"));
+  CHECK(contains(err("{\"root\": \"r\", "), "c.json:1:15: expected a string key"));
 
   // Escapes are decoded; a missing split lists the available ones.
   const std::string ok =

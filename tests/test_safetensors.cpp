@@ -11,6 +11,7 @@
 #include <limits>
 
 #include "core/core.h"
+#include "core/io/json.h"
 #include "core/io/safetensors.h"
 #include "fixtures.h"
 
@@ -307,10 +308,10 @@ TEST_CASE("safetensors: corrupt files are refused with errors naming the file", 
       REQUIRE_THROWS_WITH(load_safetensors(p), load_error(p, "malformed JSON header at byte " +
                                                                  std::to_string(pos) + ": " + what));
     };
-    json_error("", 0, "unexpected end of the header");
+    json_error("", 0, "unexpected end of the text");
     json_error("{\"a\" 1}", 5, "expected ':' after an object key");
     json_error("{\"a\":{" + f32_entry + "},}", 54, "expected a string key");
-    json_error("{\"a\":{" + f32_entry + "}", 53, "unexpected end of the header inside an object");
+    json_error("{\"a\":{" + f32_entry + "}", 53, "unexpected end of the text inside an object");
     json_error("{\"a\":\"unterminated", 18, "unterminated string");
     json_error("{} x", 3, "unexpected character after the top-level value");
     json_error("{\"a\\q\":1}", 3, "invalid escape");
@@ -492,4 +493,25 @@ TEST_CASE("fixtures: load_fixture, fixture_tensor and require_close", "[safetens
   require_close(a.t().contiguous(), e.t(), 1e-6, 1e-8);
   Tensor inf = from_vector<double>({INFINITY, -INFINITY});
   require_close(inf, inf, 0.0, 0.0);
+}
+
+TEST_CASE("parse_json keeps values, member order and offsets; json_line_column counts from 1",
+          "[safetensors]") {
+  using depthmot::core::io::JsonValue;
+  const std::string text = "{\"b\": [1, -2.5e3, true, null],\n \"a\": \"x\\u00e9\\ud83d\\ude00\"}";
+  const JsonValue v = depthmot::core::io::parse_json(text);
+  REQUIRE(v.kind == JsonValue::Kind::Object);
+  REQUIRE(v.members.size() == 2);
+  CHECK(v.members[0].first == "b");  // file order, not sorted
+  const JsonValue& b = v.members[0].second;
+  REQUIRE(b.items.size() == 4);
+  CHECK(b.items[1].text == "-2.5e3");
+  CHECK(b.items[2].boolean);
+  CHECK(b.items[3].kind == JsonValue::Kind::Null);
+  CHECK(v.members[1].second.text == "x\xc3\xa9\xf0\x9f\x98\x80");
+  CHECK(v.members[1].second.offset == text.find("\"x"));
+  CHECK(depthmot::core::io::json_line_column(text, v.members[1].second.offset) ==
+        std::pair<size_t, size_t>{2, 7});
+  CHECK(std::string(depthmot::core::io::json_kind_name(b.kind)) == "an array");
+  CHECK_THROWS_AS(depthmot::core::io::parse_json("{\"a\": 1, \"a\": 2}"), depthmot::core::io::JsonError);
 }

@@ -13,6 +13,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "core/io/json.h"
+
 namespace depthmot::train {
 
 namespace fs = std::filesystem;
@@ -27,275 +29,11 @@ std::string read_text(const std::string& path, const char* what) {
   return ss.str();
 }
 
-// ---------------------------------------------------------------------------------------------------
-// A small JSON reader: full syntax, but only objects and strings keep their contents.
-
-struct Json {
-  enum class Kind { Object, Array, String, Number, Bool, Null } kind = Kind::Null;
-  std::string str;
-  std::vector<std::pair<std::string, Json>> members;
-  size_t pos = 0;  // offset of the value in the text, for messages
-};
-
-const char* kind_name(Json::Kind k) {
-  switch (k) {
-    case Json::Kind::Object:
-      return "an object";
-    case Json::Kind::Array:
-      return "an array";
-    case Json::Kind::String:
-      return "a string";
-    case Json::Kind::Number:
-      return "a number";
-    case Json::Kind::Bool:
-      return "a boolean";
-    case Json::Kind::Null:
-      return "null";
-  }
-  return "?";
+// "path:line:column" of a byte offset of `text` (1-based).
+std::string text_position(const std::string& path, const std::string& text, size_t offset) {
+  const auto [line, column] = core::io::json_line_column(text, offset);
+  return path + ":" + std::to_string(line) + ":" + std::to_string(column);
 }
-
-// "path:line:column" of a byte offset (1-based).
-std::string text_position(const std::string& path, const std::string& text, size_t pos) {
-  size_t line = 1, col = 1;
-  for (size_t i = 0; i < pos && i < text.size(); ++i) {
-    if (text[i] == '\n') {
-      ++line;
-      col = 1;
-    } else {
-      ++col;
-    }
-  }
-  return path + ":" + std::to_string(line) + ":" + std::to_string(col);
-}
-
-class JsonParser {
- public:
-  JsonParser(const std::string& path, const std::string& text) : path_(path), text_(text) {}
-
-  Json parse_document() {
-    Json v = value(0);
-    skip_ws();
-    if (pos_ != text_.size()) fail("unexpected text after the JSON value");
-    return v;
-  }
-
-  [[noreturn]] void fail(const std::string& reason) const { fail_at(pos_, reason); }
-  [[noreturn]] void fail_at(size_t pos, const std::string& reason) const {
-    throw std::runtime_error(text_position(path_, text_, pos) + ": " + reason);
-  }
-
- private:
-  void skip_ws() {
-    while (pos_ < text_.size() &&
-           (text_[pos_] == ' ' || text_[pos_] == '\t' || text_[pos_] == '\n' || text_[pos_] == '\r'))
-      ++pos_;
-  }
-
-  char peek() const { return pos_ < text_.size() ? text_[pos_] : '\0'; }
-
-  [[noreturn]] void fail_expected(const char* what) const {
-    if (pos_ >= text_.size()) fail(std::string("unexpected end of the file, expected ") + what);
-    fail(std::string("expected ") + what);
-  }
-
-  void expect(char c, const char* what) {
-    skip_ws();
-    if (peek() != c) fail_expected(what);
-    ++pos_;
-  }
-
-  bool literal(const char* word) {
-    const size_t n = std::char_traits<char>::length(word);
-    if (text_.compare(pos_, n, word) != 0) return false;
-    pos_ += n;
-    return true;
-  }
-
-  Json value(int depth) {
-    if (depth > 64) fail("nesting deeper than 64 levels");
-    skip_ws();
-    Json v;
-    v.pos = pos_;
-    const char c = peek();
-    if (c == '{') {
-      v.kind = Json::Kind::Object;
-      ++pos_;
-      skip_ws();
-      if (peek() == '}') {
-        ++pos_;
-        return v;
-      }
-      for (;;) {
-        skip_ws();
-        if (peek() != '"') fail_expected("a string key");
-        std::string key = string_body();
-        expect(':', "':' after an object key");
-        v.members.emplace_back(std::move(key), value(depth + 1));
-        skip_ws();
-        if (peek() == ',') {
-          ++pos_;
-          continue;
-        }
-        expect('}', "',' or '}' in an object");
-        return v;
-      }
-    }
-    if (c == '[') {
-      v.kind = Json::Kind::Array;
-      ++pos_;
-      skip_ws();
-      if (peek() == ']') {
-        ++pos_;
-        return v;
-      }
-      for (;;) {
-        value(depth + 1);  // array contents are not needed
-        skip_ws();
-        if (peek() == ',') {
-          ++pos_;
-          continue;
-        }
-        expect(']', "',' or ']' in an array");
-        return v;
-      }
-    }
-    if (c == '"') {
-      v.kind = Json::Kind::String;
-      v.str = string_body();
-      return v;
-    }
-    if (c == '-' || (c >= '0' && c <= '9')) {
-      v.kind = Json::Kind::Number;
-      number();
-      return v;
-    }
-    if (literal("true") || literal("false")) {
-      v.kind = Json::Kind::Bool;
-      return v;
-    }
-    if (literal("null")) return v;
-    if (c == '\0') fail("unexpected end of the file");
-    fail(std::string("unexpected character '") + c + "'");
-  }
-
-  void number() {
-    const size_t start = pos_;
-    if (peek() == '-') ++pos_;
-    auto digits = [&] {
-      const size_t s = pos_;
-      while (peek() >= '0' && peek() <= '9') ++pos_;
-      return pos_ > s;
-    };
-    if (!digits()) fail_at(start, "malformed number");
-    if (peek() == '.') {
-      ++pos_;
-      if (!digits()) fail_at(start, "malformed number");
-    }
-    if (peek() == 'e' || peek() == 'E') {
-      ++pos_;
-      if (peek() == '+' || peek() == '-') ++pos_;
-      if (!digits()) fail_at(start, "malformed number");
-    }
-  }
-
-  unsigned hex4() {
-    unsigned u = 0;
-    for (int i = 0; i < 4; ++i) {
-      const char h = peek();
-      unsigned d;
-      if (h >= '0' && h <= '9')
-        d = unsigned(h - '0');
-      else if (h >= 'a' && h <= 'f')
-        d = unsigned(h - 'a' + 10);
-      else if (h >= 'A' && h <= 'F')
-        d = unsigned(h - 'A' + 10);
-      else
-        fail("expected 4 hex digits after \\u");
-      u = u * 16 + d;
-      ++pos_;
-    }
-    return u;
-  }
-
-  static void put_utf8(std::string& out, unsigned cp) {
-    if (cp < 0x80) {
-      out += char(cp);
-    } else if (cp < 0x800) {
-      out += char(0xC0 | (cp >> 6));
-      out += char(0x80 | (cp & 0x3F));
-    } else if (cp < 0x10000) {
-      out += char(0xE0 | (cp >> 12));
-      out += char(0x80 | ((cp >> 6) & 0x3F));
-      out += char(0x80 | (cp & 0x3F));
-    } else {
-      out += char(0xF0 | (cp >> 18));
-      out += char(0x80 | ((cp >> 12) & 0x3F));
-      out += char(0x80 | ((cp >> 6) & 0x3F));
-      out += char(0x80 | (cp & 0x3F));
-    }
-  }
-
-  // At the opening quote; returns the unescaped text.
-  std::string string_body() {
-    const size_t start = pos_++;
-    std::string out;
-    for (;;) {
-      if (pos_ >= text_.size()) fail_at(start, "unterminated string");
-      const char c = text_[pos_++];
-      if (c == '"') return out;
-      if (static_cast<unsigned char>(c) < 0x20) fail_at(pos_ - 1, "control character in a string");
-      if (c != '\\') {
-        out += c;
-        continue;
-      }
-      const char e = peek();
-      ++pos_;
-      switch (e) {
-        case '"':
-          out += '"';
-          break;
-        case '\\':
-          out += '\\';
-          break;
-        case '/':
-          out += '/';
-          break;
-        case 'b':
-          out += '\b';
-          break;
-        case 'f':
-          out += '\f';
-          break;
-        case 'n':
-          out += '\n';
-          break;
-        case 'r':
-          out += '\r';
-          break;
-        case 't':
-          out += '\t';
-          break;
-        case 'u': {
-          unsigned cp = hex4();
-          if (cp >= 0xD800 && cp < 0xDC00 && literal("\\u")) {
-            const unsigned lo = hex4();
-            if (lo < 0xDC00 || lo >= 0xE000) fail("invalid UTF-16 surrogate pair");
-            cp = 0x10000 + ((cp - 0xD800) << 10) + (lo - 0xDC00);
-          }
-          put_utf8(out, cp);
-          break;
-        }
-        default:
-          fail_at(pos_ - 2, "invalid escape in a string");
-      }
-    }
-  }
-
-  const std::string& path_;
-  const std::string& text_;
-  size_t pos_ = 0;
-};
 
 // ---------------------------------------------------------------------------------------------------
 // Labels and images
@@ -563,25 +301,33 @@ std::string jde_label_path(const std::string& image_path) {
 }
 
 JdeConfig read_jde_config(const std::string& json_path) {
+  using core::io::JsonValue;
   const std::string text = read_text(json_path, "data config file");
-  JsonParser parser(json_path, text);
-  const Json doc = parser.parse_document();
-  if (doc.kind != Json::Kind::Object) parser.fail_at(doc.pos, "expected a JSON object at the top level");
+  auto fail_at = [&](size_t offset, const std::string& reason) {
+    throw std::runtime_error(text_position(json_path, text, offset) + ": " + reason);
+  };
+  JsonValue doc;
+  try {
+    doc = core::io::parse_json(text);
+  } catch (const core::io::JsonError& e) {
+    fail_at(e.offset(), e.what());
+  }
+  if (doc.kind != JsonValue::Kind::Object) fail_at(doc.offset, "expected a JSON object at the top level");
   JdeConfig cfg;
   bool has_root = false;
   for (const auto& [key, value] : doc.members) {
     if (key == "root") {
-      if (value.kind != Json::Kind::String)
-        parser.fail_at(value.pos, std::string("\"root\": expected a string, got ") + kind_name(value.kind));
-      cfg.root = value.str;
+      if (value.kind != JsonValue::Kind::String)
+        fail_at(value.offset, std::string("\"root\": expected a string, got ") + json_kind_name(value.kind));
+      cfg.root = value.text;
       has_root = true;
-    } else if (value.kind == Json::Kind::Object) {
+    } else if (value.kind == JsonValue::Kind::Object) {
       std::vector<std::pair<std::string, std::string>> lists;
       for (const auto& [name, path] : value.members) {
-        if (path.kind != Json::Kind::String)
-          parser.fail_at(path.pos, std::string("\"") + key + "\".\"" + name +
-                                       "\": expected a list file path string, got " + kind_name(path.kind));
-        lists.emplace_back(name, path.str);
+        if (path.kind != JsonValue::Kind::String)
+          fail_at(path.offset, std::string("\"") + key + "\".\"" + name +
+                                   "\": expected a list file path string, got " + json_kind_name(path.kind));
+        lists.emplace_back(name, path.text);
       }
       cfg.splits.emplace_back(key, std::move(lists));
     }
