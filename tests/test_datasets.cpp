@@ -590,3 +590,26 @@ TEST_CASE("loader rethrows a worker's error naming the file, then continues", "[
   REQUIRE(loader.next(&b));
   CHECK(b.epoch == 1);
 }
+
+TEST_CASE("dataset verify_images reads sizes, names an unreadable image, or skips it under skip_bad",
+          "[dataset]") {
+  testing::TempDir dir("ds_verify");
+  write_visdrone_seq(dir, "good", 3, "1,1,4,2,8,8,1,4,0,0\n", 40, 20, ".jpg");
+  write_visdrone_seq(dir, "bad", 3, "1,1,4,2,8,8,1,4,0,0\n", 40, 20, ".jpg");
+  dir.write("sequences/bad/0000002.jpg", "this is not a JPEG");
+  DatasetIndex index = load_visdrone(dir.path.string());
+  REQUIRE(index.sequences.size() == 2);
+  DatasetIndex strict = index;
+  CHECK_THROWS_WITH(verify_images(strict), Catch::Contains("0000002.jpg"));
+
+  DatasetOptions skip;
+  skip.skip_bad = true;
+  verify_images(index, skip);
+  CHECK(index.report.skipped_frames == 1);
+  REQUIRE(index.report.messages.size() == 1);
+  CHECK_THAT(index.report.messages[0], Catch::Contains("0000002.jpg"));
+  const SequenceRecord& bad = index.sequences[0].name == "bad" ? index.sequences[0] : index.sequences[1];
+  CHECK(bad.frames.size() == 2);
+  CHECK(bad.width == 40);
+  CHECK(bad.height == 20);
+}

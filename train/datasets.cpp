@@ -12,6 +12,8 @@
 #include <string>
 #include <vector>
 
+#include "train/jde_dataset.h"
+
 namespace depthmot::train {
 
 namespace fs = std::filesystem;
@@ -490,6 +492,41 @@ DatasetIndex load_mot(const std::string& root, const DatasetOptions& options) {
     }
     return seq;
   });
+}
+
+void verify_images(DatasetIndex& index, const DatasetOptions& options) {
+  LoadReport& rep = index.report;
+  auto warn = [&](const std::string& message) {
+    if (rep.messages.size() < options.max_messages) rep.messages.push_back(message);
+  };
+  std::vector<SequenceRecord> kept;
+  for (SequenceRecord& seq : index.sequences) {
+    std::vector<FrameRecord> frames;
+    int w = -1, h = -1;
+    for (FrameRecord& f : seq.frames) {
+      ImageSize size;
+      try {
+        size = image_size(f.image);
+      } catch (const std::runtime_error& e) {
+        if (!options.skip_bad) throw;
+        ++rep.skipped_frames;
+        warn(e.what());
+        continue;
+      }
+      w = w < 0 || w == size.width ? size.width : 0;
+      h = h < 0 || h == size.height ? size.height : 0;
+      frames.push_back(std::move(f));
+    }
+    if (frames.empty()) {
+      ++rep.skipped_sequences;
+      warn(seq.dir + ": no readable image");
+      continue;
+    }
+    seq.frames = std::move(frames);
+    if (w > 0 && h > 0) seq.width = w, seq.height = h;
+    kept.push_back(std::move(seq));
+  }
+  index.sequences = std::move(kept);
 }
 
 DatasetIndex load_dataset(const std::string& layout, const std::string& root, const DatasetOptions& options) {

@@ -62,6 +62,13 @@ std::vector<std::pair<int, std::string>> list_frame_images(const std::string& di
 DatasetIndex load_visdrone(const std::string& root, const DatasetOptions& options = {});
 DatasetIndex load_uavdt(const std::string& root, const DatasetOptions& options = {});
 DatasetIndex load_mot(const std::string& root, const DatasetOptions& options = {});
+/// Reads the header of every frame's image (train::image_size: no pixel decoding for JPEG / PNG / BMP) and
+/// records the sequence size when all its frames agree. A missing or unreadable image throws
+/// std::runtime_error naming the file, or with options.skip_bad drops the frame and counts it in
+/// index.report.skipped_frames (a sequence left without frames is dropped and counted too). Run it once
+/// before training so that a bad file stops the job at the start, not hours in.
+void verify_images(DatasetIndex& index, const DatasetOptions& options = {});
+
 /// Dispatch by layout name: "visdrone", "uavdt" or "mot" (std::invalid_argument otherwise).
 DatasetIndex load_dataset(const std::string& layout, const std::string& root,
                           const DatasetOptions& options = {});
