@@ -18,6 +18,7 @@
 #include "apps/files.h"
 #include "apps/progress.h"
 #include "apps/text.h"
+#include "train/synth/detector.h"
 #include "train/synth/render.h"
 
 namespace depthmot::apps {
@@ -200,6 +201,12 @@ std::string synth_usage() {
          "  --ground IMAGE       image spread over the ground (procedural ground outside it)\n"
          "  --ground-extent E    its width on the ground, m, centred on the flight (300)\n"
          "  --quality Q          JPEG quality (95)\n"
+         "  --detections         also write DIR/detections/<seq>.txt: a simulated detector's output\n"
+         "                       (MOTChallenge rows frame,-1,x,y,w,h,score,category,-1,-1; misses grow\n"
+         "                       with occlusion, low scores on occluded objects; train/synth/detector.h)\n"
+         "  --det-miss R         its miss rate on fully visible objects (0.05)\n"
+         "  --det-jitter J       its box-edge noise, fraction of the box side (0.04)\n"
+         "  --det-fp N           its false positives per frame, mean (1)\n"
          "  --help               this text\n";
 }
 
@@ -213,6 +220,10 @@ SynthOptions parse_synth_args(const std::vector<std::string>& args) {
       continue;
     }
     if (a.rfind("--", 0) != 0) throw std::invalid_argument("depthmot-synth: unexpected argument " + a);
+    if (a == "--detections") {
+      o.detections = true;
+      continue;
+    }
     if (i + 1 >= args.size()) fail(a, "a value", "");
     const std::string& v = args[++i];
     if (a == "--out") {
@@ -262,6 +273,12 @@ SynthOptions parse_synth_args(const std::vector<std::string>& args) {
       o.ground_extent = parse_real(a, v, 0, 1e6, true);
     } else if (a == "--quality") {
       o.quality = static_cast<int>(parse_int(a, v, 1, 100));
+    } else if (a == "--det-miss") {
+      o.detector.miss_rate = parse_real(a, v, 0, 1, false);
+    } else if (a == "--det-jitter") {
+      o.detector.jitter = parse_real(a, v, 0, 1, false);
+    } else if (a == "--det-fp") {
+      o.detector.false_positives = parse_real(a, v, 0, 1000, false);
     } else {
       throw std::invalid_argument("depthmot-synth: unknown option " + a + " (see --help)");
     }
@@ -391,6 +408,20 @@ std::vector<SynthSequenceSummary> write_synth_dataset(const SynthOptions& o, boo
     const std::string calib = fmt("%.17g", k.fx) + " " + fmt("%.17g", k.fy) + " " + fmt("%.17g", k.cx) + " " +
                               fmt("%.17g", k.cy) + "\n";
     write_file_atomic(root + "annotations/" + sum.name + ".txt", ann);
+    if (o.detections) {
+      train::synth::DetectorOptions det = o.detector;
+      det.seed = worlds[s].options.seed ^ 0xD7E7EC7ull;
+      std::string text;
+      for (int i = 0; i < world.frames(); ++i)
+        for (const auto& d : train::synth::simulate_detections(per_frame[i], i + 1, o.width, o.height, det)) {
+          char line[160];
+          std::snprintf(line, sizeof line, "%d,-1,%.2f,%.2f,%.2f,%.2f,%.3f,%d,-1,-1\n", i + 1, d.x, d.y, d.w,
+                        d.h, d.score, d.cls);
+          text += line;
+        }
+      std::filesystem::create_directories(root + "detections", ec);
+      write_file_atomic(root + "detections/" + sum.name + ".txt", text);
+    }
     write_file_atomic(root + "poses/" + sum.name + ".txt", poses);
     write_file_atomic(root + "calib/" + sum.name + ".txt", calib);
     out.push_back(std::move(sum));
@@ -409,7 +440,11 @@ std::vector<SynthSequenceSummary> write_synth_dataset(const SynthOptions& o, boo
        ", \"jerk\": " + fmt("%.10g", o.jerk) + ", \"jerk_rate\": " + fmt("%.10g", o.jerk_rate) +
        ", \"ground\": \"" + json_escape(o.ground) +
        "\", \"ground_extent\": " + fmt("%.10g", o.ground_extent) +
-       ", \"quality\": " + std::to_string(o.quality) + "},\n";
+       ", \"quality\": " + std::to_string(o.quality) +
+       ", \"detections\": " + (o.detections ? "true" : "false") +
+       ", \"det_miss\": " + fmt("%.10g", o.detector.miss_rate) +
+       ", \"det_jitter\": " + fmt("%.10g", o.detector.jitter) +
+       ", \"det_fp\": " + fmt("%.10g", o.detector.false_positives) + "},\n";
   j += "  \"conventions\": {\"world\": \"X east, Y north, Z up, ground Z = 0, metres\", "
        "\"camera\": \"x right, y down, z forward (OpenCV)\", \"pose\": \"camera-to-world 3x4, row-major\", "
        "\"pixel_centre\": \"(col + 0.5, row + 0.5)\", \"depth\": \"uint16 PNG, camera-frame z in cm, 0 = sky "
@@ -434,7 +469,8 @@ std::vector<SynthSequenceSummary> write_synth_dataset(const SynthOptions& o, boo
          ",\n     \"files\": {\"images\": \"sequences/" + sum.name + "/%07d.jpg\", \"depth\": \"depth/" +
          sum.name + "/%07d.png\", \"annotations\": \"annotations/" + sum.name +
          ".txt\", \"poses\": \"poses/" + sum.name + ".txt\", \"calib\": \"calib/" + sum.name +
-         ".txt\", \"preview\": \"preview/" + sum.name + ".jpg\"}}";
+         ".txt\", \"preview\": \"preview/" + sum.name + ".jpg\"" +
+         (o.detections ? ", \"detections\": \"detections/" + sum.name + ".txt\"" : std::string()) + "}}";
   }
   j += "\n  ]\n}\n";
   write_file_atomic(root + "manifest.json", j);

@@ -15,6 +15,8 @@
 //   DIR/poses/<seq>.txt               `frame r11 r12 r13 t1 r21 r22 r23 t2 r31 r32 r33 t3` (camera-to-world
 //                                     3x4, row-major, %.17g), camera axes x right, y down, z forward
 //   DIR/calib/<seq>.txt               `fx fy cx cy` (pixels; pixel centres at col + 0.5, row + 0.5)
+//   DIR/detections/<seq>.txt          with --detections: train/synth/detector.h's simulated detector,
+//                                     MOTChallenge rows frame,-1,x,y,w,h,score,category,-1,-1 by frame
 //   DIR/preview/<seq>.jpg             a picture to look at: four frames with boxes and ids above their depth
 //   DIR/manifest.json                 tool version, seed, every option, conventions, per sequence: name,
 //                                     seed, frames, size, K, jerk frames, object counts, files
@@ -25,6 +27,7 @@
 #include <string>
 #include <vector>
 
+#include "train/synth/detector.h"
 #include "train/synth/world.h"
 
 namespace depthmot::apps {
@@ -38,9 +41,11 @@ struct SynthOptions {
   double fps = 30;
   double jerk = 0, jerk_rate = 0.05;  // see train::synth::WorldOptions
   double speed = 6, altitude = 40, pitch = 50, hfov = 70, pedestrians = 0.35, yaw_amplitude = 12;
-  std::string ground;          // optional ground image file (any format OpenCV reads)
-  double ground_extent = 300;  // its width on the ground, m
-  int quality = 95;            // JPEG quality 1..100
+  std::string ground;                      // optional ground image file (any format OpenCV reads)
+  double ground_extent = 300;              // its width on the ground, m
+  int quality = 95;                        // JPEG quality 1..100
+  bool detections = false;                 // also write DIR/detections/<seq>.txt (a simulated detector)
+  train::synth::DetectorOptions detector;  // its rates (the seed is derived from the sequence's)
   bool help = false;
 };
 

@@ -359,15 +359,20 @@ TrackSummary run_tracking(const TrackOptions& o) {
   const bool need_frames = !o.weights.empty() || o.cmc == "gmc" || !o.render.empty();
   std::optional<FrameSource> source;
   std::optional<SequenceInfo> ini;
+  int input_frames = 0;  // length and rate of an image folder / video that is not decoded
+  double input_fps = 0;
   if (need_frames) {
     source.emplace(FrameSource::open(o.input));
   } else if (!o.input.empty()) {
     const std::filesystem::path p = std::filesystem::path(o.input) / "seqinfo.ini";
-    if (!std::filesystem::is_directory(o.input) || !std::filesystem::exists(p))
-      throw std::runtime_error(o.input +
-                               ": expected a sequence folder with seqinfo.ini (frames are not needed "
-                               "with --detections unless --cmc gmc or --render)");
-    ini = read_seqinfo(p.string());
+    if (std::filesystem::is_directory(o.input) && std::filesystem::exists(p)) {
+      ini = read_seqinfo(p.string());
+    } else {
+      const FrameSource probe = FrameSource::open(o.input);
+      if (probe.seqinfo()) ini = *probe.seqinfo();
+      input_frames = probe.frame_count();
+      input_fps = probe.fps();
+    }
   }
   const SequenceInfo* info = source ? source->seqinfo() : (ini ? &*ini : nullptr);
 
@@ -379,11 +384,12 @@ TrackSummary run_tracking(const TrackOptions& o) {
   int frames = o.seq_length;
   if (frames == 0 && info != nullptr) frames = info->seq_length;
   if (frames == 0 && network) frames = source->frame_count();  // 0 = until the input ends
-  if (frames == 0 && !network) frames = last_frame(file_dets);
+  if (frames == 0 && !network) frames = input_frames > 0 ? input_frames : last_frame(file_dets);
   if (o.max_frames > 0 && (frames == 0 || frames > o.max_frames)) frames = o.max_frames;
   double frame_rate = o.frame_rate;
   if (frame_rate <= 0 && info != nullptr) frame_rate = info->frame_rate;
   if (frame_rate <= 0 && source) frame_rate = source->fps();
+  if (frame_rate <= 0) frame_rate = input_fps;
   if (frame_rate <= 0) frame_rate = 30;
 
   // Trackers: one class-agnostic, or one per class (own id space).

@@ -2,21 +2,27 @@
 // truth (calibration, depth maps, poses), training samples and batches, and the depth / pose metrics.
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <opencv2/imgcodecs.hpp>
 #include <string>
 #include <vector>
 
+#include "apps/eval_protocols.h"
 #include "apps/synth_io.h"
+#include "apps/track_pipeline.h"
 #include "depth/metrics.h"
 #include "tests/fixtures.h"
 #include "train/datasets.h"
 #include "train/loader.h"
 #include "train/samples.h"
+#include "train/synth/detector.h"
 
 namespace {
 
 using namespace depthmot;
+namespace fs = std::filesystem;
 
 apps::SynthOptions tiny_synth(const std::string& out) {
   apps::SynthOptions o;
@@ -163,4 +169,88 @@ TEST_CASE("synth dataset ground truth scores perfectly under the depth and pose 
   const depth::PoseErrors scaled = depth::pose_errors(poses, doubled);
   CHECK(scaled.ate_mean < 1e-6);
   for (double s : scaled.scales) CHECK(s == Approx(0.5).epsilon(1e-9));
+}
+
+TEST_CASE("synth detector: exact boxes without noise, misses grow with occlusion, deterministic", "[synth]") {
+  std::vector<train::Annotation> anns;
+  for (int k = 0; k < 2000; ++k) {
+    train::Annotation a;
+    a.x = float(10 + k % 40 * 20), a.y = float(10 + k / 40 * 8), a.w = 16, a.h = 12, a.cls = 4;
+    a.visibility_pct = k % 2 ? 100 : 20;  // half fully visible, half 80 % hidden
+    anns.push_back(a);
+  }
+  train::synth::DetectorOptions exact;
+  exact.miss_rate = 0, exact.occlusion_miss = 0, exact.jitter = 0, exact.false_positives = 0;
+  const auto same = train::synth::simulate_detections(anns, 1, 960, 540, exact);
+  REQUIRE(same.size() == anns.size());
+  for (size_t k = 0; k < anns.size(); ++k) {
+    CHECK(same[k].x == anns[k].x);
+    CHECK(same[k].w == anns[k].w);
+    CHECK(same[k].score > (anns[k].visibility_pct == 100 ? 0.6f : 0.1f));
+  }
+  train::synth::DetectorOptions o;  // defaults: 5 % misses when visible, 5 + 0.5 * 0.8 = 45 % at 20 %
+  o.false_positives = 0;
+  o.seed = 3;
+  const auto dets = train::synth::simulate_detections(anns, 7, 960, 540, o);
+  CHECK(dets.size() > 1000 * 0.95 + 1000 * 0.55 - 60);
+  CHECK(dets.size() < 1000 * 0.95 + 1000 * 0.55 + 60);
+  // The fully visible half scores 0.95 +- 0.08, the 80 % hidden half 0.43 +- 0.08.
+  double high = 0, low = 0, low_sum = 0;
+  for (const auto& d : dets) {
+    (d.score > 0.7f ? high : low) += 1;
+    if (d.score <= 0.7f) low_sum += d.score;
+  }
+  CHECK(high > 800);
+  CHECK(low > 400);
+  CHECK(low_sum / low < 0.55);
+  const auto again = train::synth::simulate_detections(anns, 7, 960, 540, o);
+  REQUIRE(again.size() == dets.size());
+  CHECK(again.back().x == dets.back().x);
+  o.false_positives = 5;
+  CHECK(train::synth::simulate_detections({}, 1, 960, 540, o).size() < 30);
+  o.miss_rate = -1;
+  CHECK_THROWS_AS(train::synth::simulate_detections(anns, 1, 960, 540, o), std::invalid_argument);
+}
+
+TEST_CASE("synth dataset tracked from its simulated detections scores high under depthmot-eval", "[synth]") {
+  testing::TempDir dir("synth_track");
+  apps::SynthOptions so = tiny_synth(dir.path.string());
+  so.frames = 30;
+  so.width = 320, so.height = 180;
+  so.jerk = 0;
+  so.detections = true;
+  so.detector.miss_rate = 0, so.detector.occlusion_miss = 0, so.detector.jitter = 0.01;
+  so.detector.false_positives = 0;
+  apps::write_synth_dataset(so);
+  const std::string seq = "synth_0000";
+  fs::create_directories(dir.path / "res");
+  std::vector<std::string> args = {"depthmot-track",
+                                   "--detections",
+                                   (dir.path / "detections" / (seq + ".txt")).string(),
+                                   "--out",
+                                   (dir.path / "res" / (seq + ".txt")).string(),
+                                   "--quiet",
+                                   "--track-thresh",
+                                   "0.3"};
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  apps::TrackOptions to;
+  apps::parse_track_options(int(argv.size()), argv.data(), to);
+  const apps::TrackSummary ts = apps::run_tracking(to);
+  CHECK(ts.frames == 30);
+  std::string out, err;
+  REQUIRE(apps::run_eval_cli({"--gt-root", dir.path.string(), "--res-root", (dir.path / "res").string(),
+                              "--protocol", "visdrone", "--json", (dir.path / "eval.json").string()},
+                             out, err) == 0);
+  std::ifstream j(dir.path / "eval.json");
+  const std::string json((std::istreambuf_iterator<char>(j)), std::istreambuf_iterator<char>());
+  auto field = [&](const std::string& name) {
+    const size_t p = json.find("\"" + name + "\": ", json.find("\"COMBINED\""));
+    REQUIRE(p != std::string::npos);
+    return std::stod(json.substr(p + name.size() + 4));
+  };
+  INFO(out);
+  CHECK(field("MOTA") > 0.8);  // near-perfect detections: only the tracker's start-up and occlusions cost
+  CHECK(field("IDF1") > 0.8);
+  CHECK(field("HOTA") > 0.6);
 }
