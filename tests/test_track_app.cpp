@@ -246,3 +246,20 @@ TEST_CASE("depthmot-track runs the DepthMOT network with pose compensation on ti
   CHECK(rendered == 3);
   fs::remove_all(dir);
 }
+
+TEST_CASE("depthmot-track with detections takes the length of an image folder without seqinfo.ini",
+          "[track-app]") {
+  const fs::path dir = temp_dir("folder_length");
+  fs::create_directories(dir / "frames");
+  for (int f = 1; f <= 15; ++f) {
+    char name[32];
+    std::snprintf(name, sizeof name, "%07d.jpg", f);
+    cv::imwrite((dir / "frames" / name).string(), cv::Mat(24, 32, CV_8UC3, cv::Scalar(f, 2 * f, 3 * f)));
+  }
+  write_text(dir / "det.txt", two_walkers());  // detections up to frame 12
+  apps::TrackOptions o = parse({(dir / "frames").string(), "--detections", (dir / "det.txt").string(),
+                                "--out", (dir / "res.txt").string(), "--quiet"});
+  const apps::TrackSummary s = apps::run_tracking(o);
+  CHECK(s.frames == 15);  // the folder's 15 images, not the last detection's frame
+  CHECK(s.tracker_calls == 15);
+}
