@@ -8,7 +8,7 @@ add_library(apps_base STATIC files.cpp progress.cpp text.cpp seqinfo.cpp heap.cp
 target_include_directories(apps_base PUBLIC ${PROJECT_SOURCE_DIR})
 
 add_library(apps_common STATIC models.cpp preprocess.cpp decode.cpp track_io.cpp render.cpp gmc.cpp
-  track_pipeline.cpp synth_io.cpp)
+  track_pipeline.cpp synth_io.cpp camera_truth.cpp)
 target_include_directories(apps_common PUBLIC ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(apps_common PUBLIC apps_base train depth nn tracker core ${OpenCV_LIBS})
 

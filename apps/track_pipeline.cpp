@@ -14,6 +14,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "apps/bench.h"
+#include "apps/camera_truth.h"
 #include "apps/decode.h"
 #include "apps/gmc.h"
 #include "apps/models.h"
@@ -143,7 +144,7 @@ int parse_track_options(int argc, char** argv, TrackOptions& o) {
         }
       }
     } else if (a == "--cmc")
-      o.cmc = one_of(a, value(), {"none", "pose", "gmc", "file"});
+      o.cmc = one_of(a, value(), {"none", "pose", "gmc", "file", "truth"});
     else if (a == "--cmc-file")
       o.cmc_file = value();
     else if (a == "--gmc-downscale")
@@ -193,6 +194,8 @@ int parse_track_options(int argc, char** argv, TrackOptions& o) {
   if (network && o.input.empty()) bad_option("--weights needs an INPUT video, image folder or sequence");
   if (o.cmc == "gmc" && o.input.empty()) bad_option("--cmc gmc needs the INPUT frames");
   if (o.cmc == "file" && o.cmc_file.empty()) bad_option("--cmc file needs --cmc-file FILE");
+  if (o.cmc == "truth" && o.input.empty())
+    bad_option("--cmc truth needs the INPUT sequence folder (a depthmot-synth ROOT/sequences/<seq>)");
   if (o.cmc == "pose" && (!network || o.arch != "depthmot-dla34"))
     bad_option("--cmc pose needs the DepthMOT network (--weights CKPT --arch depthmot-dla34)");
   if (o.tracker == "sort" && o.cmc != "none") bad_option("--tracker sort has no camera-motion compensation");
@@ -409,6 +412,8 @@ TrackSummary run_tracking(const TrackOptions& o) {
   if (o.cmc == "gmc") gmc = std::make_unique<SparseFlowGmc>(o.gmc_downscale);
   std::vector<tracker::Affine2x3> warps;
   if (o.cmc == "file") warps = read_warp_file(o.cmc_file);
+  std::optional<CameraTruth> truth;
+  if (o.cmc == "truth") truth = read_camera_truth_for_sequence(o.input);
 
   const ResultFormat format = o.format == "visdrone" ? ResultFormat::kVisDrone : ResultFormat::kMot;
   ResultWriter results(o.out, format, o.per_class, o.precision);
@@ -467,6 +472,12 @@ TrackSummary run_tracking(const TrackOptions& o) {
       if (o.cmc == "pose" && net.pose && prev_depth.width > 0) {
         pc.K = depthmot_intrinsics(bgr.cols, bgr.rows);
         pc.T = *net.pose;
+      } else if (truth && f > 1) {
+        prev_depth = truth->depth(f - 1);
+        pc.K = truth->K;
+        pc.T = truth->relative(f - 1, f);
+      }
+      if ((o.cmc == "pose" || truth) && prev_depth.width > 0) {
         pc.depth = tracker::DepthView{prev_depth.data.data(), prev_depth.width, prev_depth.height};
         pc.keep_height = o.pose_keep_height;
         ctx.pose = &pc;

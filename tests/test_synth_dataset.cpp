@@ -5,19 +5,23 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <map>
 #include <opencv2/imgcodecs.hpp>
 #include <string>
 #include <vector>
 
+#include "apps/camera_truth.h"
 #include "apps/eval_protocols.h"
 #include "apps/synth_io.h"
 #include "apps/track_pipeline.h"
 #include "depth/metrics.h"
 #include "tests/fixtures.h"
+#include "tracker/cmc.h"
 #include "train/datasets.h"
 #include "train/loader.h"
 #include "train/samples.h"
 #include "train/synth/detector.h"
+#include "train/synth/world.h"
 
 namespace {
 
@@ -212,6 +216,44 @@ TEST_CASE("synth detector: exact boxes without noise, misses grow with occlusion
   CHECK_THROWS_AS(train::synth::simulate_detections(anns, 1, 960, 540, o), std::invalid_argument);
 }
 
+// Tracks ROOT/sequences/synth_0000 from its simulated detections with `extra` options into ROOT/<tag>/ and
+// returns depthmot-eval's COMBINED value of each requested field.
+std::map<std::string, double> track_and_eval(const fs::path& root, const std::string& tag,
+                                             std::vector<std::string> extra,
+                                             const std::vector<std::string>& fields) {
+  const std::string seq = "synth_0000";
+  fs::create_directories(root / tag);
+  std::vector<std::string> args = {"depthmot-track",
+                                   (root / "sequences" / seq).string(),
+                                   "--detections",
+                                   (root / "detections" / (seq + ".txt")).string(),
+                                   "--out",
+                                   (root / tag / (seq + ".txt")).string(),
+                                   "--quiet",
+                                   "--track-thresh",
+                                   "0.3"};
+  args.insert(args.end(), extra.begin(), extra.end());
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  apps::TrackOptions to;
+  apps::parse_track_options(int(argv.size()), argv.data(), to);
+  apps::run_tracking(to);
+  std::string out, err;
+  const std::string json_path = (root / (tag + ".json")).string();
+  REQUIRE(apps::run_eval_cli({"--gt-root", root.string(), "--res-root", (root / tag).string(), "--protocol",
+                              "visdrone", "--json", json_path},
+                             out, err) == 0);
+  std::ifstream j(json_path);
+  const std::string json((std::istreambuf_iterator<char>(j)), std::istreambuf_iterator<char>());
+  std::map<std::string, double> values;
+  for (const std::string& name : fields) {
+    const size_t p = json.find("\"" + name + "\": ", json.find("\"COMBINED\""));
+    REQUIRE(p != std::string::npos);
+    values[name] = std::stod(json.substr(p + name.size() + 4));
+  }
+  return values;
+}
+
 TEST_CASE("synth dataset tracked from its simulated detections scores high under depthmot-eval", "[synth]") {
   testing::TempDir dir("synth_track");
   apps::SynthOptions so = tiny_synth(dir.path.string());
@@ -222,35 +264,62 @@ TEST_CASE("synth dataset tracked from its simulated detections scores high under
   so.detector.miss_rate = 0, so.detector.occlusion_miss = 0, so.detector.jitter = 0.01;
   so.detector.false_positives = 0;
   apps::write_synth_dataset(so);
-  const std::string seq = "synth_0000";
-  fs::create_directories(dir.path / "res");
-  std::vector<std::string> args = {"depthmot-track",
-                                   "--detections",
-                                   (dir.path / "detections" / (seq + ".txt")).string(),
-                                   "--out",
-                                   (dir.path / "res" / (seq + ".txt")).string(),
-                                   "--quiet",
-                                   "--track-thresh",
-                                   "0.3"};
-  std::vector<char*> argv;
-  for (auto& a : args) argv.push_back(a.data());
-  apps::TrackOptions to;
-  apps::parse_track_options(int(argv.size()), argv.data(), to);
-  const apps::TrackSummary ts = apps::run_tracking(to);
-  CHECK(ts.frames == 30);
-  std::string out, err;
-  REQUIRE(apps::run_eval_cli({"--gt-root", dir.path.string(), "--res-root", (dir.path / "res").string(),
-                              "--protocol", "visdrone", "--json", (dir.path / "eval.json").string()},
-                             out, err) == 0);
-  std::ifstream j(dir.path / "eval.json");
-  const std::string json((std::istreambuf_iterator<char>(j)), std::istreambuf_iterator<char>());
-  auto field = [&](const std::string& name) {
-    const size_t p = json.find("\"" + name + "\": ", json.find("\"COMBINED\""));
-    REQUIRE(p != std::string::npos);
-    return std::stod(json.substr(p + name.size() + 4));
-  };
-  INFO(out);
-  CHECK(field("MOTA") > 0.8);  // near-perfect detections: only the tracker's start-up and occlusions cost
-  CHECK(field("IDF1") > 0.8);
-  CHECK(field("HOTA") > 0.6);
+  const auto v = track_and_eval(dir.path, "res", {}, {"MOTA", "IDF1", "HOTA"});
+  CHECK(v.at("MOTA") > 0.8);  // near-perfect detections: only the tracker's start-up and occlusions cost
+  CHECK(v.at("IDF1") > 0.8);
+  CHECK(v.at("HOTA") > 0.6);
+}
+
+TEST_CASE("synth dataset ground-truth camera maps a ground pixel of frame t-1 onto frame t", "[synth]") {
+  testing::TempDir dir("synth_truth");
+  apps::SynthOptions so = tiny_synth(dir.path.string());
+  so.jerk = 4;
+  apps::write_synth_dataset(so);
+  const std::string seq_dir = (dir.path / "sequences" / "synth_0000").string();
+  const apps::CameraTruth truth = apps::read_camera_truth_for_sequence(seq_dir);
+  REQUIRE(truth.cam_to_world.size() == 6);
+  const apps::FloatImage d1 = truth.depth(1);
+  tracker::PoseCompensation pc;
+  pc.K = truth.K;
+  pc.T = truth.relative(1, 2);
+  pc.depth = tracker::DepthView{d1.data.data(), d1.width, d1.height};
+  // Pixel (u, v) of frame 1 (depth sampled at its integer corner, as DepthMOT): its world point, seen from
+  // camera 2, must land where map_pixel puts it.
+  int checked = 0;
+  for (int v = 40; v < 70; v += 7)
+    for (int u = 5; u < 120; u += 13) {
+      const double z = d1.at(u, v);
+      if (z <= 0) continue;
+      const Eigen::Vector3d x1 = z * truth.K.inverse() * Eigen::Vector3d(u, v, 1);
+      const Eigen::Vector4d w = truth.cam_to_world.at(1) * Eigen::Vector4d(x1.x(), x1.y(), x1.z(), 1);
+      const Eigen::Vector4d x2 = truth.cam_to_world.at(2).inverse() * w;
+      const Eigen::Vector3d p = truth.K * x2.head<3>();
+      const Eigen::Vector2d m = tracker::map_pixel(pc, u, v);
+      CHECK(std::abs(m.x() - p.x() / p.z()) < 1e-3);
+      CHECK(std::abs(m.y() - p.y() / p.z()) < 1e-3);
+      ++checked;
+    }
+  CHECK(checked > 20);
+  CHECK_THROWS_WITH(truth.depth(99), Catch::Contains("frame 99"));
+  fs::remove(dir.path / "poses" / "synth_0000.txt");
+  CHECK_THROWS_WITH(apps::read_camera_truth_for_sequence(seq_dir),
+                    Catch::Contains("synth_0000.txt: cannot open"));
+}
+
+TEST_CASE("synth dataset tracked with --cmc truth keeps its ids through camera jerks", "[synth]") {
+  testing::TempDir dir("synth_jerks");
+  apps::SynthOptions so = tiny_synth(dir.path.string());
+  so.frames = 40;
+  so.width = 320, so.height = 180;
+  so.jerk = 4, so.jerk_rate = 0.15;
+  so.detections = true;
+  so.detector.miss_rate = 0, so.detector.jitter = 0.01, so.detector.false_positives = 0;
+  apps::write_synth_dataset(so);
+  const auto none = track_and_eval(dir.path, "none", {}, {"AssA", "IDSW"});
+  const auto truth =
+      track_and_eval(dir.path, "truth", {"--cmc", "truth", "--pose-keep-height"}, {"AssA", "IDSW"});
+  INFO("AssA " << none.at("AssA") << " -> " << truth.at("AssA") << ", IDSW " << none.at("IDSW") << " -> "
+               << truth.at("IDSW"));
+  CHECK(truth.at("AssA") > none.at("AssA") + 0.1);
+  CHECK(truth.at("IDSW") < none.at("IDSW"));
 }
