@@ -2,45 +2,19 @@
 
 #include <algorithm>
 #include <cctype>
-#include <cmath>
 #include <filesystem>
 #include <fstream>
-#include <sstream>
 #include <stdexcept>
 #include <vector>
 
 #include <Eigen/LU>
 #include <opencv2/imgcodecs.hpp>
 
-#include "apps/text.h"
+#include "train/datasets.h"
 
 namespace depthmot::apps {
 
 namespace fs = std::filesystem;
-
-namespace {
-
-// Non-blank lines of whitespace-separated numbers, with their 1-based line numbers.
-std::vector<std::pair<int, std::vector<double>>> number_lines(const std::string& path, const char* what) {
-  std::ifstream in(path);
-  if (!in) throw std::runtime_error(path + ": cannot open " + what);
-  std::vector<std::pair<int, std::vector<double>>> out;
-  std::string line;
-  for (int n = 1; std::getline(in, line); ++n) {
-    std::istringstream fields(line);
-    std::vector<double> v;
-    for (std::string f; fields >> f;) {
-      double x = 0;
-      if (!parse_double(f, x) || !std::isfinite(x))
-        throw std::runtime_error(at_line(path, n) + "expected a number, got '" + f + "'");
-      v.push_back(x);
-    }
-    if (!v.empty()) out.emplace_back(n, std::move(v));
-  }
-  return out;
-}
-
-}  // namespace
 
 Eigen::Matrix4d CameraTruth::relative(int prev, int cur) const {
   const auto a = cam_to_world.find(prev), b = cam_to_world.find(cur);
@@ -72,22 +46,13 @@ FloatImage CameraTruth::depth(int frame) const {
 CameraTruth read_camera_truth(const std::string& poses_path, const std::string& calib_path,
                               const std::string& depth_dir) {
   CameraTruth t;
-  const auto calib = number_lines(calib_path, "calibration file");
-  if (calib.empty() || calib[0].second.size() != 4 || calib[0].second[0] <= 0 || calib[0].second[1] <= 0)
-    throw std::runtime_error(at_line(calib_path, calib.empty() ? 1 : calib[0].first) +
-                             "expected 'fx fy cx cy' with fx, fy > 0");
-  const auto& k = calib[0].second;
+  const std::array<double, 4> k = train::read_calib_file(calib_path);
   t.K << k[0], 0, k[2], 0, k[1], k[3], 0, 0, 1;
-  for (const auto& [line, v] : number_lines(poses_path, "pose file")) {
-    if (v.size() != 13 || v[0] < 1 || v[0] != std::floor(v[0]))
-      throw std::runtime_error(at_line(poses_path, line) +
-                               "expected a frame number and 12 pose values, got " + std::to_string(v.size()) +
-                               " values");
+  for (const auto& [frame, row] : train::read_pose_file(poses_path)) {
     Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
     for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 4; ++c) m(r, c) = v[static_cast<size_t>(1 + r * 4 + c)];
-    if (!t.cam_to_world.emplace(static_cast<int>(v[0]), m).second)
-      throw std::runtime_error(at_line(poses_path, line) + "frame " + std::to_string(int(v[0])) + " twice");
+      for (int c = 0; c < 4; ++c) m(r, c) = row.pose[static_cast<size_t>(r * 4 + c)];
+    t.cam_to_world.emplace(frame, m);
   }
   std::error_code ec;
   if (!fs::is_directory(depth_dir, ec)) throw std::runtime_error(depth_dir + ": missing depth folder");

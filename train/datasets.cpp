@@ -257,7 +257,7 @@ namespace {
 // Lines of whitespace- or comma-separated numbers: (line number, values), blank lines skipped.
 std::vector<std::pair<int, std::vector<double>>> read_number_lines(const std::string& path) {
   std::ifstream in(path);
-  if (!in) throw BadInput(path + ": cannot open file");
+  if (!in) throw std::runtime_error(path + ": cannot open file");
   std::vector<std::pair<int, std::vector<double>>> out;
   std::string text;
   for (int line = 1; std::getline(in, text); ++line) {
@@ -270,7 +270,7 @@ std::vector<std::pair<int, std::vector<double>>> read_number_lines(const std::st
       char* end = nullptr;
       const double x = std::strtod(f.c_str(), &end);
       if (*end != '\0' || !std::isfinite(x))
-        throw BadInput(where(path, line) + "non-numeric field '" + f + "'");
+        throw std::runtime_error(where(path, line) + "non-numeric field '" + f + "'");
       v.push_back(x);
     }
     if (!v.empty()) out.emplace_back(line, std::move(v));
@@ -278,19 +278,23 @@ std::vector<std::pair<int, std::vector<double>>> read_number_lines(const std::st
   return out;
 }
 
-// depthmot-synth's ground truth beside the VisDrone layout, when present: calib/<seq>.txt (fx fy cx cy),
-// depth/<seq>/<frame>.png and poses/<seq>.txt (frame, then the 12 numbers of the camera-to-world 3x4).
+// depthmot-synth's ground truth beside the VisDrone layout, when present: calib/<seq>.txt, depth/<seq>/ and
+// poses/<seq>.txt. A malformed file is a bad input of the sequence; a pose of a frame without an image a
+// bad row.
 template <class OnBad>
 void attach_synth_ground_truth(const std::string& root, SequenceRecord& seq, OnBad bad) {
   const fs::path base(root);
   const std::string calib = (base / "calib" / (seq.name + ".txt")).string();
-  if (fs::is_regular_file(calib)) {
-    const auto lines = read_number_lines(calib);
-    if (lines.empty() || lines[0].second.size() != 4 || lines[0].second[0] <= 0 || lines[0].second[1] <= 0)
-      throw BadInput(where(calib, lines.empty() ? 1 : lines[0].first) +
-                     "expected 'fx fy cx cy' with fx, fy > 0");
-    seq.has_calib = true;
-    for (size_t k = 0; k < 4; ++k) seq.calib[k] = lines[0].second[k];
+  const std::string poses = (base / "poses" / (seq.name + ".txt")).string();
+  std::map<int, PoseRow> pose_rows;
+  try {
+    if (fs::is_regular_file(calib)) {
+      seq.calib = read_calib_file(calib);
+      seq.has_calib = true;
+    }
+    if (fs::is_regular_file(poses)) pose_rows = read_pose_file(poses);
+  } catch (const std::runtime_error& e) {
+    throw BadInput(e.what());
   }
   std::map<int, FrameRecord*> by_frame;
   for (FrameRecord& f : seq.frames) by_frame[f.frame] = &f;
@@ -298,25 +302,41 @@ void attach_synth_ground_truth(const std::string& root, SequenceRecord& seq, OnB
   if (fs::is_directory(depth_dir))
     for (const auto& [frame, path] : list_frame_images(depth_dir.string()))
       if (auto it = by_frame.find(frame); it != by_frame.end()) it->second->depth = path;
-  const std::string poses = (base / "poses" / (seq.name + ".txt")).string();
-  if (!fs::is_regular_file(poses)) return;
-  for (const auto& [line, v] : read_number_lines(poses)) {
-    try {
-      if (v.size() != 13 || v[0] < 1 || v[0] != std::floor(v[0]))
-        throw BadInput(where(poses, line) + "expected a frame number and 12 pose values, got " +
-                       std::to_string(v.size()) + " values");
-      const auto it = by_frame.find(int(v[0]));
-      if (it == by_frame.end())
-        throw BadInput(where(poses, line) + "frame " + std::to_string(int(v[0])) + " has no image");
-      it->second->has_pose = true;
-      for (size_t k = 0; k < 12; ++k) it->second->pose[k] = v[k + 1];
-    } catch (const BadInput& e) {
-      bad(e.what());
+  for (const auto& [frame, row] : pose_rows) {
+    const auto it = by_frame.find(frame);
+    if (it == by_frame.end()) {
+      bad(where(poses, row.line) + "frame " + std::to_string(frame) + " has no image");
+      continue;
     }
+    it->second->has_pose = true;
+    it->second->pose = row.pose;
   }
 }
 
 }  // namespace
+
+std::array<double, 4> read_calib_file(const std::string& path) {
+  const auto lines = read_number_lines(path);
+  if (lines.empty() || lines[0].second.size() != 4 || lines[0].second[0] <= 0 || lines[0].second[1] <= 0)
+    throw std::runtime_error(where(path, lines.empty() ? 1 : lines[0].first) +
+                             "expected 'fx fy cx cy' with fx, fy > 0");
+  return {lines[0].second[0], lines[0].second[1], lines[0].second[2], lines[0].second[3]};
+}
+
+std::map<int, PoseRow> read_pose_file(const std::string& path) {
+  std::map<int, PoseRow> out;
+  for (const auto& [line, v] : read_number_lines(path)) {
+    if (v.size() != 13 || v[0] < 1 || v[0] != std::floor(v[0]))
+      throw std::runtime_error(where(path, line) + "expected a frame number and 12 pose values, got " +
+                               std::to_string(v.size()) + " values");
+    PoseRow row;
+    row.line = line;
+    for (size_t k = 0; k < 12; ++k) row.pose[k] = v[k + 1];
+    if (!out.emplace(int(v[0]), row).second)
+      throw std::runtime_error(where(path, line) + "frame " + std::to_string(int(v[0])) + " appears twice");
+  }
+  return out;
+}
 
 DatasetIndex load_visdrone(const std::string& root, const DatasetOptions& options) {
   const std::string seq_root = (fs::path(root) / "sequences").string();
