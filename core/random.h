@@ -24,6 +24,15 @@ class Generator {
   double spare_ = 0.0;
 };
 
+/// splitmix64's finaliser: a well-mixed 64-bit value of x, to derive independent seeds (per epoch, sample,
+/// frame) from one user seed.
+inline uint64_t splitmix64(uint64_t x) {
+  x += 0x9e3779b97f4a7c15ULL;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
+  return x ^ (x >> 31);
+}
+
 /// The process-wide generator used when none is given (not thread-safe: seed and draw from one thread).
 Generator& default_generator();
 void manual_seed(uint64_t seed);

@@ -6,19 +6,16 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
-#include <random>
 #include <stdexcept>
 #include <string>
+
+#include "core/random.h"
 
 namespace depthmot::train {
 
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
-
-double uniform01(std::mt19937_64& rng) {
-  return double(rng() >> 11) * 0x1.0p-53;
-}
 
 // Random draws of one sample, in FairMOT's order.
 struct Draws {
@@ -28,17 +25,17 @@ struct Draws {
 };
 
 Draws draw(const SampleOptions& o, uint64_t seed) {
-  std::mt19937_64 rng(seed);
+  core::Generator rng(seed);
   Draws d;
-  d.hsv_s = (uniform01(rng) * 2 - 1) * o.hsv_fraction + 1;
-  d.hsv_v = (uniform01(rng) * 2 - 1) * o.hsv_fraction + 1;
-  d.angle = uniform01(rng) * 2 * o.affine_degrees - o.affine_degrees;
-  d.scale = uniform01(rng) * (o.affine_scale_max - o.affine_scale_min) + o.affine_scale_min;
-  d.tx = (uniform01(rng) * 2 - 1) * o.affine_translate * o.height;  // FairMOT: x uses the height
-  d.ty = (uniform01(rng) * 2 - 1) * o.affine_translate * o.width;
-  d.shear_x = std::tan((uniform01(rng) * 2 * o.affine_shear - o.affine_shear) * kPi / 180);
-  d.shear_y = std::tan((uniform01(rng) * 2 * o.affine_shear - o.affine_shear) * kPi / 180);
-  d.flip = uniform01(rng) < o.flip_prob;
+  d.hsv_s = (rng.uniform() * 2 - 1) * o.hsv_fraction + 1;
+  d.hsv_v = (rng.uniform() * 2 - 1) * o.hsv_fraction + 1;
+  d.angle = rng.uniform() * 2 * o.affine_degrees - o.affine_degrees;
+  d.scale = rng.uniform() * (o.affine_scale_max - o.affine_scale_min) + o.affine_scale_min;
+  d.tx = (rng.uniform() * 2 - 1) * o.affine_translate * o.height;  // FairMOT: x uses the height
+  d.ty = (rng.uniform() * 2 - 1) * o.affine_translate * o.width;
+  d.shear_x = std::tan((rng.uniform() * 2 * o.affine_shear - o.affine_shear) * kPi / 180);
+  d.shear_y = std::tan((rng.uniform() * 2 * o.affine_shear - o.affine_shear) * kPi / 180);
+  d.flip = rng.uniform() < o.flip_prob;
   return d;
 }
 
@@ -230,13 +227,8 @@ ResizeMap resize_map(int orig_w, int orig_h, ResizeMode mode, int width, int hei
 }
 
 uint64_t sample_seed(uint64_t seed, int64_t epoch, int64_t index) {
-  auto mix = [](uint64_t z) {
-    z += 0x9e3779b97f4a7c15ULL;
-    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-    return z ^ (z >> 31);
-  };
-  return mix(mix(mix(seed) ^ uint64_t(epoch)) ^ uint64_t(index));
+  using core::splitmix64;
+  return splitmix64(splitmix64(splitmix64(seed) ^ uint64_t(epoch)) ^ uint64_t(index));
 }
 
 TrainingSample load_sample(const DatasetIndex& index, const SampleRef& ref, const SampleOptions& o,
