@@ -4,8 +4,9 @@
 #include <string>
 #include <vector>
 
-#include "apps/files.h"
-#include "apps/progress.h"
+#include "core/io/atomic_file.h"
+#include "core/io/json.h"
+#include "core/progress.h"
 
 namespace depthmot::apps {
 

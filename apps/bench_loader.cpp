@@ -30,6 +30,10 @@
 
 namespace depthmot::apps {
 
+using core::io::write_file_atomic;
+using core::median;
+using core::now_ms;
+
 namespace {
 
 namespace fs = std::filesystem;

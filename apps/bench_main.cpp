@@ -25,6 +25,11 @@
 
 namespace depthmot::apps {
 
+using core::io::write_file_atomic;
+using core::median;
+using core::now_ms;
+using core::io::json_escape;
+
 namespace {
 
 using namespace core;

@@ -10,13 +10,19 @@
 #include <vector>
 
 #include "apps/bench.h"
-#include "apps/models.h"
+#include "depth/models.h"
 #include "core/core.h"
 #include "depth/dla_depth.h"
 #include "nn/dla.h"
 #include "nn/seeded.h"
 
 namespace depthmot::apps {
+
+using core::io::write_file_atomic;
+using core::median;
+using core::now_ms;
+using depth::Model;
+using depth::make_model;
 namespace {
 
 using namespace core;

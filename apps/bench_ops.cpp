@@ -22,6 +22,10 @@
 #include "core/core.h"
 
 namespace depthmot::apps {
+
+using core::io::write_file_atomic;
+using core::median;
+using core::now_ms;
 namespace {
 
 using namespace core;

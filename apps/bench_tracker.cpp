@@ -25,6 +25,10 @@
 #include "tracker/byte_tracker.h"
 
 namespace depthmot::apps {
+
+using core::io::write_file_atomic;
+using core::median;
+using core::now_ms;
 namespace {
 
 using tracker::Box;

@@ -8,8 +8,8 @@
 #include <map>
 #include <string>
 
-#include "apps/models.h"
-#include "apps/preprocess.h"
+#include "depth/models.h"
+#include "apps/pipeline/preprocess.h"
 #include "core/autograd/grad_mode.h"
 #include "core/io/safetensors.h"
 #include "depth/dla_depth.h"
@@ -77,18 +77,18 @@ int main(int argc, char** argv) {
   }
   int64_t width = 0, height = 0;
   if (arch.empty() || weights.empty() || image.empty() || dump.empty() ||
-      !depthmot::apps::parse_size(size, &width, &height)) {
+      !depthmot::pipeline::parse_size(size, &width, &height)) {
     std::fprintf(stderr,
                  "depthmot-infer: --arch, --weights, --image, --input-size WxH and --dump are required\n\n");
     usage(stderr);
     return 2;
   }
   try {
-    apps::Model model = apps::make_model(arch, num_classes);
-    std::fprintf(stderr, "%s\n", apps::load_weights(model, weights, strict).c_str());
+    depth::Model model = depth::make_model(arch, num_classes);
+    std::fprintf(stderr, "%s\n", depth::load_weights(model, weights, strict).c_str());
     model.module->eval();
     core::NoGradGuard no_grad;
-    const core::Tensor x = apps::load_image(image, width, height, letterbox);
+    const core::Tensor x = pipeline::load_image(image, width, height, letterbox);
     std::map<std::string, core::Tensor> out;
     if (model.fairmot) {
       out = model.fairmot->forward_heads(x);
@@ -97,7 +97,7 @@ int main(int argc, char** argv) {
       out = o.heads;
       for (size_t s = 0; s < o.disps.size(); ++s) out["disp_" + std::to_string(s)] = o.disps[s];
       if (!prev_image.empty()) {
-        const core::Tensor prev = apps::load_image(prev_image, width, height, letterbox);
+        const core::Tensor prev = pipeline::load_image(prev_image, width, height, letterbox);
         depth::DLADepthPose pose = model.depthmot->forward_pose(prev, x, false);
         out["axisangle"] = pose.axisangle;
         out["translation"] = pose.translation;

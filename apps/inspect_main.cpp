@@ -6,7 +6,7 @@
 #include <map>
 #include <string>
 
-#include "apps/models.h"
+#include "depth/models.h"
 #include "core/io/pth.h"
 #include "core/shape.h"
 
@@ -64,12 +64,12 @@ int main(int argc, char** argv) {
                   core::dtype_name(t.dtype()));
     if (arch.empty()) return 0;
 
-    apps::Model model = apps::make_model(arch, num_classes);
-    const nn::LoadReport report = model.module->load_state_dict(tensors, false, apps::unused_prefixes(arch));
+    depth::Model model = depth::make_model(arch, num_classes);
+    const nn::LoadReport report = model.module->load_state_dict(tensors, false, depth::unused_prefixes(arch));
     std::printf("\nagainst %s (%zu state_dict entries): %lld match\n", arch.c_str(),
                 model.module->state_dict().size(), static_cast<long long>(report.loaded));
     for (const auto& [name, t] : tensors)
-      for (const auto& p : apps::unused_prefixes(arch))
+      for (const auto& p : depth::unused_prefixes(arch))
         if (name.compare(0, p.size(), p) == 0) std::printf("unused by %s: %s\n", arch.c_str(), name.c_str());
     if (report.ok()) {
       std::printf("a strict load succeeds\n");

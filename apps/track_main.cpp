@@ -7,11 +7,11 @@
 #include <exception>
 #include <stdexcept>
 
-#include "apps/track_pipeline.h"
+#include "apps/pipeline/tracking.h"
 
 namespace {
 
-using depthmot::apps::TrackOptions;
+using depthmot::pipeline::TrackOptions;
 
 void usage(FILE* out) {
   std::fprintf(
@@ -79,7 +79,7 @@ void usage(FILE* out) {
 int main(int argc, char** argv) {
   TrackOptions o;
   try {
-    const int parsed = depthmot::apps::parse_track_options(argc, argv, o);
+    const int parsed = depthmot::pipeline::parse_track_options(argc, argv, o);
     if (parsed == 1) {
       usage(stdout);
       return 0;
@@ -91,7 +91,7 @@ int main(int argc, char** argv) {
   }
   try {
     if (o.threads > 0) omp_set_num_threads(o.threads);
-    const depthmot::apps::TrackSummary s = depthmot::apps::run_tracking(o);
+    const depthmot::pipeline::TrackSummary s = depthmot::pipeline::run_tracking(o);
     if (!o.quiet) std::fprintf(stderr, "%s\n", s.describe().c_str());
     return 0;
   } catch (const std::exception& e) {

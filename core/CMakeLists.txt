@@ -32,6 +32,8 @@ add_library(core STATIC
   kernels/upsample.cpp
   kernels/grid_sample.cpp
   io/json.cpp
+  io/atomic_file.cpp
+  progress.cpp
   io/safetensors.cpp
   io/zip.cpp
   io/pickle.cpp

@@ -7,6 +7,8 @@ add_library(depth STATIC
   camera.cpp
   losses.cpp
   metrics.cpp
+  models.cpp
+  camera_files.cpp
 )
 target_include_directories(depth PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(depth PUBLIC nn core)

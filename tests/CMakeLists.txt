@@ -18,6 +18,7 @@ add_executable(depthmot_tests
   test_index.cpp
   fixtures.cpp
   test_safetensors.cpp
+  test_atomic_file.cpp
   test_gemm.cpp
   test_conv2d.cpp
   test_conv_transpose2d.cpp
@@ -51,8 +52,12 @@ add_executable(depthmot_tests
   test_depth_metrics.cpp
   test_synth_dataset.cpp
 )
-target_link_libraries(depthmot_tests PRIVATE catch_main eval_common apps_common train tracker core nn depth Catch2::Catch2)
-target_compile_definitions(depthmot_tests PRIVATE DEPTHMOT_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures")
+target_link_libraries(depthmot_tests PRIVATE catch_main pipeline tracker_eval train tracker core nn depth Catch2::Catch2)
+target_compile_definitions(depthmot_tests PRIVATE DEPTHMOT_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures"
+                                                 DEPTHMOT_BIN_DIR="${PROJECT_BINARY_DIR}/apps")
+# Some tests run the tools themselves (exit codes, --help, end-to-end golden cases).
+add_dependencies(depthmot_tests depthmot-selfcheck depthmot-inspect depthmot-infer depthmot-track depthmot-eval
+                 depthmot-bench depthmot-synth)
 catch_discover_tests(depthmot_tests)
 
 add_test(NAME gradcheck_coverage

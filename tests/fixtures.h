@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <map>
 #include <string>
+#include <vector>
 
 #include "core/tensor.h"
 
@@ -45,5 +46,15 @@ struct TempDir {
   /// Writes `text` to path / name (creating parent folders) and returns that path.
   std::string write(const std::string& name, const std::string& text) const;
 };
+
+/// What a tool run printed and returned.
+struct ToolRun {
+  int exit_code = -1;  // the process's exit status; 128 + N when killed by signal N
+  std::string out, err;
+};
+
+/// Runs DEPTHMOT_BIN_DIR "/" tool with `args` (no shell: arguments are passed as they are), stdin from
+/// /dev/null, and returns its exit status and captured stdout / stderr.
+ToolRun run_tool(const std::string& tool, const std::vector<std::string>& args);
 
 }  // namespace depthmot::testing

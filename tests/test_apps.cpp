@@ -9,8 +9,8 @@
 
 #include <opencv2/imgcodecs.hpp>
 
-#include "apps/models.h"
-#include "apps/preprocess.h"
+#include "depth/models.h"
+#include "apps/pipeline/preprocess.h"
 #include "core/core.h"
 #include "core/io/safetensors.h"
 #include "depth/dla_depth.h"
@@ -41,12 +41,12 @@ TEST_CASE("apps: load_image converts BGR to RGB / 255 and resizes plainly", "[ap
   const std::string path = temp_path("img.png");
   const cv::Mat img = test_image();
   REQUIRE(cv::imwrite(path, img));
-  const core::Tensor same = apps::load_image(path, 40, 30);
+  const core::Tensor same = pipeline::load_image(path, 40, 30);
   REQUIRE(same.sizes() == core::Shape{1, 3, 30, 40});
   // Same size: the values themselves, channels reversed.
   CHECK(same.at({0, 0, 5, 7}) == Approx(img.at<cv::Vec3b>(5, 7)[2] / 255.0));
   CHECK(same.at({0, 2, 5, 7}) == Approx(img.at<cv::Vec3b>(5, 7)[0] / 255.0));
-  const core::Tensor half = apps::load_image(path, 20, 16);
+  const core::Tensor half = pipeline::load_image(path, 20, 16);
   REQUIRE(half.sizes() == core::Shape{1, 3, 16, 20});
   std::remove(path.c_str());
 }
@@ -55,7 +55,7 @@ TEST_CASE("apps: letterbox pads with 127.5 as FairMOT does", "[apps]") {
   const std::string path = temp_path("lb.png");
   REQUIRE(cv::imwrite(path, test_image()));
   // 40 x 30 into 64 x 32: r = min(32 / 30, 64 / 40) = 1.0667 -> 43 x 32, dw = 10.5 -> left 10, right 11.
-  const core::Tensor t = apps::load_image(path, 64, 32, true);
+  const core::Tensor t = pipeline::load_image(path, 64, 32, true);
   REQUIRE(t.sizes() == core::Shape{1, 3, 32, 64});
   for (int64_t c = 0; c < 3; ++c) {
     CHECK(t.at({0, c, 16, 9}) == Approx(127.5 / 255.0));
@@ -67,22 +67,22 @@ TEST_CASE("apps: letterbox pads with 127.5 as FairMOT does", "[apps]") {
 }
 
 TEST_CASE("apps: load_image names a file it cannot read", "[apps][errors]") {
-  CHECK_THROWS_WITH(apps::load_image("/nonexistent/x.png", 32, 32), Contains("/nonexistent/x.png"));
+  CHECK_THROWS_WITH(pipeline::load_image("/nonexistent/x.png", 32, 32), Contains("/nonexistent/x.png"));
 }
 
 TEST_CASE("apps: make_model knows the architectures and rejects others", "[apps]") {
-  apps::Model fm = apps::make_model("fairmot-dla34");
+  depth::Model fm = depth::make_model("fairmot-dla34");
   REQUIRE(fm.fairmot);
   CHECK(fm.module->state_dict().size() == 404);
-  apps::Model dm = apps::make_model("depthmot-dla34", 1);
+  depth::Model dm = depth::make_model("depthmot-dla34", 1);
   REQUIRE(dm.depthmot);
   CHECK(dm.module->state_dict().size() == 556);
   CHECK(dm.depthmot->heads[0].second->named_parameters().back().second.size(0) == 1);
-  CHECK_THROWS_WITH(apps::make_model("yolo"), Contains("fairmot-dla34") && Contains("yolo"));
+  CHECK_THROWS_WITH(depth::make_model("yolo"), Contains("fairmot-dla34") && Contains("yolo"));
 }
 
 TEST_CASE("apps: a saved FairMOT checkpoint loads strictly and gives the same heads", "[apps]") {
-  apps::Model a = apps::make_model("fairmot-dla34");
+  depth::Model a = depth::make_model("fairmot-dla34");
   nn::fill_seeded(*a.module, 11);
   std::map<std::string, core::Tensor> tensors;
   for (const auto& [name, t] : a.module->state_dict()) tensors[name] = t;
@@ -90,8 +90,8 @@ TEST_CASE("apps: a saved FairMOT checkpoint loads strictly and gives the same he
   const std::string path = temp_path("fm.safetensors");
   core::io::save_safetensors(path, tensors);
 
-  apps::Model b = apps::make_model("fairmot-dla34");
-  const std::string summary = apps::load_weights(b, path);
+  depth::Model b = depth::make_model("fairmot-dla34");
+  const std::string summary = depth::load_weights(b, path);
   CHECK_THAT(summary, Contains("loaded 404 tensors"));
   a.module->eval();
   b.module->eval();
@@ -104,8 +104,8 @@ TEST_CASE("apps: a saved FairMOT checkpoint loads strictly and gives the same he
   tensors["hm.2.weight"] = core::zeros({2, 256, 1, 1});
   tensors.erase("wh.2.bias");
   core::io::save_safetensors(path, tensors);
-  apps::Model c = apps::make_model("fairmot-dla34");
-  CHECK_THROWS_WITH(apps::load_weights(c, path), Contains("hm.2.weight") && Contains("wh.2.bias"));
-  CHECK_THAT(apps::load_weights(c, path, false), Contains("loaded 402 tensors"));
+  depth::Model c = depth::make_model("fairmot-dla34");
+  CHECK_THROWS_WITH(depth::load_weights(c, path), Contains("hm.2.weight") && Contains("wh.2.bias"));
+  CHECK_THAT(depth::load_weights(c, path, false), Contains("loaded 402 tensors"));
   std::remove(path.c_str());
 }

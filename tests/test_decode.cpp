@@ -14,12 +14,12 @@
 #include <string>
 #include <vector>
 
-#include "apps/decode.h"
+#include "apps/pipeline/decode.h"
 #include "core/core.h"
 #include "fixtures.h"
 
 using namespace depthmot;
-using apps::RawDetection;
+using pipeline::RawDetection;
 using Catch::Matchers::Contains;
 using depthmot::testing::fixture_tensor;
 using depthmot::testing::load_fixture;
@@ -119,7 +119,7 @@ TEST_CASE("mot_decode_heat reproduces the official decode, equal scores in torch
     INFO("case d" << n << ": hm " << core::shape_str(h.heat.sizes()) << ", wh "
                   << core::shape_str(h.wh.sizes()) << ", reg " << (h.reg.defined() ? "yes" : "no") << ", K "
                   << h.K);
-    const std::vector<RawDetection> got = apps::mot_decode_heat(h.heat, h.wh, h.reg, h.K);
+    const std::vector<RawDetection> got = pipeline::mot_decode_heat(h.heat, h.wh, h.reg, h.K);
     const std::vector<RawDetection> want = rows_to_dets(get(key_of('d', n, ".dets")));
     require_same_order(got, want, 1e-4);
     // The boxes are float32 results in both; the equality is exact in practice.
@@ -134,7 +134,7 @@ TEST_CASE("mot_decode from logits matches the official decode up to float32 sigm
   for (int n = 0; n < kDecodeCases; ++n) {
     const Heads h = decode_case(n);
     INFO("case d" << n);
-    const std::vector<RawDetection> got = apps::mot_decode(h.hm, h.wh, h.reg, h.K);
+    const std::vector<RawDetection> got = pipeline::mot_decode(h.hm, h.wh, h.reg, h.K);
     const std::vector<RawDetection> want = rows_to_dets(get(key_of('d', n, ".dets")));
     REQUIRE(got.size() == want.size());
     std::vector<bool> used(want.size(), false);
@@ -170,20 +170,20 @@ TEST_CASE("DepthMOT's detection lists: affine post-process, class grouping and t
     const std::vector<int64_t> p = params(key + ".params");  // src, input_w, input_h, image_w, image_h, conf
     INFO("case " << key);
     const Heads h = decode_case(int(p[0]));
-    std::vector<RawDetection> dets = apps::mot_decode_heat(h.heat, h.wh, h.reg, h.K);
-    apps::InputMapping m;
-    m.kind = apps::InputMapping::kCenterNetAffine;
+    std::vector<RawDetection> dets = pipeline::mot_decode_heat(h.heat, h.wh, h.reg, h.K);
+    pipeline::InputMapping m;
+    m.kind = pipeline::InputMapping::kCenterNetAffine;
     m.input_w = int(p[1]);
     m.input_h = int(p[2]);
     m.image_w = int(p[3]);
     m.image_h = int(p[4]);
-    apps::map_to_image(dets, m);
-    apps::group_by_class(dets);
+    pipeline::map_to_image(dets, m);
+    pipeline::group_by_class(dets);
     const double conf = double(p[5]) / 1000.0;
-    const apps::ScoreSplit split = apps::split_by_score(dets, conf);
+    const pipeline::ScoreSplit split = pipeline::split_by_score(dets, conf);
     require_same_order(split.high, rows_to_dets(get(key + ".high")), 1e-4);
     require_same_order(split.second, rows_to_dets(get(key + ".low")), 1e-4);
-    const std::vector<RawDetection> high = apps::filter_by_score(dets, conf);
+    const std::vector<RawDetection> high = pipeline::filter_by_score(dets, conf);
     require_same_order(high, split.high, 0.0);
   }
 }
@@ -195,16 +195,16 @@ TEST_CASE("map_to_image: CenterNet affine, exact letterbox and plain-resize inve
     INFO("case " << key << ": input " << p[0] << "x" << p[1] << ", image " << p[2] << "x" << p[3]);
     const std::vector<RawDetection> boxes = rows_to_dets(get(key + ".boxes"));
     const struct {
-      apps::InputMapping::Kind kind;
+      pipeline::InputMapping::Kind kind;
       const char* name;
       double tol;
-    } kinds[] = {{apps::InputMapping::kCenterNetAffine, "affine", 1e-4},
-                 {apps::InputMapping::kLetterbox, "letterbox", 1e-9},
-                 {apps::InputMapping::kPlainResize, "plain", 1e-9}};
+    } kinds[] = {{pipeline::InputMapping::kCenterNetAffine, "affine", 1e-4},
+                 {pipeline::InputMapping::kLetterbox, "letterbox", 1e-9},
+                 {pipeline::InputMapping::kPlainResize, "plain", 1e-9}};
     for (const auto& k : kinds) {
       INFO(k.name);
       std::vector<RawDetection> got = boxes;
-      apps::map_to_image(got, {k.kind, int(p[0]), int(p[1]), int(p[2]), int(p[3]), int(p[4])});
+      pipeline::map_to_image(got, {k.kind, int(p[0]), int(p[1]), int(p[2]), int(p[3]), int(p[4])});
       const std::vector<RawDetection> want = rows_to_dets(get(key + "." + k.name));
       REQUIRE(got.size() == want.size());
       for (size_t i = 0; i < got.size(); ++i) {
@@ -224,8 +224,8 @@ TEST_CASE("map_to_image: the letterbox inverse undoes the letterbox; the affine 
       {3.0, 0.0, 3.0 + 1081.0, 608.0, 0.9, 0},
       {3.0 + 100 * 1081.0 / 1920, 50 * r, 3.0 + 700 * 1081.0 / 1920, 900 * r, 0.8, 0}};
   std::vector<RawDetection> lb = d, aff = d;
-  apps::map_to_image(lb, {apps::InputMapping::kLetterbox, 1088, 608, 1920, 1080});
-  apps::map_to_image(aff, {apps::InputMapping::kCenterNetAffine, 1088, 608, 1920, 1080});
+  pipeline::map_to_image(lb, {pipeline::InputMapping::kLetterbox, 1088, 608, 1920, 1080});
+  pipeline::map_to_image(aff, {pipeline::InputMapping::kCenterNetAffine, 1088, 608, 1920, 1080});
   CHECK(lb[0].x1 == Approx(0.0).margin(1e-9));
   CHECK(lb[0].x2 == Approx(1920.0));
   CHECK(lb[0].y2 == Approx(1080.0));
@@ -244,8 +244,8 @@ TEST_CASE("map_to_image: the letterbox inverse undoes the letterbox; the affine 
   // ((0 - 304) * 1024 / 1088 + 270), the exact inverse at 0; x agrees.
   std::vector<RawDetection> top = {{0.0, 0.0, 1088.0, 304.0, 0.5, 0}};
   std::vector<RawDetection> plain = top;
-  apps::map_to_image(top, {apps::InputMapping::kCenterNetAffine, 1088, 608, 1024, 540});
-  apps::map_to_image(plain, {apps::InputMapping::kPlainResize, 1088, 608, 1024, 540});
+  pipeline::map_to_image(top, {pipeline::InputMapping::kCenterNetAffine, 1088, 608, 1024, 540});
+  pipeline::map_to_image(plain, {pipeline::InputMapping::kPlainResize, 1088, 608, 1024, 540});
   CHECK(top[0].y1 == Approx(-304.0 * 1024 / 1088 + 270).margin(1e-4));
   CHECK(top[0].y1 == Approx(-16.1176).margin(1e-3));
   CHECK(plain[0].y1 == 0.0);
@@ -262,7 +262,7 @@ TEST_CASE("upsample_nearest reads PyTorch's nearest source pixels (152x272 -> 10
     INFO("case " << key << ": " << p[0] << "x" << p[1] << " -> " << p[2] << "x" << p[3]);
     const core::Tensor src =
         core::arange(0, double(p[0] * p[1]), 1, core::DType::Float32).view({1, 1, p[0], p[1]});
-    const apps::FloatImage img = apps::upsample_nearest(src, int(p[3]), int(p[2]));
+    const pipeline::FloatImage img = pipeline::upsample_nearest(src, int(p[3]), int(p[2]));
     REQUIRE(img.width == p[3]);
     REQUIRE(img.height == p[2]);
     const std::vector<int64_t> rows = get(key + ".rows").to_vector<int64_t>();
@@ -280,7 +280,7 @@ TEST_CASE("upsample_nearest reads PyTorch's nearest source pixels (152x272 -> 10
 
 TEST_CASE("box_depth follows DepthMOT's _get_depth on an upsampled map, boxes on every border", "[decode]") {
   const std::vector<int64_t> p = params("b.params");  // image_h, image_w
-  const apps::FloatImage img = apps::upsample_nearest(get("b.disp"), int(p[1]), int(p[0]));
+  const pipeline::FloatImage img = pipeline::upsample_nearest(get("b.disp"), int(p[1]), int(p[0]));
   const std::vector<RawDetection> boxes = rows_to_dets(get("b.boxes"));
   const std::vector<double> mean = get("b.mean").to_vector<double>();
   const std::vector<double> value = get("b.value").to_vector<double>();
@@ -288,8 +288,8 @@ TEST_CASE("box_depth follows DepthMOT's _get_depth on an upsampled map, boxes on
   for (size_t i = 0; i < boxes.size(); ++i) {
     const RawDetection& b = boxes[i];
     INFO("box " << i << " " << det_str(b));
-    const double m = apps::box_mean_disparity(img, b.x1, b.y1, b.x2, b.y2);
-    const double v = apps::box_depth(img, b.x1, b.y1, b.x2, b.y2);
+    const double m = pipeline::box_mean_disparity(img, b.x1, b.y1, b.x2, b.y2);
+    const double v = pipeline::box_depth(img, b.x1, b.y1, b.x2, b.y2);
     if (std::isnan(mean[i])) {
       CHECK(std::isnan(m));
       CHECK(std::isnan(v));
@@ -301,14 +301,14 @@ TEST_CASE("box_depth follows DepthMOT's _get_depth on an upsampled map, boxes on
 }
 
 TEST_CASE("box_depth: Python slicing and indexing, half-to-even rounding, NaN for empty slices", "[decode]") {
-  apps::FloatImage img;  // 4 wide, 3 high, value 10 y + x
+  pipeline::FloatImage img;  // 4 wide, 3 high, value 10 y + x
   img.width = 4;
   img.height = 3;
   for (int y = 0; y < 3; ++y)
     for (int x = 0; x < 4; ++x) img.data.push_back(float(10 * y + x));
   CHECK(img.at(3, 2) == 23.0f);
   const auto mean = [&](double x1, double x2, double y2) {
-    return apps::box_mean_disparity(img, x1, 0.0, x2, y2);
+    return pipeline::box_mean_disparity(img, x1, 0.0, x2, y2);
   };
   CHECK(mean(-5.0, 1.9, 2.5) == 20.5);       // x0 clamps to 0, columns 0..1 of row 2
   CHECK(mean(0.0, 3.0, 7.0) == 21.5);        // y clamps to the last row
@@ -325,15 +325,15 @@ TEST_CASE("box_depth: Python slicing and indexing, half-to-even rounding, NaN fo
   CHECK(mean(3.0, 100.0, 0.0) == 3.0);       // the last column
   CHECK(std::isnan(mean(2.0, 1.0, 0.0)));    // x0 > x1
   CHECK(std::isnan(mean(std::nan(""), 1.0, 0.0)));
-  CHECK(apps::box_mean_disparity(img, 0.0, 1e9, 1.0, 1.0) ==
-        apps::box_mean_disparity(img, 0.0, -7.0, 1.0, 1.0));
-  CHECK(apps::box_depth(img, 0.0, 0.0, 1.0, 1.0) == 10500.0);
-  CHECK(std::isnan(apps::box_depth(img, 9.0, 0.0, 10.0, 1.0)));
+  CHECK(pipeline::box_mean_disparity(img, 0.0, 1e9, 1.0, 1.0) ==
+        pipeline::box_mean_disparity(img, 0.0, -7.0, 1.0, 1.0));
+  CHECK(pipeline::box_depth(img, 0.0, 0.0, 1.0, 1.0) == 10500.0);
+  CHECK(std::isnan(pipeline::box_depth(img, 9.0, 0.0, 10.0, 1.0)));
   CHECK_THROWS_WITH(img.at(4, 0), Contains("[FloatImage::at]"));
   CHECK_THROWS_AS(img.at(0, -1), std::invalid_argument);
 
   // Python's round: 1000 * 0.0625 = 62.5 -> 62, 187.5 -> 188; float32 0.0025 is 0.00249999994 -> 2.
-  apps::FloatImage flat;
+  pipeline::FloatImage flat;
   flat.width = 2;
   flat.height = 1;
   const std::pair<float, double> cases[] = {{0.0625f, 62.0}, {0.1875f, 188.0}, {0.3125f, 312.0},
@@ -341,31 +341,31 @@ TEST_CASE("box_depth: Python slicing and indexing, half-to-even rounding, NaN fo
   for (const auto& [v, want] : cases) {
     flat.data = {v, v};
     INFO("disparity " << v);
-    CHECK(apps::box_depth(flat, 0, 0, 1, 0) == want);
+    CHECK(pipeline::box_depth(flat, 0, 0, 1, 0) == want);
   }
-  apps::FloatImage bad;
+  pipeline::FloatImage bad;
   bad.width = 2;
   bad.height = 2;
-  CHECK_THROWS_WITH(apps::box_depth(bad, 0, 0, 1, 1), Contains("[box_mean_disparity]"));
+  CHECK_THROWS_WITH(pipeline::box_depth(bad, 0, 0, 1, 1), Contains("[box_mean_disparity]"));
 }
 
 TEST_CASE("disparity_to_depth matches torch's disp_to_depth(disp, 0.1, 500) bit for bit", "[decode]") {
-  const apps::FloatImage disp = apps::upsample_nearest(get("b.disp"), 53, 37);  // same size: a copy
+  const pipeline::FloatImage disp = pipeline::upsample_nearest(get("b.disp"), 53, 37);  // same size: a copy
   const std::vector<float> want = get("b.depth").to_vector<float>();
-  const apps::FloatImage depth = apps::disparity_to_depth(disp);
+  const pipeline::FloatImage depth = pipeline::disparity_to_depth(disp);
   REQUIRE(depth.data.size() == want.size());
   size_t bad = 0;
   for (size_t i = 0; i < want.size(); ++i) bad += depth.data[i] != want[i];
   CHECK(bad == 0);
-  apps::FloatImage ends;
+  pipeline::FloatImage ends;
   ends.width = 2;
   ends.height = 1;
   ends.data = {0.0f, 1.0f};
-  const apps::FloatImage d = apps::disparity_to_depth(ends);
+  const pipeline::FloatImage d = pipeline::disparity_to_depth(ends);
   CHECK(d.data[0] == Approx(500.0).epsilon(1e-6));
   CHECK(d.data[1] == Approx(0.1).epsilon(1e-6));
-  CHECK(apps::disparity_to_depth(ends, 0.1, 100).data[0] == Approx(100.0).epsilon(1e-6));
-  CHECK_THROWS_WITH(apps::disparity_to_depth(ends, 1.0, 1.0), Contains("[disparity_to_depth]"));
+  CHECK(pipeline::disparity_to_depth(ends, 0.1, 100).data[0] == Approx(100.0).epsilon(1e-6));
+  CHECK_THROWS_WITH(pipeline::disparity_to_depth(ends, 1.0, 1.0), Contains("[disparity_to_depth]"));
 }
 
 TEST_CASE("mot_decode on a hand-made grid: plateaus survive NMS, K is clamped, centres and scaling",
@@ -379,7 +379,7 @@ TEST_CASE("mot_decode on a hand-made grid: plateaus survive NMS, K is clamped, c
   hm.set({0, 0, 2, 0}, 1.0);  // only -3 and the plateau pixel (1, 1) around it: suppressed too
   core::Tensor wh = core::zeros({1, 2, 3, 4});
   wh.fill_(2.0);
-  const std::vector<RawDetection> d = apps::mot_decode(hm, wh, core::Tensor(), 100, 4);
+  const std::vector<RawDetection> d = pipeline::mot_decode(hm, wh, core::Tensor(), 100, 4);
   REQUIRE(d.size() == 12);  // K clamped to H W
   const float s2 = 1.0f / (1.0f + std::exp(-2.0f));
   CHECK(d[0].score == double(s2));
@@ -394,10 +394,10 @@ TEST_CASE("mot_decode on a hand-made grid: plateaus survive NMS, K is clamped, c
   CHECK(left.y2 == (1.5 + 1.0) * 4);
   // Float64 heads give the same result (read as float32).
   const std::vector<RawDetection> d64 =
-      apps::mot_decode(hm.to(core::DType::Float64), wh.to(core::DType::Float64), core::Tensor(), 100, 4);
+      pipeline::mot_decode(hm.to(core::DType::Float64), wh.to(core::DType::Float64), core::Tensor(), 100, 4);
   require_same_order(d64, d, 0.0);
   // down_ratio 1 keeps grid units.
-  const std::vector<RawDetection> g = apps::mot_decode(hm, wh, core::Tensor(), 2, 1);
+  const std::vector<RawDetection> g = pipeline::mot_decode(hm, wh, core::Tensor(), 2, 1);
   REQUIRE(g.size() == 2);
   CHECK(std::min(g[0].x1, g[1].x1) == 0.5);
 }
@@ -406,17 +406,17 @@ TEST_CASE("filter_by_score and split_by_score are strict at their thresholds; gr
           "[decode]") {
   std::vector<RawDetection> d = {{0, 0, 1, 1, 0.9, 1}, {0, 0, 2, 2, 0.4, 0}, {0, 0, 3, 3, 0.1, 1},
                                  {0, 0, 4, 4, 0.7, 0}, {0, 0, 5, 5, 0.2, 1}, {0, 0, 6, 6, 0.05, 0}};
-  const std::vector<RawDetection> f = apps::filter_by_score(d, 0.4);
+  const std::vector<RawDetection> f = pipeline::filter_by_score(d, 0.4);
   REQUIRE(f.size() == 2);
   CHECK(f[0].x2 == 1);
   CHECK(f[1].x2 == 4);
-  const apps::ScoreSplit s = apps::split_by_score(d, 0.4);
+  const pipeline::ScoreSplit s = pipeline::split_by_score(d, 0.4);
   REQUIRE(s.high.size() == 2);
   REQUIRE(s.second.size() == 2);  // 0.4 (= conf_thres) and 0.2; 0.1 is not > 0.1
   CHECK(s.second[0].x2 == 2);
   CHECK(s.second[1].x2 == 5);
-  CHECK(apps::split_by_score(d, 0.1).second.empty());
-  apps::group_by_class(d);
+  CHECK(pipeline::split_by_score(d, 0.1).second.empty());
+  pipeline::group_by_class(d);
   const double want_x2[] = {2, 4, 6, 1, 3, 5};
   for (size_t i = 0; i < d.size(); ++i) CHECK(d[i].x2 == want_x2[i]);
 }
@@ -424,31 +424,31 @@ TEST_CASE("filter_by_score and split_by_score are strict at their thresholds; gr
 TEST_CASE("mot_decode and friends reject wrong shapes, naming the op and both shapes", "[decode]") {
   const core::Tensor hm = core::zeros({1, 1, 38, 68}), wh = core::zeros({1, 4, 38, 68});
   const core::Tensor reg = core::zeros({1, 2, 38, 68});
-  CHECK_NOTHROW(apps::mot_decode(hm, wh, reg, 5));
+  CHECK_NOTHROW(pipeline::mot_decode(hm, wh, reg, 5));
   CHECK_THROWS_WITH(
-      apps::mot_decode(hm, core::zeros({1, 3, 38, 68}), reg),
+      pipeline::mot_decode(hm, core::zeros({1, 3, 38, 68}), reg),
       Contains("[mot_decode]") && Contains("wh") && Contains("[1, 1, 38, 68]") && Contains("[1, 3, 38, 68]"));
-  CHECK_THROWS_WITH(apps::mot_decode(hm, core::zeros({1, 4, 38, 67}), reg),
+  CHECK_THROWS_WITH(pipeline::mot_decode(hm, core::zeros({1, 4, 38, 67}), reg),
                     Contains("[1, 1, 38, 68]") && Contains("[1, 4, 38, 67]"));
-  CHECK_THROWS_WITH(apps::mot_decode(hm, wh, core::zeros({1, 2, 19, 34})),
+  CHECK_THROWS_WITH(pipeline::mot_decode(hm, wh, core::zeros({1, 2, 19, 34})),
                     Contains("[mot_decode]") && Contains("reg") && Contains("[1, 1, 38, 68]") &&
                         Contains("[1, 2, 19, 34]"));
-  CHECK_THROWS_WITH(apps::mot_decode(core::zeros({2, 1, 38, 68}), wh, reg),
+  CHECK_THROWS_WITH(pipeline::mot_decode(core::zeros({2, 1, 38, 68}), wh, reg),
                     Contains("[mot_decode]") && Contains("[2, 1, 38, 68]"));
-  CHECK_THROWS_WITH(apps::mot_decode(core::zeros({1, 38, 68}), wh, reg), Contains("[1, 38, 68]"));
-  CHECK_THROWS_WITH(apps::mot_decode(hm, core::Tensor(), reg),
+  CHECK_THROWS_WITH(pipeline::mot_decode(core::zeros({1, 38, 68}), wh, reg), Contains("[1, 38, 68]"));
+  CHECK_THROWS_WITH(pipeline::mot_decode(hm, core::Tensor(), reg),
                     Contains("[mot_decode]") && Contains("undefined"));
-  CHECK_THROWS_WITH(apps::mot_decode(hm, core::zeros({1, 4, 38, 68}, core::DType::Int64), reg),
+  CHECK_THROWS_WITH(pipeline::mot_decode(hm, core::zeros({1, 4, 38, 68}, core::DType::Int64), reg),
                     Contains("int64"));
-  CHECK_THROWS_WITH(apps::mot_decode(hm, wh, reg, 0), Contains("K = 0"));
-  CHECK_THROWS_WITH(apps::mot_decode_heat(hm, core::zeros({1, 3, 38, 68}), reg),
+  CHECK_THROWS_WITH(pipeline::mot_decode(hm, wh, reg, 0), Contains("K = 0"));
+  CHECK_THROWS_WITH(pipeline::mot_decode_heat(hm, core::zeros({1, 3, 38, 68}), reg),
                     Contains("[mot_decode_heat]"));
-  CHECK_THROWS_WITH(apps::upsample_nearest(core::zeros({1, 2, 4, 4}), 8, 8),
+  CHECK_THROWS_WITH(pipeline::upsample_nearest(core::zeros({1, 2, 4, 4}), 8, 8),
                     Contains("[upsample_nearest]") && Contains("[1, 2, 4, 4]"));
-  CHECK_THROWS_WITH(apps::upsample_nearest(core::zeros({1, 1, 4, 4}), 0, 8), Contains("0x8"));
+  CHECK_THROWS_WITH(pipeline::upsample_nearest(core::zeros({1, 1, 4, 4}), 0, 8), Contains("0x8"));
   std::vector<RawDetection> d(1);
-  CHECK_THROWS_WITH(apps::map_to_image(d, {apps::InputMapping::kPlainResize, 0, 608, 1920, 1080}),
+  CHECK_THROWS_WITH(pipeline::map_to_image(d, {pipeline::InputMapping::kPlainResize, 0, 608, 1920, 1080}),
                     Contains("[map_to_image]") && Contains("input 0x608"));
-  CHECK_THROWS_WITH(apps::map_to_image(d, {apps::InputMapping::kCenterNetAffine, 2, 608, 1920, 1080}),
+  CHECK_THROWS_WITH(pipeline::map_to_image(d, {pipeline::InputMapping::kCenterNetAffine, 2, 608, 1920, 1080}),
                     Contains("[map_to_image]"));
 }

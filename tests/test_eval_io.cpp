@@ -12,12 +12,12 @@
 #include <sstream>
 #include <string>
 
-#include "apps/eval_io.h"
-#include "apps/eval_protocols.h"
+#include "tracker/eval/readers.h"
+#include "tracker/eval/protocols.h"
 #include "fixtures.h"
 
 using namespace depthmot;
-using namespace depthmot::apps;
+using namespace depthmot::tracker::eval;
 using Catch::Matchers::Contains;
 namespace fs = std::filesystem;
 using depthmot::testing::TempDir;
@@ -375,6 +375,14 @@ TEST_CASE("eval UAVDT: gt_whole keeps every row, gt_ignore regions drop gt and r
   CHECK(seqs[0].name == "M0101");
   CHECK(seqs[0].gt_path == gt);
   CHECK(seqs[0].ignore_path == ign);
+}
+
+// depthmot-eval itself, run as a process: its exit status, and what it printed to stdout / stderr.
+static int run_eval_cli(const std::vector<std::string>& args, std::string& out, std::string& err) {
+  const depthmot::testing::ToolRun r = depthmot::testing::run_tool("depthmot-eval", args);
+  out += r.out;
+  err += r.err;
+  return r.exit_code;
 }
 
 TEST_CASE("depthmot-eval CLI on a MOTChallenge layout: table, --json, --csv, exit codes", "[eval-io]") {

@@ -14,7 +14,8 @@
 #include <string>
 #include <vector>
 
-#include "apps/eval_protocols.h"
+#include "tests/fixtures.h"
+#include "tracker/eval/protocols.h"
 
 namespace {
 
@@ -99,9 +100,9 @@ std::shared_ptr<Json> run_cli(std::vector<std::string> args, const std::string& 
   args.push_back("--json");
   args.push_back(out.string());
   args.push_back("--quiet");
-  std::string table, err;
-  INFO(err);
-  REQUIRE(depthmot::apps::run_eval_cli(args, table, err) == 0);
+  const depthmot::testing::ToolRun run = depthmot::testing::run_tool("depthmot-eval", args);
+  INFO(run.err);
+  REQUIRE(run.exit_code == 0);
   auto j = load_json(out.string());
   fs::remove(out);
   return j;

@@ -9,11 +9,11 @@
 #include <string>
 #include <vector>
 
-#include "apps/gmc.h"
+#include "apps/pipeline/gmc.h"
 
-using depthmot::apps::read_warp_file;
-using depthmot::apps::SparseFlowGmc;
-using depthmot::apps::write_warp_file;
+using depthmot::pipeline::read_warp_file;
+using depthmot::pipeline::SparseFlowGmc;
+using depthmot::pipeline::write_warp_file;
 using Warp = Eigen::Matrix<double, 2, 3>;
 
 namespace {

@@ -437,8 +437,7 @@ TEST_CASE("safetensors: failed saves leave the old file intact", "[safetensors][
     {
       FileSizeLimit limit(64 * 1024);
       REQUIRE_THROWS_WITH(save_safetensors(path, {{"w", big}}, {{"version", "new"}}),
-                          StartsWith("[save_safetensors] cannot write '" + path + ".tmp.") &&
-                              EndsWith("' for '" + path + "': File too large"));
+                          "[save_safetensors] " + path + ": cannot write file (File too large)");
     }
     require_old_file();
     save_safetensors(path, {{"w", big}}, {{"version", "new"}});  // works again without the limit
@@ -456,7 +455,7 @@ TEST_CASE("safetensors: failed saves leave the old file intact", "[safetensors][
     fs::remove_all(sub);
     REQUIRE_THROWS_WITH(
         save_safetensors(inner, old),
-        "[save_safetensors] cannot create a temporary file for '" + inner + "': No such file or directory");
+        "[save_safetensors] " + inner + ": cannot create temporary file (No such file or directory)");
     REQUIRE_FALSE(fs::exists(sub));
     require_old_file();
   }

@@ -8,7 +8,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
 
-#include "apps/synth_io.h"
+#include "train/synth/io.h"
 #include "tests/fixtures.h"
 #include "train/datasets.h"
 #include "train/synth/render.h"
@@ -358,16 +358,16 @@ TEST_CASE("synth truncation flags: an object half outside the image", "[synth]")
 
 TEST_CASE("synth writer produces the VisDrone layout, byte-identical for a seed", "[synth]") {
   depthmot::testing::TempDir d1("synth_a"), d2("synth_b"), d3("synth_c");
-  depthmot::apps::SynthOptions o;
+  depthmot::train::synth::SynthOptions o;
   o.seed = 9, o.sequences = 2, o.frames = 3, o.width = 64, o.height = 48, o.objects = 12, o.jerk = 2;
   o.jerk_rate = 0.5;
   o.out = d1.path.string();
-  const auto summary = depthmot::apps::write_synth_dataset(o);
+  const auto summary = depthmot::train::synth::write_synth_dataset(o);
   o.out = d2.path.string();
-  depthmot::apps::write_synth_dataset(o);
+  depthmot::train::synth::write_synth_dataset(o);
   o.out = d3.path.string();
   o.seed = 10;
-  depthmot::apps::write_synth_dataset(o);
+  depthmot::train::synth::write_synth_dataset(o);
   REQUIRE(summary.size() == 2u);
   CHECK(summary[0].name == "synth_0000");
 
@@ -390,7 +390,7 @@ TEST_CASE("synth writer produces the VisDrone layout, byte-identical for a seed"
 
   // Depth PNG = round(100 z) of the rendered depth.
   o.seed = 9;
-  const World w = make_world(depthmot::apps::synth_world_options(o, 0));
+  const World w = make_world(depthmot::train::synth::synth_world_options(o, 0));
   const Frame f = render_frame(w, 0);
   const cv::Mat png = cv::imread((d1.path / "depth/synth_0000/0000001.png").string(), cv::IMREAD_UNCHANGED);
   REQUIRE(png.type() == CV_16UC1);
@@ -441,33 +441,7 @@ TEST_CASE("synth writer produces the VisDrone layout, byte-identical for a seed"
   CHECK(index.sequences[0].frames.size() == 3u);
 }
 
-TEST_CASE("synth bad options and sizes are reported clearly", "[synth]") {
-  using depthmot::apps::parse_synth_args;
-  auto message = [](const std::vector<std::string>& args) {
-    try {
-      parse_synth_args(args);
-    } catch (const std::invalid_argument& e) {
-      return std::string(e.what());
-    }
-    return std::string("no error");
-  };
-  CHECK(message({"--out", "x", "--size", "96"}) == "depthmot-synth: --size expects WxH, got 96");
-  CHECK(message({"--out", "x", "--size", "96x"}).find("--size expects WxH") != std::string::npos);
-  CHECK(message({"--out", "x", "--frames", "0"}).find("--frames expects an integer") != std::string::npos);
-  CHECK(message({"--out", "x", "--seed", "abc"}).find("got abc") != std::string::npos);
-  CHECK(message({"--out", "x", "--jerk", "-1"}).find("--jerk expects") != std::string::npos);
-  CHECK(message({"--out", "x", "--bogus", "1"}).find("unknown option --bogus") != std::string::npos);
-  CHECK(message({"--seed", "1"}).find("--out DIR is required") != std::string::npos);
-  CHECK(message({"--out"}).find("--out expects a value") != std::string::npos);
-  CHECK(message({"--out", "x", "--frames", "100000", "--objects", "1000"}).find("at most 20000000") !=
-        std::string::npos);
-  const auto parsed = parse_synth_args({"--out", "d", "--size", "96x64", "--seed", "7", "--jerk", "1.5"});
-  CHECK(parsed.width == 96);
-  CHECK(parsed.height == 64);
-  CHECK(parsed.seed == 7u);
-  CHECK(parsed.jerk == 1.5);
-  CHECK(parse_synth_args({"--help"}).help);
-
+TEST_CASE("synth bad world options and a missing ground image are reported clearly", "[synth]") {
   WorldOptions o = tiny_options(1);
   o.width = 0;
   CHECK_THROWS_WITH(make_world(o), Catch::Contains("[make_world] expected a positive image size"));
@@ -482,10 +456,10 @@ TEST_CASE("synth bad options and sizes are reported clearly", "[synth]") {
   CHECK_THROWS_WITH(render_frame(w, 4), Catch::Contains("[render_frame] expected a frame index in [0, 4)"));
 
   depthmot::testing::TempDir dir("synth_bad");
-  depthmot::apps::SynthOptions so;
+  depthmot::train::synth::SynthOptions so;
   so.out = dir.path.string();
   so.ground = dir.file("missing.png");
-  CHECK_THROWS_WITH(depthmot::apps::write_synth_dataset(so), Catch::Contains("missing.png"));
+  CHECK_THROWS_WITH(depthmot::train::synth::write_synth_dataset(so), Catch::Contains("missing.png"));
 }
 
 TEST_CASE("synth ground image is spread over its extent", "[synth]") {

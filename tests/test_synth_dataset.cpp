@@ -10,10 +10,10 @@
 #include <string>
 #include <vector>
 
-#include "apps/camera_truth.h"
-#include "apps/eval_protocols.h"
-#include "apps/synth_io.h"
-#include "apps/track_pipeline.h"
+#include "apps/pipeline/camera_truth.h"
+#include "tracker/eval/protocols.h"
+#include "train/synth/io.h"
+#include "apps/pipeline/tracking.h"
 #include "depth/metrics.h"
 #include "tests/fixtures.h"
 #include "tracker/cmc.h"
@@ -28,8 +28,8 @@ namespace {
 using namespace depthmot;
 namespace fs = std::filesystem;
 
-apps::SynthOptions tiny_synth(const std::string& out) {
-  apps::SynthOptions o;
+train::synth::SynthOptions tiny_synth(const std::string& out) {
+  train::synth::SynthOptions o;
   o.out = out;
   o.seed = 7;
   o.sequences = 1;
@@ -68,7 +68,7 @@ Eigen::Matrix4d pose_matrix(const std::array<double, 12>& p) {
 
 TEST_CASE("synth dataset loads as VisDrone with its calibration, depth maps and poses", "[synth][dataset]") {
   testing::TempDir dir("synth_dataset");
-  apps::write_synth_dataset(tiny_synth(dir.path.string()));
+  train::synth::write_synth_dataset(tiny_synth(dir.path.string()));
   const train::DatasetIndex index = train::load_visdrone(dir.path.string());
   REQUIRE(index.sequences.size() == 1);
   const train::SequenceRecord& seq = index.sequences[0];
@@ -102,7 +102,7 @@ TEST_CASE("synth dataset loads as VisDrone with its calibration, depth maps and 
 TEST_CASE("synth dataset samples and batches carry the true intrinsics through the resize",
           "[synth][dataset]") {
   testing::TempDir dir("synth_samples");
-  apps::write_synth_dataset(tiny_synth(dir.path.string()));
+  train::synth::write_synth_dataset(tiny_synth(dir.path.string()));
   const train::DatasetIndex index = train::load_visdrone(dir.path.string());
   train::SampleOptions so;
   so.width = 64;
@@ -140,7 +140,7 @@ TEST_CASE("synth dataset samples and batches carry the true intrinsics through t
 TEST_CASE("synth dataset ground truth scores perfectly under the depth and pose metrics",
           "[synth][dataset]") {
   testing::TempDir dir("synth_metrics");
-  apps::write_synth_dataset(tiny_synth(dir.path.string()));
+  train::synth::write_synth_dataset(tiny_synth(dir.path.string()));
   const train::DatasetIndex index = train::load_visdrone(dir.path.string());
   const auto& frames = index.sequences[0].frames;
 
@@ -235,14 +235,15 @@ std::map<std::string, double> track_and_eval(const fs::path& root, const std::st
   args.insert(args.end(), extra.begin(), extra.end());
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
-  apps::TrackOptions to;
-  apps::parse_track_options(int(argv.size()), argv.data(), to);
-  apps::run_tracking(to);
-  std::string out, err;
+  pipeline::TrackOptions to;
+  pipeline::parse_track_options(int(argv.size()), argv.data(), to);
+  pipeline::run_tracking(to);
   const std::string json_path = (root / (tag + ".json")).string();
-  REQUIRE(apps::run_eval_cli({"--gt-root", root.string(), "--res-root", (root / tag).string(), "--protocol",
-                              "visdrone", "--json", json_path},
-                             out, err) == 0);
+  const testing::ToolRun run = testing::run_tool(
+      "depthmot-eval", {"--gt-root", root.string(), "--res-root", (root / tag).string(), "--protocol", "visdrone",
+                        "--json", json_path});
+  INFO(run.err);
+  REQUIRE(run.exit_code == 0);
   std::ifstream j(json_path);
   const std::string json((std::istreambuf_iterator<char>(j)), std::istreambuf_iterator<char>());
   std::map<std::string, double> values;
@@ -256,14 +257,14 @@ std::map<std::string, double> track_and_eval(const fs::path& root, const std::st
 
 TEST_CASE("synth dataset tracked from its simulated detections scores high under depthmot-eval", "[synth]") {
   testing::TempDir dir("synth_track");
-  apps::SynthOptions so = tiny_synth(dir.path.string());
+  train::synth::SynthOptions so = tiny_synth(dir.path.string());
   so.frames = 30;
   so.width = 320, so.height = 180;
   so.jerk = 0;
   so.detections = true;
   so.detector.miss_rate = 0, so.detector.occlusion_miss = 0, so.detector.jitter = 0.01;
   so.detector.false_positives = 0;
-  apps::write_synth_dataset(so);
+  train::synth::write_synth_dataset(so);
   const auto v = track_and_eval(dir.path, "res", {}, {"MOTA", "IDF1", "HOTA"});
   CHECK(v.at("MOTA") > 0.8);  // near-perfect detections: only the tracker's start-up and occlusions cost
   CHECK(v.at("IDF1") > 0.8);
@@ -272,13 +273,13 @@ TEST_CASE("synth dataset tracked from its simulated detections scores high under
 
 TEST_CASE("synth dataset ground-truth camera maps a ground pixel of frame t-1 onto frame t", "[synth]") {
   testing::TempDir dir("synth_truth");
-  apps::SynthOptions so = tiny_synth(dir.path.string());
+  train::synth::SynthOptions so = tiny_synth(dir.path.string());
   so.jerk = 4;
-  apps::write_synth_dataset(so);
+  train::synth::write_synth_dataset(so);
   const std::string seq_dir = (dir.path / "sequences" / "synth_0000").string();
-  const apps::CameraTruth truth = apps::read_camera_truth_for_sequence(seq_dir);
+  const pipeline::CameraTruth truth = pipeline::read_camera_truth_for_sequence(seq_dir);
   REQUIRE(truth.cam_to_world.size() == 6);
-  const apps::FloatImage d1 = truth.depth(1);
+  const pipeline::FloatImage d1 = truth.depth(1);
   tracker::PoseCompensation pc;
   pc.K = truth.K;
   pc.T = truth.relative(1, 2);
@@ -302,19 +303,19 @@ TEST_CASE("synth dataset ground-truth camera maps a ground pixel of frame t-1 on
   CHECK(checked > 20);
   CHECK_THROWS_WITH(truth.depth(99), Catch::Contains("frame 99"));
   fs::remove(dir.path / "poses" / "synth_0000.txt");
-  CHECK_THROWS_WITH(apps::read_camera_truth_for_sequence(seq_dir),
+  CHECK_THROWS_WITH(pipeline::read_camera_truth_for_sequence(seq_dir),
                     Catch::Contains("synth_0000.txt: cannot open"));
 }
 
 TEST_CASE("synth dataset tracked with --cmc truth keeps its ids through camera jerks", "[synth]") {
   testing::TempDir dir("synth_jerks");
-  apps::SynthOptions so = tiny_synth(dir.path.string());
+  train::synth::SynthOptions so = tiny_synth(dir.path.string());
   so.frames = 40;
   so.width = 320, so.height = 180;
   so.jerk = 4, so.jerk_rate = 0.15;
   so.detections = true;
   so.detector.miss_rate = 0, so.detector.jitter = 0.01, so.detector.false_positives = 0;
-  apps::write_synth_dataset(so);
+  train::synth::write_synth_dataset(so);
   const auto none = track_and_eval(dir.path, "none", {}, {"AssA", "IDSW"});
   const auto truth =
       track_and_eval(dir.path, "truth", {"--cmc", "truth", "--pose-keep-height"}, {"AssA", "IDSW"});

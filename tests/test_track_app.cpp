@@ -13,8 +13,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "apps/models.h"
-#include "apps/track_pipeline.h"
+#include "depth/models.h"
+#include "apps/pipeline/tracking.h"
 #include "core/io/safetensors.h"
 #include "nn/seeded.h"
 #include "tracker/byte_tracker.h"
@@ -53,12 +53,12 @@ std::vector<std::string> lines_of(const std::string& s) {
   return out;
 }
 
-apps::TrackOptions parse(std::vector<std::string> args) {
+pipeline::TrackOptions parse(std::vector<std::string> args) {
   args.insert(args.begin(), "depthmot-track");
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
-  apps::TrackOptions o;
-  apps::parse_track_options(static_cast<int>(argv.size()), argv.data(), o);
+  pipeline::TrackOptions o;
+  pipeline::parse_track_options(static_cast<int>(argv.size()), argv.data(), o);
   return o;
 }
 
@@ -81,7 +81,7 @@ std::string two_walkers() {
 }  // namespace
 
 TEST_CASE("depthmot-track options: defaults, values and clear errors", "[track-app]") {
-  const apps::TrackOptions o =
+  const pipeline::TrackOptions o =
       parse({"--detections", "d.txt", "--track-thresh", "0.6", "--cmc", "file", "--cmc-file", "w.txt",
              "--classes", "0,2", "--depth-levels", "3", "--depth-source", "pseudo"});
   CHECK(o.detections == "d.txt");
@@ -107,9 +107,9 @@ TEST_CASE("depthmot-track options: defaults, values and clear errors", "[track-a
 TEST_CASE("depthmot-track on given detections equals the tracker library frame by frame", "[track-app]") {
   const fs::path dir = temp_dir("dets");
   write_text(dir / "det.txt", two_walkers());
-  apps::TrackOptions o = parse({"--detections", (dir / "det.txt").string(), "--out",
+  pipeline::TrackOptions o = parse({"--detections", (dir / "det.txt").string(), "--out",
                                 (dir / "res.txt").string(), "--quiet", "--precision", "3"});
-  const apps::TrackSummary s = apps::run_tracking(o);
+  const pipeline::TrackSummary s = pipeline::run_tracking(o);
   CHECK(s.frames == 12);
   CHECK(s.tracker_calls == 12);  // frame 8 is empty but the tracker is still called
   CHECK(s.tracks == 2);
@@ -138,13 +138,13 @@ TEST_CASE("depthmot-track on given detections equals the tracker library frame b
 
   // The official evaluators' convention: no tracker call on the empty frame.
   o.skip_empty_frames = true;
-  const apps::TrackSummary skipped = apps::run_tracking(o);
+  const pipeline::TrackSummary skipped = pipeline::run_tracking(o);
   CHECK(skipped.tracker_calls == 11);
   // --seq-length extends the loop with empty frames; the output filter drops boxes.
   o.skip_empty_frames = false;
   o.seq_length = 20;
   o.min_box_area = 5000;  // 40 x 80 = 3200 fails w*h > 5000
-  const apps::TrackSummary longer = apps::run_tracking(o);
+  const pipeline::TrackSummary longer = pipeline::run_tracking(o);
   CHECK(longer.tracker_calls == 20);
   CHECK(longer.boxes == 0);
   fs::remove_all(dir);
@@ -163,9 +163,9 @@ TEST_CASE("depthmot-track reads seqinfo.ini, per-class trackers and warp files",
     dets += std::to_string(f) + ",-1," + std::to_string(200 + f) + ",10,30,60,0.9,2\n";
   }
   write_text(dir / "det.txt", dets);
-  apps::TrackOptions o = parse({(dir / "seq").string(), "--detections", (dir / "det.txt").string(), "--out",
+  pipeline::TrackOptions o = parse({(dir / "seq").string(), "--detections", (dir / "det.txt").string(), "--out",
                                 (dir / "res.txt").string(), "--classes", "all", "--quiet"});
-  const apps::TrackSummary s = apps::run_tracking(o);
+  const pipeline::TrackSummary s = pipeline::run_tracking(o);
   CHECK(s.frames == 14);  // seqLength, beyond the last detection
   CHECK(s.tracks == 2);
   const auto lines = lines_of(read_text(dir / "res.txt"));
@@ -180,20 +180,20 @@ TEST_CASE("depthmot-track reads seqinfo.ini, per-class trackers and warp files",
   write_text(dir / "warps.txt", warps);
   o.cmc = "file";
   o.cmc_file = (dir / "warps.txt").string();
-  CHECK_THROWS_WITH(apps::run_tracking(o), Contains("warps.txt") && Contains("13 warps"));
+  CHECK_THROWS_WITH(pipeline::run_tracking(o), Contains("warps.txt") && Contains("13 warps"));
   o.seq_length = 13;
-  CHECK(apps::run_tracking(o).tracker_calls == 13);
+  CHECK(pipeline::run_tracking(o).tracker_calls == 13);
   // A malformed detection line names file and line.
   write_text(dir / "bad.txt", "1,-1,10,10,30,60,0.9,0\n2,-1,10,10,-30,60,0.9,0\n");
   o.detections = (dir / "bad.txt").string();
-  CHECK_THROWS_WITH(apps::run_tracking(o), Contains("bad.txt:2"));
+  CHECK_THROWS_WITH(pipeline::run_tracking(o), Contains("bad.txt:2"));
   fs::remove_all(dir);
 }
 
 TEST_CASE("depthmot-track runs the DepthMOT network with pose compensation on tiny frames", "[track-app]") {
   const fs::path dir = temp_dir("net");
   // A seeded DepthMOT checkpoint and three 96x64 frames of a moving square.
-  apps::Model m = apps::make_model("depthmot-dla34");
+  depth::Model m = depth::make_model("depthmot-dla34");
   nn::fill_seeded(*m.module, 3);
   std::map<std::string, core::Tensor> tensors;
   for (const auto& [name, t] : m.module->state_dict()) tensors[name] = t.clone();
@@ -209,7 +209,7 @@ TEST_CASE("depthmot-track runs the DepthMOT network with pose compensation on ti
     std::snprintf(name, sizeof name, "%07d.jpg", f);
     cv::imwrite((dir / "frames" / name).string(), img);
   }
-  apps::TrackOptions o = parse({(dir / "frames").string(),
+  pipeline::TrackOptions o = parse({(dir / "frames").string(),
                                 "--weights",
                                 (dir / "dm.safetensors").string(),
                                 "--arch",
@@ -229,7 +229,7 @@ TEST_CASE("depthmot-track runs the DepthMOT network with pose compensation on ti
                                 "--render",
                                 (dir / "render").string(),
                                 "--quiet"});
-  const apps::TrackSummary s = apps::run_tracking(o);
+  const pipeline::TrackSummary s = pipeline::run_tracking(o);
   CHECK(s.frames == 3);
   CHECK(s.tracker_calls == 3);
   // Whatever the seeded network detects, the outputs agree with each other and carry depth values.
@@ -257,9 +257,9 @@ TEST_CASE("depthmot-track with detections takes the length of an image folder wi
     cv::imwrite((dir / "frames" / name).string(), cv::Mat(24, 32, CV_8UC3, cv::Scalar(f, 2 * f, 3 * f)));
   }
   write_text(dir / "det.txt", two_walkers());  // detections up to frame 12
-  apps::TrackOptions o = parse({(dir / "frames").string(), "--detections", (dir / "det.txt").string(),
+  pipeline::TrackOptions o = parse({(dir / "frames").string(), "--detections", (dir / "det.txt").string(),
                                 "--out", (dir / "res.txt").string(), "--quiet"});
-  const apps::TrackSummary s = apps::run_tracking(o);
+  const pipeline::TrackSummary s = pipeline::run_tracking(o);
   CHECK(s.frames == 15);  // the folder's 15 images, not the last detection's frame
   CHECK(s.tracker_calls == 15);
 }

@@ -14,8 +14,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/videoio.hpp>
 
-#include "apps/render.h"
-#include "apps/track_io.h"
+#include "apps/pipeline/render.h"
+#include "apps/pipeline/track_io.h"
 #include "fixtures.h"
 
 using namespace depthmot;
@@ -70,7 +70,7 @@ void expect_bad_det(const TempDir& dir, const std::string& content, int line, co
   const std::string path = dir.file("bad.txt");
   write_text(path, content);
   const std::string where = path + ":" + std::to_string(line) + ":";
-  CHECK_THROWS_WITH(apps::read_detections(path, with_class), Contains(where) && Contains(what));
+  CHECK_THROWS_WITH(pipeline::read_detections(path, with_class), Contains(where) && Contains(what));
 }
 
 }  // namespace
@@ -81,7 +81,7 @@ TEST_CASE("track_io: read_seqinfo parses a MOTChallenge seqinfo.ini", "[track-io
   write_text(path,
              "; comment\n[Sequence]\nname=PETS09-S2L1\nimDir = img1\nframeRate=7\nseqLength=795\n"
              "imWidth=768\r\nimHeight=576\nimExt=.jpg\n\n[Other]\nname=ignored\n");
-  apps::SequenceInfo s = apps::read_seqinfo(path);
+  tracker::eval::SequenceInfo s = tracker::eval::read_seqinfo(path);
   CHECK(s.name == "PETS09-S2L1");
   CHECK(s.im_dir == "img1");
   CHECK(s.im_ext == ".jpg");
@@ -91,7 +91,7 @@ TEST_CASE("track_io: read_seqinfo parses a MOTChallenge seqinfo.ini", "[track-io
   CHECK(s.height == 576);
 
   write_text(path, "[Sequence]\nname=x\nimExt=png\n");
-  s = apps::read_seqinfo(path);
+  s = tracker::eval::read_seqinfo(path);
   CHECK(s.im_ext == ".png");
   CHECK(s.frame_rate == 0);  // missing keys keep the defaults
   CHECK(s.im_dir == "img1");
@@ -100,17 +100,17 @@ TEST_CASE("track_io: read_seqinfo parses a MOTChallenge seqinfo.ini", "[track-io
 TEST_CASE("track_io: read_seqinfo errors name the file and line", "[track-io]") {
   TempDir dir("seqinfo_bad");
   const std::string path = dir.file("seqinfo.ini");
-  CHECK_THROWS_WITH(apps::read_seqinfo(dir.file("missing.ini")), Contains(dir.file("missing.ini")));
+  CHECK_THROWS_WITH(tracker::eval::read_seqinfo(dir.file("missing.ini")), Contains(dir.file("missing.ini")));
   write_text(path, "[Sequence]\nname=a\nframeRate=fast\n");
-  CHECK_THROWS_WITH(apps::read_seqinfo(path), Contains(path + ":3:") && Contains("frameRate"));
+  CHECK_THROWS_WITH(tracker::eval::read_seqinfo(path), Contains(path + ":3:") && Contains("frameRate"));
   write_text(path, "[Sequence]\nseqLength=-4\n");
-  CHECK_THROWS_WITH(apps::read_seqinfo(path), Contains(path + ":2:"));
+  CHECK_THROWS_WITH(tracker::eval::read_seqinfo(path), Contains(path + ":2:"));
   write_text(path, "[Sequence]\nseqLength=10.5\n");
-  CHECK_THROWS_WITH(apps::read_seqinfo(path), Contains(path + ":2:"));
+  CHECK_THROWS_WITH(tracker::eval::read_seqinfo(path), Contains(path + ":2:"));
   write_text(path, "[Sequence]\nname=a\njunk line\n");
-  CHECK_THROWS_WITH(apps::read_seqinfo(path), Contains(path + ":3:") && Contains("key=value"));
+  CHECK_THROWS_WITH(tracker::eval::read_seqinfo(path), Contains(path + ":3:") && Contains("key=value"));
   write_text(path, "[Other]\nname=a\n");
-  CHECK_THROWS_WITH(apps::read_seqinfo(path), Contains(path) && Contains("[Sequence]"));
+  CHECK_THROWS_WITH(tracker::eval::read_seqinfo(path), Contains(path) && Contains("[Sequence]"));
 }
 
 TEST_CASE("track_io: FrameSource reads an image folder in natural name order", "[track-io]") {
@@ -121,8 +121,8 @@ TEST_CASE("track_io: FrameSource reads an image folder in natural name order", "
   for (int i = 0; i < 4; ++i) REQUIRE(cv::imwrite(dir.file(names[i]), level_image(levels[i])));
   write_text(dir.file("notes.txt"), "not an image");
 
-  apps::FrameSource src = apps::FrameSource::open(dir.path.string());
-  CHECK(src.kind() == apps::FrameSource::Kind::kImageFolder);
+  pipeline::FrameSource src = pipeline::FrameSource::open(dir.path.string());
+  CHECK(src.kind() == pipeline::FrameSource::Kind::kImageFolder);
   CHECK(src.frame_count() == 4);
   CHECK(src.fps() == 0);
   CHECK(src.seqinfo() == nullptr);
@@ -141,7 +141,7 @@ TEST_CASE("track_io: FrameSource reads an image folder in natural name order", "
   CHECK(src.frame_index() == 4);
 
   // A single image file is a one-frame sequence.
-  apps::FrameSource one = apps::FrameSource::open(dir.file("2.JPG"));
+  pipeline::FrameSource one = pipeline::FrameSource::open(dir.file("2.JPG"));
   CHECK(one.frame_count() == 1);
   CHECK(one.name() == "2");
   REQUIRE(one.next(img));
@@ -160,8 +160,8 @@ TEST_CASE("track_io: FrameSource reads MOT sequence folders with and without seq
   write_text((dir.path / "seq" / "seqinfo.ini").string(),
              "[Sequence]\nname=MySeq\nimDir=frames\nframeRate=14\nseqLength=3\nimWidth=48\nimHeight=32\n"
              "imExt=.jpg\n");
-  apps::FrameSource src = apps::FrameSource::open((dir.path / "seq").string());
-  CHECK(src.kind() == apps::FrameSource::Kind::kMotSequence);
+  pipeline::FrameSource src = pipeline::FrameSource::open((dir.path / "seq").string());
+  CHECK(src.kind() == pipeline::FrameSource::Kind::kMotSequence);
   REQUIRE(src.seqinfo() != nullptr);
   CHECK(src.seqinfo()->name == "MySeq");
   CHECK(src.name() == "MySeq");
@@ -179,7 +179,7 @@ TEST_CASE("track_io: FrameSource reads MOT sequence folders with and without seq
   // A seqinfo.ini that disagrees with the folder is reported by describe(); the folder wins.
   write_text((dir.path / "seq" / "seqinfo.ini").string(),
              "[Sequence]\nname=MySeq\nimDir=frames\nseqLength=10\n");
-  apps::FrameSource truncated = apps::FrameSource::open((dir.path / "seq").string());
+  pipeline::FrameSource truncated = pipeline::FrameSource::open((dir.path / "seq").string());
   CHECK(truncated.frame_count() == 3);
   CHECK(truncated.fps() == 0);
   CHECK_THAT(truncated.describe(), Contains("seqinfo.ini says 10 frames"));
@@ -187,8 +187,8 @@ TEST_CASE("track_io: FrameSource reads MOT sequence folders with and without seq
   // No seqinfo.ini: the img1/ subfolder is used and the folder name is the sequence name.
   fs::create_directories(dir.path / "plain" / "img1");
   REQUIRE(cv::imwrite((dir.path / "plain" / "img1" / "000001.png").string(), level_image(10)));
-  apps::FrameSource plain = apps::FrameSource::open((dir.path / "plain").string() + "/");
-  CHECK(plain.kind() == apps::FrameSource::Kind::kMotSequence);
+  pipeline::FrameSource plain = pipeline::FrameSource::open((dir.path / "plain").string() + "/");
+  CHECK(plain.kind() == pipeline::FrameSource::Kind::kMotSequence);
   CHECK(plain.seqinfo() == nullptr);
   CHECK(plain.name() == "plain");
   CHECK(plain.frame_count() == 1);
@@ -197,19 +197,19 @@ TEST_CASE("track_io: FrameSource reads MOT sequence folders with and without seq
 TEST_CASE("track_io: FrameSource errors name the path", "[track-io]") {
   TempDir dir("src_err");
   const std::string missing = dir.file("nope");
-  CHECK_THROWS_WITH(apps::FrameSource::open(missing), Contains(missing));
+  CHECK_THROWS_WITH(pipeline::FrameSource::open(missing), Contains(missing));
   fs::create_directories(dir.path / "empty");
-  CHECK_THROWS_WITH(apps::FrameSource::open(dir.file("empty")), Contains(dir.file("empty")));
+  CHECK_THROWS_WITH(pipeline::FrameSource::open(dir.file("empty")), Contains(dir.file("empty")));
   // An image that does not decode: listed at open(), reported by next().
   fs::create_directories(dir.path / "broken");
   write_text((dir.path / "broken" / "000001.jpg").string(), "garbage");
-  apps::FrameSource src = apps::FrameSource::open(dir.file("broken"));
+  pipeline::FrameSource src = pipeline::FrameSource::open(dir.file("broken"));
   cv::Mat img;
   CHECK_THROWS_WITH(src.next(img), Contains((dir.path / "broken" / "000001.jpg").string()));
   // seqinfo.ini whose imDir is absent and no video next to it.
   fs::create_directories(dir.path / "novideo");
   write_text((dir.path / "novideo" / "seqinfo.ini").string(), "[Sequence]\nname=novideo\n");
-  CHECK_THROWS_WITH(apps::FrameSource::open(dir.file("novideo")), Contains(dir.file("novideo")));
+  CHECK_THROWS_WITH(pipeline::FrameSource::open(dir.file("novideo")), Contains(dir.file("novideo")));
 }
 
 TEST_CASE("track_io: FrameSource reads an MJPG .avi and a MOT folder holding the video", "[track-io]") {
@@ -221,8 +221,8 @@ TEST_CASE("track_io: FrameSource reads an MJPG .avi and a MOT folder holding the
     REQUIRE(w.isOpened());  // Debian 12 OpenCV 4.6 (FFmpeg backend) writes MJPG .avi
     for (int i = 0; i < 5; ++i) w.write(level_image(30 + 40 * i));
   }
-  apps::FrameSource src = apps::FrameSource::open(avi);
-  CHECK(src.kind() == apps::FrameSource::Kind::kVideo);
+  pipeline::FrameSource src = pipeline::FrameSource::open(avi);
+  CHECK(src.kind() == pipeline::FrameSource::Kind::kVideo);
   CHECK(src.frame_count() == 5);
   CHECK(src.fps() == Approx(12));
   CHECK(src.name() == "vid");
@@ -238,8 +238,8 @@ TEST_CASE("track_io: FrameSource reads an MJPG .avi and a MOT folder holding the
 
   // MOT15 as shipped here: seqinfo.ini + <name>.avi, no img1/; seqinfo's frameRate overrides the container.
   write_text((dir.path / "vid" / "seqinfo.ini").string(), "[Sequence]\nname=vid\nframeRate=7\nseqLength=5\n");
-  apps::FrameSource seq = apps::FrameSource::open(dir.file("vid"));
-  CHECK(seq.kind() == apps::FrameSource::Kind::kMotSequence);
+  pipeline::FrameSource seq = pipeline::FrameSource::open(dir.file("vid"));
+  CHECK(seq.kind() == pipeline::FrameSource::Kind::kMotSequence);
   CHECK(seq.fps() == 7);
   CHECK(seq.frame_count() == 5);
   int n = 0;
@@ -257,7 +257,7 @@ TEST_CASE("track_io: read_detections keeps row order, class column and whitespac
              "\n"
              "2,-1,-5,-6,7,8,-0.5,3\n"  // negative box origin and (DPM-style) negative score are fine
              "1, -1, 100, 200, 10, 20, 0.7, 2,\n");
-  auto dets = apps::read_detections(path, true);
+  auto dets = pipeline::read_detections(path, true);
   REQUIRE(dets.size() == 2);
   REQUIRE(dets[1].size() == 2);
   REQUIRE(dets[2].size() == 2);
@@ -273,23 +273,23 @@ TEST_CASE("track_io: read_detections keeps row order, class column and whitespac
   CHECK(dets[2][1].score == -0.5);
   CHECK(dets[2][1].cls == 3);
   CHECK(std::isnan(dets[2][1].depth));
-  CHECK(apps::last_frame(dets) == 2);
+  CHECK(pipeline::last_frame(dets) == 2);
 
   // Without the class flag everything is class 0 (column 8 may even be -1, as in MOT17 det.txt).
   write_text(path, "3 -1 1 2 3 4 0.5 -1 -1 -1\n3\t-1\t5\t6\t7\t8\t0.25\n");
-  auto ws = apps::read_detections(path, false);
+  auto ws = pipeline::read_detections(path, false);
   REQUIRE(ws.size() == 1);
   REQUIRE(ws[3].size() == 2);
   CHECK(ws[3][0].cls == 0);
   CHECK(ws[3][1].box.x1 == 5);
   CHECK(ws[3][1].score == 0.25);
-  CHECK(apps::last_frame(ws) == 3);
-  CHECK(apps::last_frame({}) == 0);
+  CHECK(pipeline::last_frame(ws) == 3);
+  CHECK(pipeline::last_frame({}) == 0);
 }
 
 TEST_CASE("track_io: read_detections rejects a missing file", "[track-io]") {
   TempDir dir("dets_missing");
-  CHECK_THROWS_WITH(apps::read_detections(dir.file("none.txt"), false), Contains(dir.file("none.txt")));
+  CHECK_THROWS_WITH(pipeline::read_detections(dir.file("none.txt"), false), Contains(dir.file("none.txt")));
 }
 
 TEST_CASE("track_io: read_detections rejects fewer than 7 columns", "[track-io]") {
@@ -332,30 +332,30 @@ TEST_CASE("track_io: read_detections rejects bad classes", "[track-io]") {
 
 TEST_CASE("track_io: format_result_line writes MOT and VisDrone lines", "[track-io]") {
   auto t = track(7, 10.126, -0.001, 30, 40.5, 0.876, 1);
-  CHECK(apps::format_result_line(3, t, apps::ResultFormat::kMot, false) ==
+  CHECK(pipeline::format_result_line(3, t, pipeline::ResultFormat::kMot, false) ==
         "3,7,10.13,0.00,30.00,40.50,0.88,-1,-1,-1");
-  CHECK(apps::format_result_line(3, t, apps::ResultFormat::kMot, true) ==
+  CHECK(pipeline::format_result_line(3, t, pipeline::ResultFormat::kMot, true) ==
         "3,7,10.13,0.00,30.00,40.50,0.88,2,-1,-1");
-  CHECK(apps::format_result_line(3, t, apps::ResultFormat::kMot, false, 0) == "3,7,10,0,30,40,1,-1,-1,-1");
-  CHECK(apps::format_result_line(3, t, apps::ResultFormat::kMot, false, 4) ==
+  CHECK(pipeline::format_result_line(3, t, pipeline::ResultFormat::kMot, false, 0) == "3,7,10,0,30,40,1,-1,-1,-1");
+  CHECK(pipeline::format_result_line(3, t, pipeline::ResultFormat::kMot, false, 4) ==
         "3,7,10.1260,-0.0010,30.0000,40.5000,0.8760,-1,-1,-1");
-  CHECK(apps::format_result_line(12, t, apps::ResultFormat::kVisDrone, false) ==
+  CHECK(pipeline::format_result_line(12, t, pipeline::ResultFormat::kVisDrone, false) ==
         "12,7,10.13,0.00,30.00,40.50,0.88,2,-1,-1");
   // DepthMOT's two VisDrone classes: 0 pedestrian -> 1, 1 vehicles -> 4 (car).
-  CHECK(apps::format_result_line(12, t, apps::ResultFormat::kVisDrone, true, 1, {1, 4}) ==
+  CHECK(pipeline::format_result_line(12, t, pipeline::ResultFormat::kVisDrone, true, 1, {1, 4}) ==
         "12,7,10.1,0.0,30.0,40.5,0.9,4,-1,-1");
   CHECK_THROWS_AS(
-      apps::format_result_line(1, track(1, 0, 0, 1, 1, 1, 10), apps::ResultFormat::kVisDrone, false),
+      pipeline::format_result_line(1, track(1, 0, 0, 1, 1, 1, 10), pipeline::ResultFormat::kVisDrone, false),
       std::invalid_argument);
-  CHECK_THROWS_AS(apps::format_result_line(0, t, apps::ResultFormat::kMot, false), std::invalid_argument);
-  CHECK_THROWS_AS(apps::format_result_line(1, track(1, NAN, 0, 1, 1, 1), apps::ResultFormat::kMot, false),
+  CHECK_THROWS_AS(pipeline::format_result_line(0, t, pipeline::ResultFormat::kMot, false), std::invalid_argument);
+  CHECK_THROWS_AS(pipeline::format_result_line(1, track(1, NAN, 0, 1, 1, 1), pipeline::ResultFormat::kMot, false),
                   std::invalid_argument);
 }
 
 TEST_CASE("track_io: ResultWriter commits atomically with exact content", "[track-io]") {
   TempDir dir("results");
   const std::string path = (dir.path / "sub" / "seq.txt").string();  // parent folder created on commit
-  apps::ResultWriter w(path, apps::ResultFormat::kMot);
+  pipeline::ResultWriter w(path, pipeline::ResultFormat::kMot);
   w.add(1, {track(1, 1, 2, 3, 4, 0.5), track(2, 5, 6, 7, 8, 1)});
   w.add(2, {});
   CHECK_THROWS_AS(w.add(3, {track(3, 1, 1, 1, 1, 1), track(4, INFINITY, 1, 1, 1, 1)}), std::invalid_argument);
@@ -374,14 +374,14 @@ TEST_CASE("track_io: ResultWriter commits atomically with exact content", "[trac
   w.add_line("4,9,0,0,1,1,1,-1,-1,-1");
   w.commit();
   CHECK(read_text(path) == expected + "4,9,0,0,1,1,1,-1,-1,-1\n");
-  apps::ResultWriter empty(dir.file("empty.txt"), apps::ResultFormat::kVisDrone);
+  pipeline::ResultWriter empty(dir.file("empty.txt"), pipeline::ResultFormat::kVisDrone);
   empty.commit();
   CHECK(fs::exists(dir.file("empty.txt")));
   CHECK(fs::file_size(dir.file("empty.txt")) == 0);
 
   // Failure (target is a folder): the error names the path, the folder survives and no temp file is left.
   fs::create_directories(dir.path / "taken");
-  apps::ResultWriter bad(dir.file("taken"), apps::ResultFormat::kMot);
+  pipeline::ResultWriter bad(dir.file("taken"), pipeline::ResultFormat::kMot);
   bad.add(1, {track(1, 1, 2, 3, 4, 0.5)});
   CHECK_THROWS_WITH(bad.commit(), Contains(dir.file("taken")));
   CHECK(fs::is_directory(dir.path / "taken"));
@@ -391,7 +391,7 @@ TEST_CASE("track_io: ResultWriter commits atomically with exact content", "[trac
 TEST_CASE("track_io: JsonLinesWriter writes one object per frame, NaN depth as null", "[track-io]") {
   TempDir dir("jsonl");
   const std::string path = dir.file("seq.jsonl");
-  apps::JsonLinesWriter w(path);
+  pipeline::JsonLinesWriter w(path);
   w.add(1, {track(3, 1, 2, 3, 4, 0.5, 1, 123.456), track(4, 5, 6, 7, 8, 0.75)});
   w.add(2, {});
   w.commit();
@@ -409,13 +409,13 @@ TEST_CASE("track_io: JsonLinesWriter writes one object per frame, NaN depth as n
 TEST_CASE("track_io: Renderer draws id-coloured boxes into an image folder", "[track-io]") {
   TempDir dir("render");
   const std::string out = dir.file("vis");
-  apps::Renderer r(out, 0);
+  pipeline::Renderer r(out, 0);
   CHECK_FALSE(r.is_video());
-  const cv::Scalar c7 = apps::Renderer::id_color(7);
-  CHECK(c7 == apps::Renderer::id_color(7));  // stable
-  CHECK(c7 != apps::Renderer::id_color(8));
+  const cv::Scalar c7 = pipeline::Renderer::id_color(7);
+  CHECK(c7 == pipeline::Renderer::id_color(7));  // stable
+  CHECK(c7 != pipeline::Renderer::id_color(8));
 
-  cv::Mat depth_vis = apps::Renderer::colorize_depth(cv::Mat(20, 30, CV_32F, cv::Scalar(1.0f)));
+  cv::Mat depth_vis = pipeline::Renderer::colorize_depth(cv::Mat(20, 30, CV_32F, cv::Scalar(1.0f)));
   for (int f = 1; f <= 2; ++f) {
     cv::Mat img(120, 160, CV_8UC3, cv::Scalar(128, 128, 128));
     r.draw(img, f, {track(7, 40 + f, 50, 40, 50, 0.9, 0, 250.0)}, &depth_vis);
@@ -441,7 +441,7 @@ TEST_CASE("track_io: Renderer writes a video atomically at close()", "[track-io]
   TempDir dir("render_video");
   const std::string out = dir.file("vis.avi");
   {
-    apps::Renderer r(out, 10);
+    pipeline::Renderer r(out, 10);
     CHECK(r.is_video());
     cv::Mat img(64, 80, CV_8UC3, cv::Scalar(20, 20, 20));
     for (int f = 1; f <= 3; ++f) {
@@ -455,17 +455,17 @@ TEST_CASE("track_io: Renderer writes a video atomically at close()", "[track-io]
   }
   REQUIRE(fs::exists(out));
   CHECK(hidden_files(dir.path) == 0);
-  apps::FrameSource src = apps::FrameSource::open(out);
+  pipeline::FrameSource src = pipeline::FrameSource::open(out);
   CHECK(src.frame_count() == 3);
 
   // A renderer destroyed without close() leaves nothing behind.
   {
-    apps::Renderer r(dir.file("unfinished.mp4"), 10);
+    pipeline::Renderer r(dir.file("unfinished.mp4"), 10);
     r.write(cv::Mat(64, 80, CV_8UC3, cv::Scalar(0, 0, 0)));
   }
   CHECK_FALSE(fs::exists(dir.file("unfinished.mp4")));
   CHECK(hidden_files(dir.path) == 0);
-  CHECK_THROWS_AS(apps::Renderer(dir.file("x.mp4"), 0), std::invalid_argument);
+  CHECK_THROWS_AS(pipeline::Renderer(dir.file("x.mp4"), 0), std::invalid_argument);
 }
 
 TEST_CASE("track_io: colorize_depth returns a CV_8UC3 image of the input size", "[track-io]") {
@@ -473,7 +473,7 @@ TEST_CASE("track_io: colorize_depth returns a CV_8UC3 image of the input size", 
   for (int y = 0; y < disp.rows; ++y)
     for (int x = 0; x < disp.cols; ++x) disp.at<float>(y, x) = float(x);
   disp.at<float>(0, 0) = std::numeric_limits<float>::quiet_NaN();
-  cv::Mat vis = apps::Renderer::colorize_depth(disp);
+  cv::Mat vis = pipeline::Renderer::colorize_depth(disp);
   CHECK(vis.type() == CV_8UC3);
   CHECK(vis.size() == disp.size());
   CHECK(vis.at<cv::Vec3b>(0, 0) == cv::Vec3b(0, 0, 0));  // non-finite -> black
@@ -484,6 +484,6 @@ TEST_CASE("track_io: colorize_depth returns a CV_8UC3 image of the input size", 
   };
   CHECK(brightness(30) > brightness(5));
   CHECK(vis.at<cv::Vec3b>(5, 39) == vis.at<cv::Vec3b>(6, 39));
-  CHECK_THROWS_AS(apps::Renderer::colorize_depth(cv::Mat(4, 4, CV_8UC1)), std::invalid_argument);
-  CHECK(apps::Renderer::colorize_depth(cv::Mat(8, 8, CV_64F, cv::Scalar(2.0))).type() == CV_8UC3);
+  CHECK_THROWS_AS(pipeline::Renderer::colorize_depth(cv::Mat(4, 4, CV_8UC1)), std::invalid_argument);
+  CHECK(pipeline::Renderer::colorize_depth(cv::Mat(8, 8, CV_64F, cv::Scalar(2.0))).type() == CV_8UC3);
 }

@@ -16,6 +16,11 @@ add_library(tracker_eval STATIC
   eval/clear.cpp
   eval/hota.cpp
   eval/identity.cpp
+  eval/text.cpp
+  eval/seqinfo.cpp
+  eval/readers.cpp
+  eval/protocols.cpp
+  eval/report.cpp
 )
 target_include_directories(tracker_eval PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(tracker_eval PUBLIC tracker Eigen3::Eigen Threads::Threads)

@@ -8,7 +8,8 @@ add_library(train STATIC
   synth/world.cpp
   synth/render.cpp
   synth/detector.cpp
+  synth/io.cpp
 )
 target_include_directories(train PUBLIC ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
 # OpenCV decodes and warps the training images (datasets, samples); the synthetic world needs only Eigen.
-target_link_libraries(train PUBLIC nn core Eigen3::Eigen Threads::Threads ${OpenCV_LIBS})
+target_link_libraries(train PUBLIC depth nn core Eigen3::Eigen Threads::Threads ${OpenCV_LIBS})

@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "depth/camera_files.h"
 #include "train/jde_dataset.h"
 
 namespace depthmot::train {
@@ -255,29 +256,6 @@ std::vector<std::pair<int, std::string>> list_frame_images(const std::string& di
 namespace {
 
 // Lines of whitespace- or comma-separated numbers: (line number, values), blank lines skipped.
-std::vector<std::pair<int, std::vector<double>>> read_number_lines(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw std::runtime_error(path + ": cannot open file");
-  std::vector<std::pair<int, std::vector<double>>> out;
-  std::string text;
-  for (int line = 1; std::getline(in, text); ++line) {
-    for (char& c : text)
-      if (c == ',') c = ' ';
-    std::istringstream fields(text);
-    std::vector<double> v;
-    std::string f;
-    while (fields >> f) {
-      char* end = nullptr;
-      const double x = std::strtod(f.c_str(), &end);
-      if (*end != '\0' || !std::isfinite(x))
-        throw std::runtime_error(where(path, line) + "non-numeric field '" + f + "'");
-      v.push_back(x);
-    }
-    if (!v.empty()) out.emplace_back(line, std::move(v));
-  }
-  return out;
-}
-
 // depthmot-synth's ground truth beside the VisDrone layout, when present: calib/<seq>.txt, depth/<seq>/ and
 // poses/<seq>.txt. A malformed file is a bad input of the sequence; a pose of a frame without an image a
 // bad row.
@@ -286,13 +264,13 @@ void attach_synth_ground_truth(const std::string& root, SequenceRecord& seq, OnB
   const fs::path base(root);
   const std::string calib = (base / "calib" / (seq.name + ".txt")).string();
   const std::string poses = (base / "poses" / (seq.name + ".txt")).string();
-  std::map<int, PoseRow> pose_rows;
+  std::map<int, depth::PoseRow> pose_rows;
   try {
     if (fs::is_regular_file(calib)) {
-      seq.calib = read_calib_file(calib);
+      seq.calib = depth::read_calib_file(calib);
       seq.has_calib = true;
     }
-    if (fs::is_regular_file(poses)) pose_rows = read_pose_file(poses);
+    if (fs::is_regular_file(poses)) pose_rows = depth::read_pose_file(poses);
   } catch (const std::runtime_error& e) {
     throw BadInput(e.what());
   }
@@ -314,29 +292,6 @@ void attach_synth_ground_truth(const std::string& root, SequenceRecord& seq, OnB
 }
 
 }  // namespace
-
-std::array<double, 4> read_calib_file(const std::string& path) {
-  const auto lines = read_number_lines(path);
-  if (lines.empty() || lines[0].second.size() != 4 || lines[0].second[0] <= 0 || lines[0].second[1] <= 0)
-    throw std::runtime_error(where(path, lines.empty() ? 1 : lines[0].first) +
-                             "expected 'fx fy cx cy' with fx, fy > 0");
-  return {lines[0].second[0], lines[0].second[1], lines[0].second[2], lines[0].second[3]};
-}
-
-std::map<int, PoseRow> read_pose_file(const std::string& path) {
-  std::map<int, PoseRow> out;
-  for (const auto& [line, v] : read_number_lines(path)) {
-    if (v.size() != 13 || v[0] < 1 || v[0] != std::floor(v[0]))
-      throw std::runtime_error(where(path, line) + "expected a frame number and 12 pose values, got " +
-                               std::to_string(v.size()) + " values");
-    PoseRow row;
-    row.line = line;
-    for (size_t k = 0; k < 12; ++k) row.pose[k] = v[k + 1];
-    if (!out.emplace(int(v[0]), row).second)
-      throw std::runtime_error(where(path, line) + "frame " + std::to_string(int(v[0])) + " appears twice");
-  }
-  return out;
-}
 
 DatasetIndex load_visdrone(const std::string& root, const DatasetOptions& options) {
   const std::string seq_root = (fs::path(root) / "sequences").string();

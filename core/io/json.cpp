@@ -309,4 +309,26 @@ const char* json_kind_name(JsonValue::Kind kind) {
   return "?";
 }
 
+std::string json_escape(std::string_view s) {
+  static constexpr char kHex[] = "0123456789abcdef";
+  std::string out;
+  out.reserve(s.size());
+  for (const char ch : s) {
+    const auto c = static_cast<unsigned char>(ch);
+    if (c == '"' || c == '\\') {
+      out += '\\';
+      out += ch;
+    } else if (c < 0x20) {
+      out += "\\u00";
+      out += kHex[c >> 4];
+      out += kHex[c & 15];
+    } else {
+      out += ch;
+    }
+  }
+  return out;
+}
+
+std::string json_quote(std::string_view s) { return '"' + json_escape(s) + '"'; }
+
 }  // namespace depthmot::core::io

@@ -42,6 +42,12 @@ std::pair<size_t, size_t> json_line_column(std::string_view text, size_t offset)
 /// "an object", "a string", ... for messages.
 const char* json_kind_name(JsonValue::Kind kind);
 
+/// `s` escaped for the inside of a JSON string: quote and backslash escaped, control characters as \u00XX,
+/// everything else (UTF-8 included) as is.
+std::string json_escape(std::string_view s);
+/// "\"" + json_escape(s) + "\"".
+std::string json_quote(std::string_view s);
+
 /// True when `s` is well-formed UTF-8 (no overlong forms, surrogates or code points above U+10FFFF).
 bool valid_utf8(std::string_view s);
 

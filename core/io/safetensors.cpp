@@ -5,7 +5,6 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <atomic>
 #include <bit>
 #include <cerrno>
 #include <cmath>
@@ -19,6 +18,7 @@
 
 #include "core/autograd/grad_mode.h"
 #include "core/check.h"
+#include "core/io/atomic_file.h"
 #include "core/io/json.h"
 
 namespace depthmot::core::io {
@@ -174,7 +174,6 @@ class Fd {
   Fd(const Fd&) = delete;
   Fd& operator=(const Fd&) = delete;
   int get() const { return fd_; }
-  int release() { return std::exchange(fd_, -1); }
 
  private:
   int fd_;
@@ -195,46 +194,6 @@ bool pread_all(int fd, void* buf, size_t n, uint64_t offset, const std::string& 
     offset += uint64_t(r);
   }
   return true;
-}
-
-bool write_all(int fd, const void* buf, size_t n) {
-  const char* p = static_cast<const char*>(buf);
-  while (n > 0) {
-    ssize_t w = ::write(fd, p, std::min<size_t>(n, size_t(1) << 30));
-    if (w < 0) {
-      if (errno == EINTR) continue;
-      return false;
-    }
-    p += w;
-    n -= size_t(w);
-  }
-  return true;
-}
-
-void append_json_string(std::string& out, std::string_view s) {
-  out += '"';
-  for (char ch : s) {
-    unsigned char c = static_cast<unsigned char>(ch);
-    if (c == '"' || c == '\\') {
-      out += '\\';
-      out += ch;
-    } else if (c < 0x20) {
-      static const char* hex = "0123456789abcdef";
-      out += "\\u00";
-      out += hex[c >> 4];
-      out += hex[c & 15];
-    } else {
-      out += ch;
-    }
-  }
-  out += '"';
-}
-
-std::string parent_directory(const std::string& path) {
-  size_t slash = path.find_last_of('/');
-  if (slash == std::string::npos) return ".";
-  if (slash == 0) return "/";
-  return path.substr(0, slash);
 }
 
 }  // namespace
@@ -368,9 +327,9 @@ void save_safetensors(const std::string& path, const std::map<std::string, Tenso
     for (const auto& [key, value] : metadata) {
       if (!first) header += ',';
       first = false;
-      append_json_string(header, key);
+      header += json_quote(key);
       header += ':';
-      append_json_string(header, value);
+      header += json_quote(value);
     }
     header += '}';
   }
@@ -381,7 +340,7 @@ void save_safetensors(const std::string& path, const std::map<std::string, Tenso
       Tensor c = t.detach().contiguous();
       const uint64_t nbytes = uint64_t(c.numel()) * dtype_size(c.dtype());
       if (header.size() > 1) header += ',';
-      append_json_string(header, name);
+      header += json_quote(name);
       header += ":{\"dtype\":\"";
       header += file_dtype_name(c.dtype());
       header += "\",\"shape\":[";
@@ -398,44 +357,16 @@ void save_safetensors(const std::string& path, const std::map<std::string, Tenso
   header += '}';
   header.append((8 - header.size() % 8) % 8, ' ');  // keeps the data section 8-byte aligned
 
-  // A unique name next to the target, so that rename() stays within one file system.
-  static std::atomic<uint64_t> counter{0};
-  std::string tmp;
-  int raw_fd = -1;
-  while (raw_fd < 0) {
-    tmp = path + ".tmp." + std::to_string(::getpid()) + "." + std::to_string(counter++);
-    raw_fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
-    if (raw_fd < 0 && errno != EEXIST)
-      throw std::runtime_error("[save_safetensors] cannot create a temporary file for '" + path +
-                               "': " + errno_text());
+  try {
+    AtomicFile file(path, {.create_parents = false});
+    const uint64_t header_len = header.size();
+    file.write(&header_len, 8);
+    file.write(header);
+    for (const Tensor& c : data) file.write(c.raw_data(), size_t(c.numel()) * dtype_size(c.dtype()));
+    file.commit();
+  } catch (const std::runtime_error& e) {
+    throw std::runtime_error(std::string("[save_safetensors] ") + e.what());
   }
-  Fd fd(raw_fd);
-  auto fail_write = [&](const std::string& what) {
-    std::string message = "[save_safetensors] " + what + " '" + tmp + "' for '" + path + "': " + errno_text();
-    ::close(fd.release());
-    ::unlink(tmp.c_str());
-    throw std::runtime_error(message);
-  };
-  const uint64_t header_len = header.size();
-  if (!write_all(fd.get(), &header_len, 8) || !write_all(fd.get(), header.data(), header.size()))
-    fail_write("cannot write");
-  for (const Tensor& c : data)
-    if (!write_all(fd.get(), c.raw_data(), size_t(c.numel()) * dtype_size(c.dtype())))
-      fail_write("cannot write");
-  if (::fsync(fd.get()) != 0) fail_write("cannot fsync");
-  if (::close(fd.release()) != 0) {
-    std::string message = "[save_safetensors] cannot close '" + tmp + "' for '" + path + "': " + errno_text();
-    ::unlink(tmp.c_str());
-    throw std::runtime_error(message);
-  }
-  if (::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::string message = "[save_safetensors] cannot rename '" + tmp + "' to '" + path + "': " + errno_text();
-    ::unlink(tmp.c_str());
-    throw std::runtime_error(message);
-  }
-  // Makes the rename itself durable; best effort (some file systems refuse fsync on directories).
-  Fd dir(::open(parent_directory(path).c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC));
-  if (dir.get() >= 0) ::fsync(dir.get());
 }
 
 }  // namespace depthmot::core::io

@@ -1,0 +1,537 @@
+#include "apps/pipeline/tracking.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <limits>
+#include <map>
+#include <memory>
+#include <optional>
+#include <set>
+#include <stdexcept>
+
+#include <opencv2/imgproc.hpp>
+
+#include "apps/bench.h"
+#include "apps/pipeline/camera_truth.h"
+#include "apps/pipeline/decode.h"
+#include "apps/pipeline/gmc.h"
+#include "depth/models.h"
+#include "apps/pipeline/preprocess.h"
+#include "core/progress.h"
+#include "apps/pipeline/render.h"
+#include "apps/pipeline/track_io.h"
+#include "core/autograd/grad_mode.h"
+#include "depth/dla_depth.h"
+#include "nn/dla.h"
+#include "tracker/byte_tracker.h"
+#include "tracker/sort.h"
+
+namespace depthmot::pipeline {
+using core::now_ms;
+using core::ProgressBar;
+using tracker::eval::read_seqinfo;
+using tracker::eval::SequenceInfo;
+
+using depth::arch_names;
+using depth::load_weights;
+using depth::make_model;
+using depth::Model;
+
+namespace {
+
+using tracker::Detection;
+using tracker::TrackOutput;
+
+[[noreturn]] void bad_option(const std::string& what) {
+  throw std::invalid_argument(what);
+}
+
+double parse_double(const std::string& opt, const std::string& v) {
+  char* end = nullptr;
+  const double x = std::strtod(v.c_str(), &end);
+  if (v.empty() || *end != '\0' || !std::isfinite(x))
+    bad_option(opt + ": expected a number, got '" + v + "'");
+  return x;
+}
+
+int parse_int(const std::string& opt, const std::string& v, int min_value) {
+  char* end = nullptr;
+  const long x = std::strtol(v.c_str(), &end, 10);
+  if (v.empty() || *end != '\0' || x < min_value || x > 1000000000)
+    bad_option(opt + ": expected an integer >= " + std::to_string(min_value) + ", got '" + v + "'");
+  return static_cast<int>(x);
+}
+
+std::string one_of(const std::string& opt, const std::string& v, const std::vector<std::string>& allowed) {
+  if (std::find(allowed.begin(), allowed.end(), v) != allowed.end()) return v;
+  std::string list;
+  for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
+  bad_option(opt + ": expected one of " + list + ", got '" + v + "'");
+}
+
+}  // namespace
+
+int parse_track_options(int argc, char** argv, TrackOptions& o) {
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto value = [&]() -> std::string {
+      if (i + 1 >= argc) bad_option(a + ": expected a value");
+      return argv[++i];
+    };
+    if (a == "--help" || a == "-h") return 1;
+    if (a == "--detections")
+      o.detections = value();
+    else if (a == "--weights")
+      o.weights = value();
+    else if (a == "--arch")
+      o.arch = value();
+    else if (a == "--num-classes")
+      o.num_classes = parse_int(a, value(), 1);
+    else if (a == "--input-size") {
+      const std::string v = value();
+      int64_t w = 0, h = 0;
+      if (!parse_size(v, &w, &h) || w % 32 != 0 || h % 32 != 0)
+        bad_option(a + ": expected WxH with multiples of 32, got '" + v + "'");
+      o.input_w = static_cast<int>(w);
+      o.input_h = static_cast<int>(h);
+    } else if (a == "--letterbox")
+      o.letterbox = 1;
+    else if (a == "--plain-resize")
+      o.letterbox = 0;
+    else if (a == "--map")
+      o.map_official = one_of(a, value(), {"exact", "official"}) == "official";
+    else if (a == "--K")
+      o.top_k = parse_int(a, value(), 1);
+    else if (a == "--pose-invert")
+      o.pose_invert = true;
+    else if (a == "--tracker")
+      o.tracker = one_of(a, value(), {"bytetrack", "depthmot", "sort"});
+    else if (a == "--track-thresh")
+      o.track_thresh = parse_double(a, value());
+    else if (a == "--match-thresh")
+      o.match_thresh = parse_double(a, value());
+    else if (a == "--second-thresh")
+      o.second_thresh = parse_double(a, value());
+    else if (a == "--unconfirmed-thresh")
+      o.unconfirmed_thresh = parse_double(a, value());
+    else if (a == "--new-track-thresh")
+      o.new_track_thresh = parse_double(a, value());
+    else if (a == "--track-buffer")
+      o.track_buffer = parse_int(a, value(), 0);
+    else if (a == "--frame-rate") {
+      o.frame_rate = parse_double(a, value());
+      if (!(o.frame_rate > 0)) bad_option(a + ": expected a positive number");
+    } else if (a == "--mot20")
+      o.mot20 = true;
+    else if (a == "--no-kf-quirk")
+      o.kf_quirk = false;
+    else if (a == "--depth-levels")
+      o.depth_levels = parse_int(a, value(), 1);
+    else if (a == "--depth-levels-low")
+      o.depth_levels_low = parse_int(a, value(), 1);
+    else if (a == "--depth-source")
+      o.depth_source = one_of(a, value(), {"network", "pseudo"});
+    else if (a == "--depth-value")
+      o.depth_value = one_of(a, value(), {"disparity", "depth"});
+    else if (a == "--sort-max-age")
+      o.sort_max_age = parse_int(a, value(), 0);
+    else if (a == "--sort-min-hits")
+      o.sort_min_hits = parse_int(a, value(), 0);
+    else if (a == "--sort-iou")
+      o.sort_iou = parse_double(a, value());
+    else if (a == "--classes") {
+      o.per_class = true;
+      const std::string v = value();
+      if (v != "all") {
+        size_t start = 0;
+        while (start <= v.size()) {
+          const size_t comma = std::min(v.find(',', start), v.size());
+          o.classes.push_back(parse_int(a, v.substr(start, comma - start), 0));
+          start = comma + 1;
+        }
+      }
+    } else if (a == "--cmc")
+      o.cmc = one_of(a, value(), {"none", "pose", "gmc", "file", "truth"});
+    else if (a == "--cmc-file")
+      o.cmc_file = value();
+    else if (a == "--gmc-downscale")
+      o.gmc_downscale = parse_int(a, value(), 1);
+    else if (a == "--pose-keep-height")
+      o.pose_keep_height = true;
+    else if (a == "--seq-length")
+      o.seq_length = parse_int(a, value(), 1);
+    else if (a == "--skip-empty-frames")
+      o.skip_empty_frames = true;
+    else if (a == "--max-frames")
+      o.max_frames = parse_int(a, value(), 1);
+    else if (a == "--out")
+      o.out = value();
+    else if (a == "--format")
+      o.format = one_of(a, value(), {"mot", "visdrone"});
+    else if (a == "--precision")
+      o.precision = parse_int(a, value(), 0);
+    else if (a == "--min-box-area")
+      o.min_box_area = parse_double(a, value());
+    else if (a == "--max-aspect-ratio")
+      o.max_aspect_ratio = parse_double(a, value());
+    else if (a == "--json-lines")
+      o.json_lines = value();
+    else if (a == "--render")
+      o.render = value();
+    else if (a == "--threads")
+      o.threads = parse_int(a, value(), 1);
+    else if (a == "--quiet")
+      o.quiet = true;
+    else if (!a.empty() && a[0] == '-')
+      bad_option("unknown option '" + a + "'");
+    else if (o.input.empty())
+      o.input = a;
+    else
+      bad_option("more than one INPUT given ('" + o.input + "' and '" + a + "')");
+  }
+  const bool network = !o.weights.empty();
+  if (network == !o.detections.empty())
+    bad_option("expected exactly one of --detections FILE and --weights CKPT");
+  if (network && o.arch.empty())
+    bad_option("--weights needs --arch (" + [] {
+      std::string s;
+      for (const auto& n : arch_names()) s += (s.empty() ? "" : ", ") + n;
+      return s;
+    }() + ")");
+  if (network && o.input.empty()) bad_option("--weights needs an INPUT video, image folder or sequence");
+  if (o.cmc == "gmc" && o.input.empty()) bad_option("--cmc gmc needs the INPUT frames");
+  if (o.cmc == "file" && o.cmc_file.empty()) bad_option("--cmc file needs --cmc-file FILE");
+  if (o.cmc == "truth" && o.input.empty())
+    bad_option("--cmc truth needs the INPUT sequence folder (a depthmot-synth ROOT/sequences/<seq>)");
+  if (o.cmc == "pose" && (!network || o.arch != "depthmot-dla34"))
+    bad_option("--cmc pose needs the DepthMOT network (--weights CKPT --arch depthmot-dla34)");
+  if (o.tracker == "sort" && o.cmc != "none") bad_option("--tracker sort has no camera-motion compensation");
+  if (!o.render.empty() && o.input.empty()) bad_option("--render needs the INPUT frames");
+  if ((o.depth_levels > 1 || o.depth_levels_low > 1) && o.depth_source == "network" &&
+      o.arch != "depthmot-dla34")
+    bad_option(
+        "--depth-levels > 1 with --depth-source network needs the DepthMOT network; use "
+        "--depth-source pseudo with given detections");
+  return 0;
+}
+
+std::string TrackSummary::describe() const {
+  char buf[512];
+  std::snprintf(buf, sizeof buf,
+                "depthmot-track: %d frames, %d tracker calls, %d tracks, %lld boxes -> %s\n"
+                "  tracker %.1f ms (%.0f calls/s), camera motion %.1f ms, network %.1f s, pipeline %.1f s "
+                "(%.1f fps)",
+                frames, tracker_calls, tracks, boxes, out.c_str(), tracker_ms,
+                tracker_ms > 0 ? 1000.0 * tracker_calls / tracker_ms : 0.0, cmc_ms, network_ms / 1000,
+                total_ms / 1000, total_ms > 0 ? 1000.0 * frames / total_ms : 0.0);
+  return buf;
+}
+
+namespace {
+
+// One tracker of either family.
+struct AnyTracker {
+  std::unique_ptr<tracker::ByteTracker> byte;
+  std::unique_ptr<tracker::SortTracker> sort;
+  std::vector<TrackOutput> update(const std::vector<Detection>& dets, const tracker::FrameContext& ctx) {
+    return byte ? byte->update(dets, ctx) : sort->update(dets);
+  }
+};
+
+AnyTracker make_tracker(const TrackOptions& o, double frame_rate) {
+  AnyTracker t;
+  if (o.tracker == "sort") {
+    tracker::SortConfig c;
+    c.max_age = o.sort_max_age;
+    c.min_hits = o.sort_min_hits;
+    c.iou_threshold = o.sort_iou;
+    t.sort = std::make_unique<tracker::SortTracker>(c);
+    return t;
+  }
+  const bool dm = o.tracker == "depthmot";
+  tracker::ByteTrackConfig c =
+      dm ? tracker::ByteTrackConfig::depthmot(o.track_thresh >= 0 ? o.track_thresh : 0.4)
+         : tracker::ByteTrackConfig::bytetrack();
+  if (o.track_thresh >= 0) c.track_thresh = o.track_thresh;
+  if (o.match_thresh >= 0) c.match_thresh = o.match_thresh;
+  if (o.second_thresh >= 0) c.second_thresh = o.second_thresh;
+  if (o.unconfirmed_thresh >= 0) c.unconfirmed_thresh = o.unconfirmed_thresh;
+  if (o.new_track_thresh >= 0) c.birth_offset = o.new_track_thresh - c.track_thresh;
+  c.track_buffer = o.track_buffer;
+  c.frame_rate = frame_rate;
+  if (o.mot20) c.fuse_score = false;
+  if (dm && !o.kf_quirk) c.kalman = tracker::KalmanKind::kXywh;
+  c.depth_levels = o.depth_levels;
+  c.depth_levels_low = o.depth_levels_low;
+  c.depth_source = o.depth_source == "pseudo" ? tracker::DepthSource::kPseudo
+                   : o.depth_value == "depth" ? tracker::DepthSource::kDepth
+                                              : tracker::DepthSource::kDisparity;
+  t.byte = std::make_unique<tracker::ByteTracker>(c);
+  return t;
+}
+
+// The network side: detections, per-box depth, depth map and relative pose of each frame.
+class Network {
+ public:
+  Network(const TrackOptions& o) : o_(o), model_(make_model(o.arch, o.num_classes)) {
+    const std::string summary = load_weights(model_, o.weights, true);
+    if (!o.quiet) std::fprintf(stderr, "depthmot-track: %s\n", summary.c_str());
+    model_.module->eval();
+    letterbox_ = o.letterbox >= 0 ? o.letterbox == 1 : model_.fairmot != nullptr;
+  }
+
+  bool has_depth() const { return model_.depthmot != nullptr; }
+
+  struct Frame {
+    std::vector<Detection> dets;
+    FloatImage disparity;                 // original frame size (DepthMOT only)
+    FloatImage depth;                     // its depth, when --depth-value depth or --cmc pose needs it
+    std::optional<Eigen::Matrix4d> pose;  // previous camera -> current camera (from frame 2 on)
+  };
+
+  Frame run(const cv::Mat& bgr) {
+    core::NoGradGuard no_grad;
+    const core::Tensor x = image_to_tensor(bgr, o_.input_w, o_.input_h, letterbox_);
+    Frame f;
+    nn::HeadOutputs heads;
+    if (model_.fairmot != nullptr) {
+      heads = model_.fairmot->forward_heads(x);
+    } else {
+      depth::DLADepthOutputs out = model_.depthmot->forward_all(x);
+      heads = std::move(out.heads);
+      f.disparity = upsample_nearest(out.disps.at(0), bgr.cols, bgr.rows);
+      if (prev_input_.defined()) {
+        const core::Tensor T =
+            model_.depthmot->forward_pose(prev_input_, x, o_.pose_invert).transform.contiguous();
+        Eigen::Matrix4d m;
+        for (int r = 0; r < 4; ++r)
+          for (int c = 0; c < 4; ++c) m(r, c) = T.data<float>()[r * 4 + c];
+        f.pose = m;
+      }
+      prev_input_ = x;
+    }
+    const auto reg = heads.find("reg");
+    std::vector<RawDetection> raw = mot_decode(heads.at("hm"), heads.at("wh"),
+                                               reg == heads.end() ? core::Tensor() : reg->second, o_.top_k);
+    InputMapping m;
+    m.kind = o_.map_official ? InputMapping::kCenterNetAffine
+                             : (letterbox_ ? InputMapping::kLetterbox : InputMapping::kPlainResize);
+    m.input_w = o_.input_w;
+    m.input_h = o_.input_h;
+    m.image_w = bgr.cols;
+    m.image_h = bgr.rows;
+    map_to_image(raw, m);
+    group_by_class(raw);
+    if (has_depth() && (o_.depth_value == "depth" || o_.cmc == "pose"))
+      f.depth = disparity_to_depth(f.disparity);
+    for (const RawDetection& r : raw) {
+      if (!(r.score > 0.1)) continue;               // below every tracker's low-score floor
+      if (!(r.x2 > r.x1 && r.y2 > r.y1)) continue;  // degenerate ltrb (the official code passes them on)
+      Detection d;
+      d.box = tracker::Box::from_tlbr(Eigen::Vector4d(r.x1, r.y1, r.x2, r.y2));
+      d.score = r.score;
+      d.cls = r.cls;
+      if (has_depth())
+        d.depth = o_.depth_value == "depth" ? box_mean_disparity(f.depth, r.x1, r.y1, r.x2, r.y2)
+                                            : box_depth(f.disparity, r.x1, r.y1, r.x2, r.y2);
+      f.dets.push_back(d);
+    }
+    return f;
+  }
+
+ private:
+  const TrackOptions& o_;
+  Model model_;
+  bool letterbox_ = false;
+  core::Tensor prev_input_;
+};
+
+// DepthMOT's normalised intrinsics scaled to the frame (the VisDrone K of its code is overwritten).
+Eigen::Matrix3d depthmot_intrinsics(int width, int height) {
+  Eigen::Matrix3d K;
+  K << 0.58 * width, 0, 0.5 * width, 0, 1.92 * height, 0.5 * height, 0, 0, 1;
+  return K;
+}
+
+// The official output filter, each part off unless its option was given.
+bool keep_box(const TrackOptions& o, const TrackOutput& t) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  return tracker::passes_output_filter(t, o.min_box_area >= 0 ? o.min_box_area : -kInf,
+                                       o.max_aspect_ratio >= 0 ? o.max_aspect_ratio : kInf);
+}
+
+}  // namespace
+
+TrackSummary run_tracking(const TrackOptions& o) {
+  const double t_start = now_ms();
+  TrackSummary summary;
+  // Frames are read only when something looks at them; a sequence folder otherwise gives its seqinfo.ini.
+  const bool need_frames = !o.weights.empty() || o.cmc == "gmc" || !o.render.empty();
+  std::optional<FrameSource> source;
+  std::optional<SequenceInfo> ini;
+  int input_frames = 0;  // length and rate of an image folder / video that is not decoded
+  double input_fps = 0;
+  if (need_frames) {
+    source.emplace(FrameSource::open(o.input));
+  } else if (!o.input.empty()) {
+    const std::filesystem::path p = std::filesystem::path(o.input) / "seqinfo.ini";
+    if (std::filesystem::is_directory(o.input) && std::filesystem::exists(p)) {
+      ini = read_seqinfo(p.string());
+    } else {
+      const FrameSource probe = FrameSource::open(o.input);
+      if (probe.seqinfo()) ini = *probe.seqinfo();
+      input_frames = probe.frame_count();
+      input_fps = probe.fps();
+    }
+  }
+  const SequenceInfo* info = source ? source->seqinfo() : (ini ? &*ini : nullptr);
+
+  std::map<int, std::vector<Detection>> file_dets;
+  if (!o.detections.empty()) file_dets = read_detections(o.detections, o.per_class);
+  std::unique_ptr<Network> network;
+  if (!o.weights.empty()) network = std::make_unique<Network>(o);
+
+  int frames = o.seq_length;
+  if (frames == 0 && info != nullptr) frames = info->seq_length;
+  if (frames == 0 && network) frames = source->frame_count();  // 0 = until the input ends
+  if (frames == 0 && !network) frames = input_frames > 0 ? input_frames : last_frame(file_dets);
+  if (o.max_frames > 0 && (frames == 0 || frames > o.max_frames)) frames = o.max_frames;
+  double frame_rate = o.frame_rate;
+  if (frame_rate <= 0 && info != nullptr) frame_rate = info->frame_rate;
+  if (frame_rate <= 0 && source) frame_rate = source->fps();
+  if (frame_rate <= 0) frame_rate = input_fps;
+  if (frame_rate <= 0) frame_rate = 30;
+
+  // Trackers: one class-agnostic, or one per class (own id space).
+  std::set<int> classes(o.classes.begin(), o.classes.end());
+  if (o.per_class && classes.empty()) {
+    for (const auto& [f, ds] : file_dets)
+      for (const auto& d : ds) classes.insert(d.cls);
+    for (int c = 0; network && c < std::max(o.num_classes, 1); ++c) classes.insert(c);
+  }
+  std::map<int, AnyTracker> trackers;
+  if (o.per_class)
+    for (int c : classes) trackers.emplace(c, make_tracker(o, frame_rate));
+  else
+    trackers.emplace(0, make_tracker(o, frame_rate));
+
+  std::unique_ptr<SparseFlowGmc> gmc;
+  if (o.cmc == "gmc") gmc = std::make_unique<SparseFlowGmc>(o.gmc_downscale);
+  std::vector<tracker::Affine2x3> warps;
+  if (o.cmc == "file") warps = read_warp_file(o.cmc_file);
+  std::optional<CameraTruth> truth;
+  if (o.cmc == "truth") truth = read_camera_truth_for_sequence(o.input);
+
+  const ResultFormat format = o.format == "visdrone" ? ResultFormat::kVisDrone : ResultFormat::kMot;
+  ResultWriter results(o.out, format, o.per_class, o.precision);
+  std::optional<JsonLinesWriter> json;
+  if (!o.json_lines.empty()) json.emplace(o.json_lines, o.precision);
+  std::optional<Renderer> renderer;
+  if (!o.render.empty()) renderer.emplace(o.render, frame_rate);
+
+  std::set<std::pair<int, int>> ids;
+  FloatImage prev_depth;
+  ProgressBar progress("tracking", frames, false);
+  cv::Mat bgr;
+  for (int f = 1; frames == 0 || f <= frames; ++f) {
+    if (source) {
+      if (!source->next(bgr)) {
+        if (frames == 0) break;
+        throw std::runtime_error(source->describe() + " ends at frame " + std::to_string(f - 1) + " of " +
+                                 std::to_string(frames));
+      }
+    }
+    std::vector<Detection> dets;
+    Network::Frame net;
+    if (network) {
+      const double t0 = now_ms();
+      net = network->run(bgr);
+      summary.network_ms += now_ms() - t0;
+      dets = std::move(net.dets);
+    } else if (auto it = file_dets.find(f); it != file_dets.end()) {
+      dets = it->second;
+    }
+    if (o.per_class && !classes.empty())
+      dets.erase(
+          std::remove_if(dets.begin(), dets.end(), [&](const Detection& d) { return !classes.count(d.cls); }),
+          dets.end());
+    ++summary.frames;
+    std::vector<TrackOutput> out;
+    if (!(o.skip_empty_frames && dets.empty())) {
+      double t0 = now_ms();
+      tracker::FrameContext ctx;
+      ctx.image_height = source && !bgr.empty() ? bgr.rows : (info ? info->height : 0);
+      tracker::Affine2x3 warp;
+      if (gmc) {
+        warp = gmc->apply(bgr);
+        ctx.warp = &warp;
+      } else if (!warps.empty() || o.cmc == "file") {
+        if (static_cast<size_t>(summary.tracker_calls) >= warps.size())
+          throw std::runtime_error(o.cmc_file + ": has " + std::to_string(warps.size()) +
+                                   " warps, tracker call " + std::to_string(summary.tracker_calls + 1) +
+                                   " (frame " + std::to_string(f) + ") needs another");
+        warp = warps[static_cast<size_t>(summary.tracker_calls)];
+        ctx.warp = &warp;
+      }
+      summary.cmc_ms += now_ms() - t0;
+      t0 = now_ms();
+      tracker::PoseCompensation pc;
+      if (o.cmc == "pose" && net.pose && prev_depth.width > 0) {
+        pc.K = depthmot_intrinsics(bgr.cols, bgr.rows);
+        pc.T = *net.pose;
+      } else if (truth && f > 1) {
+        prev_depth = truth->depth(f - 1);
+        pc.K = truth->K;
+        pc.T = truth->relative(f - 1, f);
+      }
+      if ((o.cmc == "pose" || truth) && prev_depth.width > 0) {
+        pc.depth = tracker::DepthView{prev_depth.data.data(), prev_depth.width, prev_depth.height};
+        pc.keep_height = o.pose_keep_height;
+        ctx.pose = &pc;
+      }
+      for (auto& [cls, trk] : trackers) {
+        std::vector<Detection> mine;
+        if (!o.per_class)
+          mine = dets;
+        else
+          for (const auto& d : dets)
+            if (d.cls == cls) mine.push_back(d);
+        for (const auto& t : trk.update(mine, ctx))
+          if (keep_box(o, t)) out.push_back(t);
+      }
+      ++summary.tracker_calls;
+      summary.tracker_ms += now_ms() - t0;
+    }
+    if (o.cmc == "pose") prev_depth = std::move(net.depth);
+    for (const auto& t : out) ids.emplace(o.per_class ? t.cls : 0, t.track_id);
+    results.add(f, out);
+    if (json) json->add(f, out);
+    if (renderer) {
+      cv::Mat canvas = bgr.clone();
+      cv::Mat depth_vis;
+      if (net.disparity.width > 0) {
+        const cv::Mat disp(net.disparity.height, net.disparity.width, CV_32F, net.disparity.data.data());
+        depth_vis = Renderer::colorize_depth(disp);
+      }
+      renderer->draw(canvas, f, out, depth_vis.empty() ? nullptr : &depth_vis);
+      renderer->write(canvas);
+    }
+    if (!o.quiet) progress.update(f, std::to_string(out.size()) + " tracks");
+  }
+  if (!o.quiet) progress.finish();
+  if (o.out.empty())
+    std::fwrite(results.text().data(), 1, results.text().size(), stdout);
+  else
+    results.commit();
+  if (json) json->commit();
+  if (renderer) renderer->close();
+  summary.tracks = static_cast<int>(ids.size());
+  summary.boxes = static_cast<long long>(results.num_lines());
+  summary.out = o.out.empty() ? "stdout" : o.out;
+  summary.total_ms = now_ms() - t_start;
+  return summary;
+}
+
+}  // namespace depthmot::pipeline

@@ -1,0 +1,17 @@
+#pragma once
+// Small text helpers shared by the binaries' readers.
+#include <string>
+
+namespace depthmot::tracker::eval {
+
+/// ASCII lower case.
+std::string lower(std::string s);
+/// `s` without leading / trailing spaces, tabs, '\r' and '\n'.
+std::string trim(const std::string& s);
+/// "path:line: " (1-based line), the prefix of every file-and-line error message.
+std::string at_line(const std::string& path, int line);
+/// Whole-token strtod: false for an empty string, trailing garbage or overflow. Accepts "nan" / "inf"
+/// (callers check finiteness).
+bool parse_double(const std::string& s, double& out);
+
+}  // namespace depthmot::tracker::eval
