@@ -1,5 +1,5 @@
 // depthmot-synth: synthetic drone sequences with exact depth, camera poses and VisDrone annotations
-// (apps/synth_io.h).
+// (train/synth/io.h).
 
 #include <cerrno>
 #include <cmath>

@@ -62,3 +62,11 @@ catch_discover_tests(depthmot_tests)
 
 add_test(NAME gradcheck_coverage
          COMMAND ${CMAKE_COMMAND} -DTEST_EXE=$<TARGET_FILE:depthmot_tests> -P ${CMAKE_CURRENT_SOURCE_DIR}/gradcheck_coverage.cmake)
+
+# No library includes a header of a layer above it (docs/architecture.md); the second test proves the check
+# sees each kind of violation in a small committed tree.
+add_test(NAME layering COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+                               -P ${CMAKE_CURRENT_SOURCE_DIR}/check_layers.cmake)
+add_test(NAME layering_check_finds_violations
+         COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/fixtures/layers_bad
+                 -DEXPECT_VIOLATIONS=4 -P ${CMAKE_CURRENT_SOURCE_DIR}/check_layers.cmake)

@@ -1,4 +1,4 @@
-// Network-output decoding (apps/decode.h) against tests/fixtures/decode.safetensors, written by
+// Network-output decoding (apps/pipeline/decode.h) against tests/fixtures/decode.safetensors, written by
 // tools/fixtures/decode.py with the official FairMOT / DepthMOT code paths in torch and numpy.
 //
 // Order of equal scores: mot_decode_heat on torch's own sigmoid output must reproduce torch.topk's order

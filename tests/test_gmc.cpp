@@ -1,4 +1,4 @@
-// Camera-motion adapters (apps/gmc.h): BoT-SORT sparse-flow GMC on synthetic warps, GMC warp files.
+// Camera-motion adapters (apps/pipeline/gmc.h): BoT-SORT sparse-flow GMC on synthetic warps, GMC warp files.
 #include <unistd.h>
 
 #include <catch2/catch.hpp>

@@ -1,4 +1,4 @@
-// The synthetic drone world (train/synth/world.h, render.h) and the depthmot-synth writer (apps/synth_io.h).
+// The synthetic drone world (train/synth/world.h, render.h) and the depthmot-synth writer (train/synth/io.h).
 #include <omp.h>
 
 #include <catch2/catch.hpp>

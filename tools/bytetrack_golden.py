@@ -6,8 +6,8 @@
 DIR is a directory holding the official ifzhang/ByteTrack `yolox/tracker/` (byte_tracker.py, matching.py,
 kalman_filter.py, basetrack.py), exported outside this repo, e.g.
 
-  mkdir -p /tmp/bytetrack_official && git --git-dir=/work/.mirror/ifzhang+ByteTrack/repo archive HEAD \
-      yolox/tracker | tar -x -C /tmp/bytetrack_official
+  mkdir -p /tmp/bytetrack_official && git -C BYTETRACK_CHECKOUT archive HEAD yolox/tracker \
+      | tar -x -C /tmp/bytetrack_official        # a clone of https://github.com/ifzhang/ByteTrack
 
 Nothing of it is copied here. The official modules are imported with stand-ins for what Debian lacks
 (`load_official`): `lap.lapjv` (lap's cost_limit semantics: the r x c cost embedded in an (r+c) square

@@ -2,7 +2,8 @@
 """Golden fixtures for depthmot's SORT tracker (tracker/sort.h), produced by the official abewley/sort code.
 
 Usage:
-  git --git-dir=/work/.mirror/abewley+sort/repo show HEAD:sort.py > /tmp/sort_official/sort.py
+  # sort.py from a checkout of https://github.com/abewley/sort (not copied into this repository)
+  cp SORT_CHECKOUT/sort.py /tmp/sort_official/sort.py
   /usr/bin/python3 tools/sort_golden.py --sort-py /tmp/sort_official/sort.py \
       --out tests/fixtures/tracker_sort
 

@@ -1,5 +1,6 @@
-"""PyTorch versions of FairMOT's DLA-34 `DLASeg` and DepthMOT's `DLADepth`, written from the architecture
-notes in shared/reference/depthmot_fairmot.md (sections 1 and 3), plus the seeded weights of nn/seeded.h.
+"""PyTorch versions of FairMOT's DLA-34 `DLASeg` and DepthMOT's `DLADepth`, written from the official
+architectures (FairMOT src/lib/models/networks/pose_dla_dcn.py; DepthMOT's DLADepth with monodepth2's
+networks/depth_decoder.py and pose_decoder.py), plus the seeded weights of nn/seeded.h.
 
 Used by tools/fixtures/models.py (fixtures for tests/test_models.cpp) and tools/bench_torch.py. Needs only
 torch and torchvision (Debian's 1.13 / 0.14); the DCN is torchvision.ops.deform_conv2d, so no DCNv2 build.

@@ -384,7 +384,8 @@ DatasetIndex load_uavdt(const std::string& root, const DatasetOptions& options) 
 
 namespace {
 
-// The few seqinfo.ini keys the MOT reader needs (apps/seqinfo.h is in a library `train` does not link).
+// The few seqinfo.ini keys the MOT reader needs (tracker/eval/seqinfo.h is in a library `train` does not
+// link).
 struct SeqInfo {
   std::string im_dir = "img1";
   double frame_rate = 30;

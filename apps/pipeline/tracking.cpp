@@ -13,7 +13,7 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "apps/bench.h"
+#include "core/progress.h"
 #include "apps/pipeline/camera_truth.h"
 #include "apps/pipeline/decode.h"
 #include "apps/pipeline/gmc.h"

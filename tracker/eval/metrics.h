@@ -1,6 +1,7 @@
 #pragma once
 // MOT metrics with exactly the numbers of TrackEval (JonathonLuiten/TrackEval @ 12c8791, HOTA, CLEAR and
-// Identity as computed for MotChallenge2DBox; see /work/shared/reference/trackeval_conventions.md).
+// Identity as computed for MotChallenge2DBox: trackeval/metrics/hota.py, clear.py, identity.py and
+// trackeval/datasets/_base_dataset.py `_calculate_box_ious`).
 //
 // Conventions:
 // * Boxes are (x, y, w, h) in pixels, x/y the top-left corner; IoU is TrackEval's `_calculate_box_ious`

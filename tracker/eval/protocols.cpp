@@ -7,7 +7,6 @@
 #include <set>
 #include <stdexcept>
 
-#include "core/io/atomic_file.h"
 #include "tracker/eval/text.h"
 #include "tracker/lap.h"
 

@@ -1,6 +1,8 @@
 #pragma once
 // Evaluation protocols of depthmot-eval: which rows of the gt / result files are evaluated, per dataset.
-// Facts: /work/shared/reference/trackeval_conventions.md and datasets.md; TrackEval @ 12c8791.
+// Facts from upstream: TrackEval @ 12c8791 (trackeval/datasets/mot_challenge_2d_box.py, _base_dataset.py),
+// the VisDrone2018-MOT toolkit (VisDrone/VisDrone2018-MOT-toolkit, dropObjects) and the UAVDT benchmark's
+// GT layout.
 //
 // kMot (MOTChallenge, TrackEval's MotChallenge2DBox):
 //   gt `frame,id,x,y,w,h,conf,class,vis` (read_mot_gt), results read_results(check_class = true,

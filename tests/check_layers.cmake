@@ -1,0 +1,108 @@
+# Fails when a library includes a header from a layer it may not depend on (docs/architecture.md has the
+# map). Run as: cmake -DSOURCE_DIR=<tree> [-DEXPECT_VIOLATIONS=N] -P check_layers.cmake
+# (EXPECT_VIOLATIONS: succeed only when exactly N violations are found and print them; for the self-test.)
+#
+# Each rule: a folder (longest prefix wins), the project folders its files may include from, and whether
+# OpenCV may appear in them. Folders without a rule (apps/*_main.cpp, apps/bench, tests, tools) may include
+# anything.
+if(NOT SOURCE_DIR)
+  message(FATAL_ERROR "check_layers: pass -DSOURCE_DIR=<source tree>")
+endif()
+get_filename_component(SOURCE_DIR "${SOURCE_DIR}" ABSOLUTE)
+
+set(rules
+  "core|core|no"
+  "nn|core nn|no"
+  "depth|core nn depth|no"
+  "train|core nn depth train|yes"
+  "tracker|tracker|no"
+  "tracker/eval|tracker tracker/eval|no"
+  "apps/cli|core apps/cli|no"
+  "apps/pipeline|core nn depth tracker tracker/eval apps/cli apps/pipeline|yes")
+
+# The layer of a path: the rule folder that is its longest prefix, else its first folder.
+function(layer_of path out)
+  set(best "")
+  set(best_len 0)
+  foreach(rule IN LISTS rules)
+    string(REPLACE "|" ";" parts "${rule}")
+    list(GET parts 0 folder)
+    string(LENGTH "${folder}/" len)
+    string(SUBSTRING "${path}" 0 ${len} head)
+    if(head STREQUAL "${folder}/" AND len GREATER best_len)
+      set(best "${folder}")
+      set(best_len ${len})
+    endif()
+  endforeach()
+  if(best STREQUAL "")
+    string(REGEX REPLACE "/.*" "" best "${path}")
+  endif()
+  set(${out} "${best}" PARENT_SCOPE)
+endfunction()
+
+set(sources "")
+foreach(top IN ITEMS core nn depth train tracker apps)
+  file(GLOB_RECURSE found RELATIVE "${SOURCE_DIR}" "${SOURCE_DIR}/${top}/*.h" "${SOURCE_DIR}/${top}/*.cpp")
+  list(APPEND sources ${found})
+endforeach()
+set(violations "")
+set(checked 0)
+foreach(src IN LISTS sources)
+  layer_of("${src}" folder)
+  set(best "")
+  foreach(rule IN LISTS rules)
+    if(rule MATCHES "^${folder}[|]")
+      set(best "${rule}")
+    endif()
+  endforeach()
+  if(best STREQUAL "")
+    continue()
+  endif()
+  string(REPLACE "|" ";" parts "${best}")
+  list(GET parts 0 folder)
+  list(GET parts 1 allowed)
+  list(GET parts 2 opencv)
+  string(REPLACE " " ";" allowed "${allowed}")
+  math(EXPR checked "${checked} + 1")
+  file(STRINGS "${SOURCE_DIR}/${src}" includes REGEX "^[ \t]*#[ \t]*include[ \t]*[<\"]")
+  foreach(line IN LISTS includes)
+    string(REGEX REPLACE "^[ \t]*#[ \t]*include[ \t]*[<\"]([^>\"]+)[>\"].*" "\\1" header "${line}")
+    if(header MATCHES "^opencv2/")
+      if(NOT opencv STREQUAL "yes")
+        list(APPEND violations "${src}: includes <${header}>, but ${folder}/ may not use OpenCV")
+      endif()
+      continue()
+    endif()
+    # Project headers are named from the repository root: "<folder>/<file>.h".
+    if(NOT header MATCHES "^(core|nn|depth|train|tracker|apps|tests)/")
+      continue()
+    endif()
+    layer_of("${header}" header_layer)
+    list(FIND allowed "${header_layer}" found)
+    set(ok TRUE)
+    if(found EQUAL -1)
+      set(ok FALSE)
+    endif()
+    if(NOT ok)
+      string(REPLACE ";" ", " allowed_text "${allowed}")
+      list(APPEND violations "${src}: includes \"${header}\", outside what ${folder}/ may use (${allowed_text})")
+    endif()
+  endforeach()
+endforeach()
+
+if(checked EQUAL 0)
+  message(FATAL_ERROR "check_layers: no library sources found under ${SOURCE_DIR}")
+endif()
+list(LENGTH violations n)
+string(REPLACE ";" "\n  " text "${violations}")
+if(DEFINED EXPECT_VIOLATIONS)
+  if(NOT n EQUAL EXPECT_VIOLATIONS)
+    message(FATAL_ERROR "check_layers: expected ${EXPECT_VIOLATIONS} violations, found ${n}:\n  ${text}")
+  endif()
+  message(STATUS "check_layers: found the ${n} expected violations:\n  ${text}")
+  return()
+endif()
+if(n GREATER 0)
+  message(FATAL_ERROR "check_layers: ${n} include(s) across layers:\n  ${text}")
+endif()
+message(STATUS "check_layers: ${checked} files, no include across layers")
