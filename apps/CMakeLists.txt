@@ -1,4 +1,5 @@
 add_subdirectory(pipeline)
+add_subdirectory(bench)
 
 # Process set-up shared by the batch tools.
 add_library(apps_base STATIC heap.cpp)
@@ -19,8 +20,8 @@ target_link_libraries(depthmot-track PRIVATE pipeline)
 add_executable(depthmot-eval eval_main.cpp)
 target_link_libraries(depthmot-eval PRIVATE tracker_eval apps_base core)
 
-add_executable(depthmot-bench bench_main.cpp bench_ops.cpp bench_model.cpp bench_tracker.cpp bench_loader.cpp)
-target_link_libraries(depthmot-bench PRIVATE pipeline train)
+add_executable(depthmot-bench bench_main.cpp)
+target_link_libraries(depthmot-bench PRIVATE bench)
 
 add_executable(depthmot-synth synth_main.cpp)
 target_link_libraries(depthmot-synth PRIVATE train)

@@ -23,12 +23,12 @@
 #include <thread>
 #include <vector>
 
-#include "apps/bench.h"
+#include "apps/bench/bench.h"
 #include "train/datasets.h"
 #include "train/loader.h"
 #include "train/samples.h"
 
-namespace depthmot::apps {
+namespace depthmot::bench {
 
 using core::io::write_file_atomic;
 using core::median;
@@ -291,4 +291,4 @@ int bench_loader(int argc, char** argv) {
   return 0;
 }
 
-}  // namespace depthmot::apps
+}  // namespace depthmot::bench

@@ -9,14 +9,14 @@
 #include <string>
 #include <vector>
 
-#include "apps/bench.h"
+#include "apps/bench/bench.h"
 #include "depth/models.h"
 #include "core/core.h"
 #include "depth/dla_depth.h"
 #include "nn/dla.h"
 #include "nn/seeded.h"
 
-namespace depthmot::apps {
+namespace depthmot::bench {
 
 using core::io::write_file_atomic;
 using core::median;
@@ -160,4 +160,4 @@ int bench_model(int argc, char** argv) {
   return 0;
 }
 
-}  // namespace depthmot::apps
+}  // namespace depthmot::bench

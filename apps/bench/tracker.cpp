@@ -21,10 +21,10 @@
 #include <string>
 #include <vector>
 
-#include "apps/bench.h"
+#include "apps/bench/bench.h"
 #include "tracker/byte_tracker.h"
 
-namespace depthmot::apps {
+namespace depthmot::bench {
 
 using core::io::write_file_atomic;
 using core::median;
@@ -267,4 +267,4 @@ int bench_tracker(int argc, char** argv) {
   return 0;
 }
 
-}  // namespace depthmot::apps
+}  // namespace depthmot::bench

@@ -18,10 +18,10 @@
 #include <string>
 #include <vector>
 
-#include "apps/bench.h"
+#include "apps/bench/bench.h"
 #include "core/core.h"
 
-namespace depthmot::apps {
+namespace depthmot::bench {
 
 using core::io::write_file_atomic;
 using core::median;
@@ -183,4 +183,4 @@ int bench_ops(int argc, char** argv) {
   return 0;
 }
 
-}  // namespace depthmot::apps
+}  // namespace depthmot::bench
