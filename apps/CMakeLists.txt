@@ -1,3 +1,5 @@
+add_subdirectory(cli)
+
 add_executable(depthmot-selfcheck selfcheck_main.cpp)
 target_link_libraries(depthmot-selfcheck PRIVATE core)
 

@@ -50,8 +50,9 @@ add_executable(depthmot_tests
   test_jde_dataset.cpp
   test_depth_metrics.cpp
   test_synth_dataset.cpp
+  test_cli.cpp
 )
-target_link_libraries(depthmot_tests PRIVATE catch_main eval_common apps_common train tracker core nn depth Catch2::Catch2)
+target_link_libraries(depthmot_tests PRIVATE catch_main cli eval_common apps_common train tracker core nn depth Catch2::Catch2)
 target_compile_definitions(depthmot_tests PRIVATE DEPTHMOT_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures")
 catch_discover_tests(depthmot_tests)
 
