@@ -160,6 +160,25 @@ TEST_CASE("cli: strings, and paths that must exist", "[cli]") {
   auto any = [](cli::Option& o) { o.must_exist(); };
   CHECK(parsed<std::string>(file, any) == file);
   CHECK(rejection<std::string>(missing, any) == "--v: no such file or directory '" + missing + "'");
+  CHECK(rejection<std::string>("", as_file) == "--v: no such file ''");
+
+  // An unset path is null in to_json(), which a config file reads back as "not given".
+  std::string weights, detections;
+  cli::Parser p("demo", "");
+  p.option("--weights", weights, "CKPT", "").must_exist(cli::PathKind::kFile);
+  p.option("--detections", detections, "FILE", "").must_exist(cli::PathKind::kFile);
+  p.allow_config();
+  p.parse({"--detections", file});
+  const std::string json = p.to_json();
+  CHECK(json == "{\n  \"weights\": null,\n  \"detections\": \"" + file + "\"\n}\n");
+  std::string weights2, detections2;
+  cli::Parser q("demo", "");
+  q.option("--weights", weights2, "CKPT", "").must_exist(cli::PathKind::kFile);
+  q.option("--detections", detections2, "FILE", "").must_exist(cli::PathKind::kFile);
+  q.allow_config();
+  q.parse({"--config", dir.write("resolved.json", json)});
+  CHECK(weights2.empty());
+  CHECK(detections2 == file);
 }
 
 TEST_CASE("cli: sizes WxH, into cli::Size or two integers, with multiples and ranges", "[cli]") {
@@ -416,6 +435,7 @@ TEST_CASE("cli: a config file sets options by their long names, the command line
     CHECK(d.letterbox == -1);   // false leaves a flag's variable as it is
     CHECK(d.frame_rate == -1);  // null: not given
     CHECK(d.p.given("--tracker"));
+    CHECK_FALSE(d.p.given("--letterbox"));
     CHECK_FALSE(d.p.given("--frame-rate"));
   }
   {

@@ -331,18 +331,19 @@ void Option::check(const Items& items, const std::string& where, const std::stri
         if (std::find(binding_.choices.begin(), binding_.choices.end(), item) == binding_.choices.end())
           fail();
         break;
-      case Kind::kString:
-        if (check_paths && must_exist_) {
-          namespace fs = std::filesystem;
-          std::error_code ec;
-          const fs::file_status st = fs::status(item, ec);
-          if (*must_exist_ == PathKind::kFile && !fs::is_regular_file(st))
-            throw UsageError(where + ": no such file " + in_quotes(item));
-          if (*must_exist_ == PathKind::kDirectory && !fs::is_directory(st))
-            throw UsageError(where + ": no such directory " + in_quotes(item));
-          if (!fs::exists(st)) throw UsageError(where + ": no such file or directory " + in_quotes(item));
-        }
+      case Kind::kString: {
+        // "" never exists, also without check_paths: to_json() writes an unset path as null.
+        if (!must_exist_ || (!check_paths && !item.empty())) break;
+        namespace fs = std::filesystem;
+        std::error_code ec;
+        const fs::file_status st = fs::status(item, ec);
+        if (*must_exist_ == PathKind::kFile && !fs::is_regular_file(st))
+          throw UsageError(where + ": no such file " + in_quotes(item));
+        if (*must_exist_ == PathKind::kDirectory && !fs::is_directory(st))
+          throw UsageError(where + ": no such directory " + in_quotes(item));
+        if (!fs::exists(st)) throw UsageError(where + ": no such file or directory " + in_quotes(item));
         break;
+      }
     }
   }
 }
@@ -476,7 +477,8 @@ void Parser::apply_config(const std::string& path) {
     Items items;
     if (o.binding_.kind == Kind::kFlag) {
       if (value.kind != JsonValue::Kind::Bool) o.reject(where, shown);
-      items = {value.boolean ? "true" : "false"};
+      if (!value.boolean) continue;  // the flag not given
+      items = {"true"};
     } else if (scalar) {
       items = o.positional() ? Items{value.text} : o.split(value.text);
     } else if (value.kind == JsonValue::Kind::Array && o.binding_.list) {

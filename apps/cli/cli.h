@@ -11,7 +11,7 @@
 //   p.option("--track-thresh", o.track_thresh, "T", "high-score threshold").range(0, 1);
 //   p.option("--threads", o.threads, "N", "OpenMP threads").range(1, 256).default_text("all cores");
 //   return cli::run(argc, argv, p, [&] {
-//     if (o.input.empty() && o.render != "") throw cli::UsageError("--render needs the INPUT frames");
+//     if (o.input.empty() && !o.render.empty()) throw cli::UsageError("--render needs the INPUT frames");
 //     run_tracking(o);
 //     return cli::kExitOk;
 //   });
@@ -19,7 +19,8 @@
 // Syntax: `--name value` or `--name=value`; a flag takes no value. The value of `--name value` is the next
 // argument unless that starts with "--" (write --name=--x for such a value). "--" ends the options: later
 // arguments are positional, as is "-" alone. Repeating an option: the last value wins (a list is replaced,
-// not extended). -h / --help, --version and (with allow_config) --config FILE are built in.
+// not extended). -h / --help, --version and (with allow_config) --config FILE are built in; parsing stops
+// at -h / --help / --version before any value is checked.
 //
 // Values, checked while parsing (before the binary allocates anything):
 //   integers  decimal only: an optional '-', digits, within the variable's type (no '+', hex, "1.5", "1e3")
@@ -29,6 +30,9 @@
 //   sizes     WxH, two positive decimal integers
 //   choices   one of the declared names
 //   lists     comma-separated elements of the above ("" = the empty list)
+// The help shows "(default: X)" from the variable's initial value, except for flags, empty strings and
+// lists, and values the option itself rejects (a sentinel such as -1 = "the tracker's"); default_text()
+// and no_default() override it.
 // A bad value throws UsageError "<where>: expected <what>, got <value>", e.g.
 //   --threads: expected an integer in [1, 256], got '0'
 //   --tracker: expected one of bytetrack, depthmot, sort, got 'x'
@@ -211,8 +215,8 @@ class Option {
   /// Sizes: both sides multiples of n.
   Option& multiple_of(int64_t n);
   /// Strings (and string lists): the path must exist, as a file or a directory when `kind` says so
-  /// ("--weights: no such file 'x'"). Relative paths are relative to the working directory, also in a
-  /// config file. Checked when the value is set.
+  /// ("--weights: no such file 'x'"; "" never exists). Relative paths are relative to the working
+  /// directory, also in a config file. Checked when the value is set.
   Option& must_exist(PathKind kind = PathKind::kAny);
   /// Lists: `word` stands for the empty list ("--classes all"); to_json() writes it for an empty list.
   Option& empty_as(std::string word);
