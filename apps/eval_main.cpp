@@ -4,7 +4,7 @@
 #include <string>
 #include <vector>
 
-#include "apps/heap.h"
+#include "apps/cli/heap.h"
 #include "core/io/atomic_file.h"
 #include "tracker/eval/protocols.h"
 #include "tracker/eval/readers.h"
@@ -168,7 +168,7 @@ int run_eval_cli(const std::vector<std::string>& args, std::string& out, std::st
 }  // namespace depthmot::tracker::eval
 
 int main(int argc, char** argv) {
-  depthmot::apps::use_batch_heap(512ull << 20);
+  depthmot::cli::use_batch_heap(512ull << 20);
   std::vector<std::string> args(argv + 1, argv + argc);
   std::string out, err;
   const int rc = depthmot::tracker::eval::run_eval_cli(args, out, err);

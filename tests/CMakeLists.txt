@@ -51,8 +51,9 @@ add_executable(depthmot_tests
   test_jde_dataset.cpp
   test_depth_metrics.cpp
   test_synth_dataset.cpp
+  test_cli.cpp
 )
-target_link_libraries(depthmot_tests PRIVATE catch_main pipeline tracker_eval train tracker core nn depth Catch2::Catch2)
+target_link_libraries(depthmot_tests PRIVATE catch_main cli pipeline tracker_eval train tracker core nn depth Catch2::Catch2)
 target_compile_definitions(depthmot_tests PRIVATE DEPTHMOT_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures"
                                                  DEPTHMOT_BIN_DIR="${PROJECT_BINARY_DIR}/apps")
 # Some tests run the tools themselves (exit codes, --help, end-to-end golden cases).

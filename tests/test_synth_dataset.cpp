@@ -13,6 +13,7 @@
 #include "apps/pipeline/camera_truth.h"
 #include "tracker/eval/protocols.h"
 #include "train/synth/io.h"
+#include "apps/pipeline/track_options.h"
 #include "apps/pipeline/tracking.h"
 #include "depth/metrics.h"
 #include "tests/fixtures.h"
@@ -223,8 +224,7 @@ std::map<std::string, double> track_and_eval(const fs::path& root, const std::st
                                              const std::vector<std::string>& fields) {
   const std::string seq = "synth_0000";
   fs::create_directories(root / tag);
-  std::vector<std::string> args = {"depthmot-track",
-                                   (root / "sequences" / seq).string(),
+  std::vector<std::string> args = {(root / "sequences" / seq).string(),
                                    "--detections",
                                    (root / "detections" / (seq + ".txt")).string(),
                                    "--out",
@@ -233,11 +233,7 @@ std::map<std::string, double> track_and_eval(const fs::path& root, const std::st
                                    "--track-thresh",
                                    "0.3"};
   args.insert(args.end(), extra.begin(), extra.end());
-  std::vector<char*> argv;
-  for (auto& a : args) argv.push_back(a.data());
-  pipeline::TrackOptions to;
-  pipeline::parse_track_options(int(argv.size()), argv.data(), to);
-  pipeline::run_tracking(to);
+  pipeline::run_tracking(pipeline::parse_track_options(args));
   const std::string json_path = (root / (tag + ".json")).string();
   const testing::ToolRun run = testing::run_tool(
       "depthmot-eval", {"--gt-root", root.string(), "--res-root", (root / tag).string(), "--protocol", "visdrone",

@@ -14,13 +14,17 @@
 #include <opencv2/imgproc.hpp>
 
 #include "depth/models.h"
+#include "apps/pipeline/track_options.h"
 #include "apps/pipeline/tracking.h"
 #include "core/io/safetensors.h"
 #include "nn/seeded.h"
+#include "tests/fixtures.h"
 #include "tracker/byte_tracker.h"
 
 using namespace depthmot;
 using Catch::Matchers::Contains;
+using Catch::Matchers::Equals;
+using depthmot::testing::TempDir;
 
 namespace {
 
@@ -53,13 +57,8 @@ std::vector<std::string> lines_of(const std::string& s) {
   return out;
 }
 
-pipeline::TrackOptions parse(std::vector<std::string> args) {
-  args.insert(args.begin(), "depthmot-track");
-  std::vector<char*> argv;
-  for (auto& a : args) argv.push_back(a.data());
-  pipeline::TrackOptions o;
-  pipeline::parse_track_options(static_cast<int>(argv.size()), argv.data(), o);
-  return o;
+pipeline::TrackOptions parse(const std::vector<std::string>& args) {
+  return pipeline::parse_track_options(args);
 }
 
 // Two objects walking right for 12 frames, the second missing on frames 5-6 and none at all on frame 8.
@@ -81,27 +80,59 @@ std::string two_walkers() {
 }  // namespace
 
 TEST_CASE("depthmot-track options: defaults, values and clear errors", "[track-app]") {
+  TempDir d("track_opts");
+  const std::string det = d.write("d.txt", ""), warp = d.write("w.txt", ""), ckpt = d.write("w.pth", "");
   const pipeline::TrackOptions o =
-      parse({"--detections", "d.txt", "--track-thresh", "0.6", "--cmc", "file", "--cmc-file", "w.txt",
-             "--classes", "0,2", "--depth-levels", "3", "--depth-source", "pseudo"});
-  CHECK(o.detections == "d.txt");
+      parse({"--detections", det, "--track-thresh", "0.6", "--cmc", "file", "--cmc-file", warp, "--classes",
+             "0,2", "--depth-levels", "3", "--depth-source", "pseudo", "--format=visdrone"});
+  CHECK(o.detections == det);
   CHECK(o.track_thresh == 0.6);
+  CHECK(o.cmc == pipeline::CmcMode::kFile);
+  CHECK(o.depth_source == pipeline::DepthSourceKind::kPseudo);
+  CHECK(o.format == pipeline::ResultFormat::kVisDrone);
   CHECK(o.per_class);
   CHECK(o.classes == std::vector<int>{0, 2});
   CHECK(o.depth_levels == 3);
+  const pipeline::TrackOptions all = parse({"--detections", det, "--classes", "all"});
+  CHECK(all.per_class);
+  CHECK(all.classes.empty());
+  CHECK_FALSE(parse({"--detections", det}).per_class);
   CHECK_THROWS_WITH(parse({}), Contains("exactly one of --detections"));
-  CHECK_THROWS_WITH(parse({"--detections", "a", "--weights", "b", "--arch", "x"}),
+  CHECK_THROWS_WITH(parse({"--detections", det, "--weights", ckpt, "--arch", "fairmot-dla34"}),
                     Contains("exactly one of"));
-  CHECK_THROWS_WITH(parse({"--detections", "a", "--bogus"}), Contains("unknown option '--bogus'"));
-  CHECK_THROWS_WITH(parse({"--detections", "a", "--track-thresh", "x"}), Contains("--track-thresh"));
-  CHECK_THROWS_WITH(parse({"--detections", "a", "--tracker", "deepsort"}),
-                    Contains("bytetrack, depthmot, sort"));
-  CHECK_THROWS_WITH(parse({"--detections", "a", "--cmc", "pose"}), Contains("DepthMOT network"));
-  CHECK_THROWS_WITH(parse({"--detections", "a", "--cmc", "gmc"}), Contains("INPUT"));
-  CHECK_THROWS_WITH(parse({"--weights", "w.pth"}), Contains("--arch"));
-  CHECK_THROWS_WITH(parse({"--detections", "a", "--input-size", "100x60"}), Contains("multiples of 32"));
-  CHECK_THROWS_WITH(parse({"--detections", "a", "--depth-levels", "2"}), Contains("pseudo"));
-  CHECK(parse({"--help"}).detections.empty());
+  CHECK_THROWS_WITH(parse({"--detections", det, "--bogus"}), Contains("unknown option '--bogus'"));
+  CHECK_THROWS_WITH(parse({"--detections", det, "--track-thresh", "x"}),
+                    Equals("--track-thresh: expected a number in [0, 1], got 'x'"));
+  CHECK_THROWS_WITH(parse({"--detections", det, "--track-thresh", "5"}),
+                    Equals("--track-thresh: expected a number in [0, 1], got '5'"));
+  CHECK_THROWS_WITH(parse({"--detections", det, "--tracker", "deepsort"}),
+                    Equals("--tracker: expected one of bytetrack, depthmot, sort, got 'deepsort'"));
+  CHECK_THROWS_WITH(parse({"--detections", det, "--cmc", "pose"}), Contains("DepthMOT network"));
+  CHECK_THROWS_WITH(parse({"--detections", det, "--cmc", "gmc"}), Contains("INPUT"));
+  CHECK_THROWS_WITH(parse({"--weights", ckpt}), Contains("--arch"));
+  CHECK_THROWS_WITH(parse({"--detections", d.file("missing.txt")}), Contains("no such file"));
+  CHECK_THROWS_WITH(parse({"--detections", det, "--input-size", "100x60"}), Contains("multiples of 32"));
+  CHECK_THROWS_WITH(parse({"--detections", det, "--depth-levels", "2"}), Contains("pseudo"));
+  CHECK_THROWS_AS(parse({"--detections", det, "--threads", "0"}), cli::UsageError);
+}
+
+TEST_CASE("depthmot-track --config: a JSON file of options, overridden by the command line", "[track-app]") {
+  TempDir d("track_cfg");
+  const std::string det = d.write("d.txt", "");
+  const std::string cfg = d.write(
+      "cfg.json", "{\"detections\": \"" + det + "\", \"tracker\": \"depthmot\", \"track-thresh\": 0.45,\n"
+                  " \"classes\": [1, 3], \"quiet\": true, \"input-size\": \"576x320\"}");
+  const pipeline::TrackOptions o = parse({"--config", cfg, "--track-thresh", "0.3"});
+  CHECK(o.detections == det);
+  CHECK(o.tracker == pipeline::TrackerKind::kDepthMot);
+  CHECK(o.track_thresh == 0.3);  // the command line wins wherever --config stands
+  CHECK(o.classes == std::vector<int>{1, 3});
+  CHECK(o.per_class);
+  CHECK(o.quiet);
+  CHECK(o.input_w == 576);
+  CHECK(o.input_h == 320);
+  const std::string bad = d.write("bad.json", "{\"track-tresh\": 0.5}");
+  CHECK_THROWS_WITH(parse({"--config", bad}), Contains("unknown key 'track-tresh'"));
 }
 
 TEST_CASE("depthmot-track on given detections equals the tracker library frame by frame", "[track-app]") {
@@ -178,7 +209,7 @@ TEST_CASE("depthmot-track reads seqinfo.ini, per-class trackers and warp files",
   std::string warps;
   for (int k = 0; k < 13; ++k) warps += std::to_string(k) + "\t1 0 0 0 1 0\n";
   write_text(dir / "warps.txt", warps);
-  o.cmc = "file";
+  o.cmc = pipeline::CmcMode::kFile;
   o.cmc_file = (dir / "warps.txt").string();
   CHECK_THROWS_WITH(pipeline::run_tracking(o), Contains("warps.txt") && Contains("13 warps"));
   o.seq_length = 13;

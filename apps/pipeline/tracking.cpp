@@ -29,193 +29,16 @@
 #include "tracker/sort.h"
 
 namespace depthmot::pipeline {
+
 using core::now_ms;
 using core::ProgressBar;
-using tracker::eval::read_seqinfo;
-using tracker::eval::SequenceInfo;
-
-using depth::arch_names;
 using depth::load_weights;
 using depth::make_model;
 using depth::Model;
-
-namespace {
-
 using tracker::Detection;
 using tracker::TrackOutput;
-
-[[noreturn]] void bad_option(const std::string& what) {
-  throw std::invalid_argument(what);
-}
-
-double parse_double(const std::string& opt, const std::string& v) {
-  char* end = nullptr;
-  const double x = std::strtod(v.c_str(), &end);
-  if (v.empty() || *end != '\0' || !std::isfinite(x))
-    bad_option(opt + ": expected a number, got '" + v + "'");
-  return x;
-}
-
-int parse_int(const std::string& opt, const std::string& v, int min_value) {
-  char* end = nullptr;
-  const long x = std::strtol(v.c_str(), &end, 10);
-  if (v.empty() || *end != '\0' || x < min_value || x > 1000000000)
-    bad_option(opt + ": expected an integer >= " + std::to_string(min_value) + ", got '" + v + "'");
-  return static_cast<int>(x);
-}
-
-std::string one_of(const std::string& opt, const std::string& v, const std::vector<std::string>& allowed) {
-  if (std::find(allowed.begin(), allowed.end(), v) != allowed.end()) return v;
-  std::string list;
-  for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
-  bad_option(opt + ": expected one of " + list + ", got '" + v + "'");
-}
-
-}  // namespace
-
-int parse_track_options(int argc, char** argv, TrackOptions& o) {
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto value = [&]() -> std::string {
-      if (i + 1 >= argc) bad_option(a + ": expected a value");
-      return argv[++i];
-    };
-    if (a == "--help" || a == "-h") return 1;
-    if (a == "--detections")
-      o.detections = value();
-    else if (a == "--weights")
-      o.weights = value();
-    else if (a == "--arch")
-      o.arch = value();
-    else if (a == "--num-classes")
-      o.num_classes = parse_int(a, value(), 1);
-    else if (a == "--input-size") {
-      const std::string v = value();
-      int64_t w = 0, h = 0;
-      if (!parse_size(v, &w, &h) || w % 32 != 0 || h % 32 != 0)
-        bad_option(a + ": expected WxH with multiples of 32, got '" + v + "'");
-      o.input_w = static_cast<int>(w);
-      o.input_h = static_cast<int>(h);
-    } else if (a == "--letterbox")
-      o.letterbox = 1;
-    else if (a == "--plain-resize")
-      o.letterbox = 0;
-    else if (a == "--map")
-      o.map_official = one_of(a, value(), {"exact", "official"}) == "official";
-    else if (a == "--K")
-      o.top_k = parse_int(a, value(), 1);
-    else if (a == "--pose-invert")
-      o.pose_invert = true;
-    else if (a == "--tracker")
-      o.tracker = one_of(a, value(), {"bytetrack", "depthmot", "sort"});
-    else if (a == "--track-thresh")
-      o.track_thresh = parse_double(a, value());
-    else if (a == "--match-thresh")
-      o.match_thresh = parse_double(a, value());
-    else if (a == "--second-thresh")
-      o.second_thresh = parse_double(a, value());
-    else if (a == "--unconfirmed-thresh")
-      o.unconfirmed_thresh = parse_double(a, value());
-    else if (a == "--new-track-thresh")
-      o.new_track_thresh = parse_double(a, value());
-    else if (a == "--track-buffer")
-      o.track_buffer = parse_int(a, value(), 0);
-    else if (a == "--frame-rate") {
-      o.frame_rate = parse_double(a, value());
-      if (!(o.frame_rate > 0)) bad_option(a + ": expected a positive number");
-    } else if (a == "--mot20")
-      o.mot20 = true;
-    else if (a == "--no-kf-quirk")
-      o.kf_quirk = false;
-    else if (a == "--depth-levels")
-      o.depth_levels = parse_int(a, value(), 1);
-    else if (a == "--depth-levels-low")
-      o.depth_levels_low = parse_int(a, value(), 1);
-    else if (a == "--depth-source")
-      o.depth_source = one_of(a, value(), {"network", "pseudo"});
-    else if (a == "--depth-value")
-      o.depth_value = one_of(a, value(), {"disparity", "depth"});
-    else if (a == "--sort-max-age")
-      o.sort_max_age = parse_int(a, value(), 0);
-    else if (a == "--sort-min-hits")
-      o.sort_min_hits = parse_int(a, value(), 0);
-    else if (a == "--sort-iou")
-      o.sort_iou = parse_double(a, value());
-    else if (a == "--classes") {
-      o.per_class = true;
-      const std::string v = value();
-      if (v != "all") {
-        size_t start = 0;
-        while (start <= v.size()) {
-          const size_t comma = std::min(v.find(',', start), v.size());
-          o.classes.push_back(parse_int(a, v.substr(start, comma - start), 0));
-          start = comma + 1;
-        }
-      }
-    } else if (a == "--cmc")
-      o.cmc = one_of(a, value(), {"none", "pose", "gmc", "file", "truth"});
-    else if (a == "--cmc-file")
-      o.cmc_file = value();
-    else if (a == "--gmc-downscale")
-      o.gmc_downscale = parse_int(a, value(), 1);
-    else if (a == "--pose-keep-height")
-      o.pose_keep_height = true;
-    else if (a == "--seq-length")
-      o.seq_length = parse_int(a, value(), 1);
-    else if (a == "--skip-empty-frames")
-      o.skip_empty_frames = true;
-    else if (a == "--max-frames")
-      o.max_frames = parse_int(a, value(), 1);
-    else if (a == "--out")
-      o.out = value();
-    else if (a == "--format")
-      o.format = one_of(a, value(), {"mot", "visdrone"});
-    else if (a == "--precision")
-      o.precision = parse_int(a, value(), 0);
-    else if (a == "--min-box-area")
-      o.min_box_area = parse_double(a, value());
-    else if (a == "--max-aspect-ratio")
-      o.max_aspect_ratio = parse_double(a, value());
-    else if (a == "--json-lines")
-      o.json_lines = value();
-    else if (a == "--render")
-      o.render = value();
-    else if (a == "--threads")
-      o.threads = parse_int(a, value(), 1);
-    else if (a == "--quiet")
-      o.quiet = true;
-    else if (!a.empty() && a[0] == '-')
-      bad_option("unknown option '" + a + "'");
-    else if (o.input.empty())
-      o.input = a;
-    else
-      bad_option("more than one INPUT given ('" + o.input + "' and '" + a + "')");
-  }
-  const bool network = !o.weights.empty();
-  if (network == !o.detections.empty())
-    bad_option("expected exactly one of --detections FILE and --weights CKPT");
-  if (network && o.arch.empty())
-    bad_option("--weights needs --arch (" + [] {
-      std::string s;
-      for (const auto& n : arch_names()) s += (s.empty() ? "" : ", ") + n;
-      return s;
-    }() + ")");
-  if (network && o.input.empty()) bad_option("--weights needs an INPUT video, image folder or sequence");
-  if (o.cmc == "gmc" && o.input.empty()) bad_option("--cmc gmc needs the INPUT frames");
-  if (o.cmc == "file" && o.cmc_file.empty()) bad_option("--cmc file needs --cmc-file FILE");
-  if (o.cmc == "truth" && o.input.empty())
-    bad_option("--cmc truth needs the INPUT sequence folder (a depthmot-synth ROOT/sequences/<seq>)");
-  if (o.cmc == "pose" && (!network || o.arch != "depthmot-dla34"))
-    bad_option("--cmc pose needs the DepthMOT network (--weights CKPT --arch depthmot-dla34)");
-  if (o.tracker == "sort" && o.cmc != "none") bad_option("--tracker sort has no camera-motion compensation");
-  if (!o.render.empty() && o.input.empty()) bad_option("--render needs the INPUT frames");
-  if ((o.depth_levels > 1 || o.depth_levels_low > 1) && o.depth_source == "network" &&
-      o.arch != "depthmot-dla34")
-    bad_option(
-        "--depth-levels > 1 with --depth-source network needs the DepthMOT network; use "
-        "--depth-source pseudo with given detections");
-  return 0;
-}
+using tracker::eval::read_seqinfo;
+using tracker::eval::SequenceInfo;
 
 std::string TrackSummary::describe() const {
   char buf[512];
@@ -242,7 +65,7 @@ struct AnyTracker {
 
 AnyTracker make_tracker(const TrackOptions& o, double frame_rate) {
   AnyTracker t;
-  if (o.tracker == "sort") {
+  if (o.tracker == TrackerKind::kSort) {
     tracker::SortConfig c;
     c.max_age = o.sort_max_age;
     c.min_hits = o.sort_min_hits;
@@ -250,7 +73,7 @@ AnyTracker make_tracker(const TrackOptions& o, double frame_rate) {
     t.sort = std::make_unique<tracker::SortTracker>(c);
     return t;
   }
-  const bool dm = o.tracker == "depthmot";
+  const bool dm = o.tracker == TrackerKind::kDepthMot;
   tracker::ByteTrackConfig c =
       dm ? tracker::ByteTrackConfig::depthmot(o.track_thresh >= 0 ? o.track_thresh : 0.4)
          : tracker::ByteTrackConfig::bytetrack();
@@ -265,8 +88,8 @@ AnyTracker make_tracker(const TrackOptions& o, double frame_rate) {
   if (dm && !o.kf_quirk) c.kalman = tracker::KalmanKind::kXywh;
   c.depth_levels = o.depth_levels;
   c.depth_levels_low = o.depth_levels_low;
-  c.depth_source = o.depth_source == "pseudo" ? tracker::DepthSource::kPseudo
-                   : o.depth_value == "depth" ? tracker::DepthSource::kDepth
+  c.depth_source = o.depth_source == DepthSourceKind::kPseudo ? tracker::DepthSource::kPseudo
+                   : o.depth_value == DepthValueKind::kDepth ? tracker::DepthSource::kDepth
                                               : tracker::DepthSource::kDisparity;
   t.byte = std::make_unique<tracker::ByteTracker>(c);
   return t;
@@ -324,7 +147,7 @@ class Network {
     m.image_h = bgr.rows;
     map_to_image(raw, m);
     group_by_class(raw);
-    if (has_depth() && (o_.depth_value == "depth" || o_.cmc == "pose"))
+    if (has_depth() && (o_.depth_value == DepthValueKind::kDepth || o_.cmc == CmcMode::kPose))
       f.depth = disparity_to_depth(f.disparity);
     for (const RawDetection& r : raw) {
       if (!(r.score > 0.1)) continue;               // below every tracker's low-score floor
@@ -334,7 +157,7 @@ class Network {
       d.score = r.score;
       d.cls = r.cls;
       if (has_depth())
-        d.depth = o_.depth_value == "depth" ? box_mean_disparity(f.depth, r.x1, r.y1, r.x2, r.y2)
+        d.depth = o_.depth_value == DepthValueKind::kDepth ? box_mean_disparity(f.depth, r.x1, r.y1, r.x2, r.y2)
                                             : box_depth(f.disparity, r.x1, r.y1, r.x2, r.y2);
       f.dets.push_back(d);
     }
@@ -368,7 +191,7 @@ TrackSummary run_tracking(const TrackOptions& o) {
   const double t_start = now_ms();
   TrackSummary summary;
   // Frames are read only when something looks at them; a sequence folder otherwise gives its seqinfo.ini.
-  const bool need_frames = !o.weights.empty() || o.cmc == "gmc" || !o.render.empty();
+  const bool need_frames = !o.weights.empty() || o.cmc == CmcMode::kGmc || !o.render.empty();
   std::optional<FrameSource> source;
   std::optional<SequenceInfo> ini;
   int input_frames = 0;  // length and rate of an image folder / video that is not decoded
@@ -418,13 +241,13 @@ TrackSummary run_tracking(const TrackOptions& o) {
     trackers.emplace(0, make_tracker(o, frame_rate));
 
   std::unique_ptr<SparseFlowGmc> gmc;
-  if (o.cmc == "gmc") gmc = std::make_unique<SparseFlowGmc>(o.gmc_downscale);
+  if (o.cmc == CmcMode::kGmc) gmc = std::make_unique<SparseFlowGmc>(o.gmc_downscale);
   std::vector<tracker::Affine2x3> warps;
-  if (o.cmc == "file") warps = read_warp_file(o.cmc_file);
+  if (o.cmc == CmcMode::kFile) warps = read_warp_file(o.cmc_file);
   std::optional<CameraTruth> truth;
-  if (o.cmc == "truth") truth = read_camera_truth_for_sequence(o.input);
+  if (o.cmc == CmcMode::kTruth) truth = read_camera_truth_for_sequence(o.input);
 
-  const ResultFormat format = o.format == "visdrone" ? ResultFormat::kVisDrone : ResultFormat::kMot;
+  const ResultFormat format = o.format;
   ResultWriter results(o.out, format, o.per_class, o.precision);
   std::optional<JsonLinesWriter> json;
   if (!o.json_lines.empty()) json.emplace(o.json_lines, o.precision);
@@ -467,7 +290,7 @@ TrackSummary run_tracking(const TrackOptions& o) {
       if (gmc) {
         warp = gmc->apply(bgr);
         ctx.warp = &warp;
-      } else if (!warps.empty() || o.cmc == "file") {
+      } else if (!warps.empty() || o.cmc == CmcMode::kFile) {
         if (static_cast<size_t>(summary.tracker_calls) >= warps.size())
           throw std::runtime_error(o.cmc_file + ": has " + std::to_string(warps.size()) +
                                    " warps, tracker call " + std::to_string(summary.tracker_calls + 1) +
@@ -478,7 +301,7 @@ TrackSummary run_tracking(const TrackOptions& o) {
       summary.cmc_ms += now_ms() - t0;
       t0 = now_ms();
       tracker::PoseCompensation pc;
-      if (o.cmc == "pose" && net.pose && prev_depth.width > 0) {
+      if (o.cmc == CmcMode::kPose && net.pose && prev_depth.width > 0) {
         pc.K = depthmot_intrinsics(bgr.cols, bgr.rows);
         pc.T = *net.pose;
       } else if (truth && f > 1) {
@@ -486,7 +309,7 @@ TrackSummary run_tracking(const TrackOptions& o) {
         pc.K = truth->K;
         pc.T = truth->relative(f - 1, f);
       }
-      if ((o.cmc == "pose" || truth) && prev_depth.width > 0) {
+      if ((o.cmc == CmcMode::kPose || truth) && prev_depth.width > 0) {
         pc.depth = tracker::DepthView{prev_depth.data.data(), prev_depth.width, prev_depth.height};
         pc.keep_height = o.pose_keep_height;
         ctx.pose = &pc;
@@ -504,7 +327,7 @@ TrackSummary run_tracking(const TrackOptions& o) {
       ++summary.tracker_calls;
       summary.tracker_ms += now_ms() - t0;
     }
-    if (o.cmc == "pose") prev_depth = std::move(net.depth);
+    if (o.cmc == CmcMode::kPose) prev_depth = std::move(net.depth);
     for (const auto& t : out) ids.emplace(o.per_class ? t.cls : 0, t.track_id);
     results.add(f, out);
     if (json) json->add(f, out);

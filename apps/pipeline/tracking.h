@@ -4,7 +4,16 @@
 #include <string>
 #include <vector>
 
+#include "apps/pipeline/track_io.h"
+
 namespace depthmot::pipeline {
+
+enum class TrackerKind { kByteTrack, kDepthMot, kSort };
+/// Camera-motion compensation: none; DepthMOT's depth + pose (network); BoT-SORT's sparse-flow GMC; a warp
+/// file; the pose compensation with a depthmot-synth sequence's true depth and poses.
+enum class CmcMode { kNone, kPose, kGmc, kFile, kTruth };
+enum class DepthSourceKind { kNetwork, kPseudo };
+enum class DepthValueKind { kDisparity, kDepth };
 
 struct TrackOptions {
   std::string input;       // video / image folder / sequence folder ("" = none)
@@ -17,7 +26,7 @@ struct TrackOptions {
   int top_k = 500;
   bool pose_invert = false;
 
-  std::string tracker = "bytetrack";
+  TrackerKind tracker = TrackerKind::kByteTrack;
   // Thresholds: NaN / -1 = the tracker's default.
   double track_thresh = -1, match_thresh = -1, second_thresh = -1, unconfirmed_thresh = -1;
   double new_track_thresh = -1;
@@ -25,13 +34,15 @@ struct TrackOptions {
   double frame_rate = 0;
   bool mot20 = false, kf_quirk = true;
   int depth_levels = 1, depth_levels_low = 1;
-  std::string depth_source = "network", depth_value = "disparity";
+  DepthSourceKind depth_source = DepthSourceKind::kNetwork;
+  DepthValueKind depth_value = DepthValueKind::kDisparity;
   int sort_max_age = 1, sort_min_hits = 3;
   double sort_iou = 0.3;
   bool per_class = false;
   std::vector<int> classes;  // per_class: classes kept (empty = all)
 
-  std::string cmc = "none", cmc_file;
+  CmcMode cmc = CmcMode::kNone;
+  std::string cmc_file;
   int gmc_downscale = 2;
   bool pose_keep_height = false;
 
@@ -39,16 +50,14 @@ struct TrackOptions {
   bool skip_empty_frames = false;
   int max_frames = 0;
 
-  std::string out, format = "mot", json_lines, render;
+  std::string out;
+  ResultFormat format = ResultFormat::kMot;
+  std::string json_lines, render;
   int precision = 2;
   double min_box_area = -1, max_aspect_ratio = -1;
   int threads = 0;
   bool quiet = false;
 };
-
-/// Parses argv into `o`. Returns 1 for --help, 0 otherwise; throws std::invalid_argument naming the bad
-/// option (unknown option, missing or malformed value, inconsistent combination).
-int parse_track_options(int argc, char** argv, TrackOptions& o);
 
 struct TrackSummary {
   int frames = 0;         // frames processed

@@ -1,4 +1,4 @@
-#include "apps/heap.h"
+#include "apps/cli/heap.h"
 
 #include <malloc.h>
 #include <sys/mman.h>
@@ -6,7 +6,7 @@
 #include <cstdint>
 #include <cstdlib>
 
-namespace depthmot::apps {
+namespace depthmot::cli {
 
 void use_batch_heap(unsigned long long reserve_bytes) {
 #if defined(__GLIBC__) && defined(MADV_HUGEPAGE)
@@ -27,4 +27,4 @@ void use_batch_heap(unsigned long long reserve_bytes) {
 #endif
 }
 
-}  // namespace depthmot::apps
+}  // namespace depthmot::cli

@@ -1,7 +1,7 @@
 #pragma once
 // Process-wide heap set-up for the short-lived batch tools.
 
-namespace depthmot::apps {
+namespace depthmot::cli {
 
 /// Makes glibc's malloc keep one heap (no per-thread arenas, no separately mapped large blocks, nothing
 /// trimmed or unmapped on free) and backs its first `reserve_bytes` with transparent huge pages (where the
@@ -11,4 +11,4 @@ namespace depthmot::apps {
 /// the start of main, before any thread is started. Does nothing where it does not apply.
 void use_batch_heap(unsigned long long reserve_bytes);
 
-}  // namespace depthmot::apps
+}  // namespace depthmot::cli
