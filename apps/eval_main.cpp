@@ -1,115 +1,67 @@
 // depthmot-eval: TrackEval-identical MOT metrics of tracker results (see tracker/eval/protocols.h).
 #include <cstdio>
-#include <stdexcept>
 #include <string>
 #include <vector>
 
+#include "apps/cli/cli.h"
 #include "apps/cli/heap.h"
 #include "core/io/atomic_file.h"
 #include "tracker/eval/protocols.h"
 #include "tracker/eval/readers.h"
 #include "tracker/eval/report.h"
 
-namespace depthmot::tracker::eval {
+namespace {
 
-std::string eval_usage_text() {
-  return "usage: depthmot-eval --gt GT.txt --res RES.txt [--seq-length N | --seqinfo seqinfo.ini] [options]\n"
-         "       depthmot-eval --gt-root DIR --res-root DIR [options]\n\n"
-         "MOT metrics with TrackEval's numbers (HOTA, CLEAR, Identity).\n\n"
-         "input:\n"
-         "  --gt FILE, --res FILE  one sequence (name: --name, else from the gt path)\n"
-         "  --seq-length N        sequence length (default: seqinfo.ini, then the last frame in either "
-         "file;\n"
-         "                        visdrone: the last gt frame, later result rows dropped)\n"
-         "  --seqinfo FILE        seqinfo.ini giving seqLength (default: <seq>/seqinfo.ini for "
-         "<seq>/gt/gt.txt)\n"
-         "  --ignore FILE         uavdt: the *_gt_ignore.txt (default: next to the gt file when present)\n"
-         "  --gt-root DIR --res-root DIR   every sequence of a dataset folder, combined:\n"
-         "                        mot: DIR/<seq>/gt/gt.txt (+ seqinfo.ini); visdrone: "
-         "DIR/annotations/<seq>.txt;\n"
-         "                        uavdt: DIR/<seq>_gt_whole.txt (or _gt.txt) + <seq>_gt_ignore.txt;\n"
-         "                        results RESDIR/<seq>.txt\n\n"
-         "protocol:\n"
-         "  --protocol {mot,visdrone,uavdt}  (mot)\n"
-         "  --preproc             mot: MOT17-style distractor removal, gt class 1 only\n"
-         "  --mot20               with --preproc: class 6 is a distractor too\n"
-         "  --per-class           visdrone: one evaluation per class + class averages (default: the five\n"
-         "                        evaluated classes merged into one)\n\n"
-         "output:\n"
-         "  --json FILE           per sequence and COMBINED, TrackEval's field names, ratios in [0,1]\n"
-         "  --csv FILE            the same as CSV\n"
-         "  --quiet               no table, no notes\n"
-         "  --help\n\n"
-         "exit codes: 0 ok, 1 file or data error, 2 usage error\n";
-}
+using namespace depthmot::tracker::eval;
 
-
-struct CliOptions {
+struct EvalOptions {
   std::string gt, res, gt_root, res_root, seqinfo, ignore, name, json, csv;
   int seq_length = 0;
-  bool quiet = false, help = false;
+  bool quiet = false;
   ProtocolOptions proto;
 };
 
-CliOptions parse_cli(const std::vector<std::string>& args) {
-  CliOptions o;
-  auto value = [&](size_t& i) -> const std::string& {
-    if (i + 1 >= args.size())
-      throw std::invalid_argument("[depthmot-eval] expected a value after " + args[i]);
-    return args[++i];
-  };
-  for (size_t i = 0; i < args.size(); ++i) {
-    const std::string& a = args[i];
-    if (a == "--help" || a == "-h") {
-      o.help = true;
-    } else if (a == "--gt") {
-      o.gt = value(i);
-    } else if (a == "--res") {
-      o.res = value(i);
-    } else if (a == "--gt-root") {
-      o.gt_root = value(i);
-    } else if (a == "--res-root") {
-      o.res_root = value(i);
-    } else if (a == "--seqinfo") {
-      o.seqinfo = value(i);
-    } else if (a == "--ignore") {
-      o.ignore = value(i);
-    } else if (a == "--name") {
-      o.name = value(i);
-    } else if (a == "--json") {
-      o.json = value(i);
-    } else if (a == "--csv") {
-      o.csv = value(i);
-    } else if (a == "--seq-length") {
-      const std::string& v = value(i);
-      size_t pos = 0;
-      long n = 0;
-      try {
-        n = std::stol(v, &pos);
-      } catch (const std::exception&) {
-        pos = 0;
-      }
-      if (pos != v.size() || n < 1 || n > kMaxEvalFrame)
-        throw std::invalid_argument("[depthmot-eval] expected --seq-length an integer in 1..10000000, got '" +
-                                    v + "'");
-      o.seq_length = int(n);
-    } else if (a == "--protocol") {
-      o.proto.protocol = parse_protocol(value(i));
-    } else if (a == "--preproc") {
-      o.proto.preproc = true;
-    } else if (a == "--mot20") {
-      o.proto.mot20 = true;
-    } else if (a == "--per-class") {
-      o.proto.per_class = true;
-    } else if (a == "--quiet") {
-      o.quiet = true;
-    } else {
-      throw std::invalid_argument("[depthmot-eval] expected an option (see --help), got '" + a + "'");
-    }
-  }
-  if (o.help) return o;
+void declare(depthmot::cli::Parser& p, EvalOptions& o) {
+  using depthmot::cli::PathKind;
+  p.group("input");
+  p.option("--gt", o.gt, "FILE", "ground truth of one sequence (with --res)").must_exist(PathKind::kFile);
+  p.option("--res", o.res, "FILE", "tracker results of that sequence").must_exist(PathKind::kFile);
+  p.option("--name", o.name, "NAME", "the sequence's name").default_text("from the gt path");
+  p.option("--seq-length", o.seq_length, "N", "sequence length")
+      .range(1, kMaxEvalFrame)
+      .default_text("seqinfo.ini, then the last frame in either file; visdrone: the last gt frame, later "
+                    "result rows dropped");
+  p.option("--seqinfo", o.seqinfo, "FILE", "seqinfo.ini giving seqLength")
+      .must_exist(PathKind::kFile)
+      .default_text("<seq>/seqinfo.ini for <seq>/gt/gt.txt");
+  p.option("--ignore", o.ignore, "FILE", "uavdt: the *_gt_ignore.txt")
+      .must_exist(PathKind::kFile)
+      .default_text("next to the gt file when present");
+  p.option("--gt-root", o.gt_root, "DIR",
+           "every sequence of a dataset folder, combined: mot: DIR/<seq>/gt/gt.txt (+ seqinfo.ini); visdrone: "
+           "DIR/annotations/<seq>.txt; uavdt: DIR/<seq>_gt_whole.txt (or _gt.txt) + <seq>_gt_ignore.txt")
+      .must_exist(PathKind::kDirectory);
+  p.option("--res-root", o.res_root, "DIR", "results RESDIR/<seq>.txt of every sequence")
+      .must_exist(PathKind::kDirectory);
+  p.group("protocol");
+  p.choice("--protocol", o.proto.protocol,
+           {{"mot", EvalProtocol::kMot}, {"visdrone", EvalProtocol::kVisDrone}, {"uavdt", EvalProtocol::kUavdt}},
+           "which rows are evaluated, ignore regions (tracker/eval/protocols.h)");
+  p.flag("--preproc", o.proto.preproc, "mot: MOT17-style distractor removal, gt class 1 only");
+  p.flag("--mot20", o.proto.mot20, "with --preproc: class 6 is a distractor too");
+  p.flag("--per-class", o.proto.per_class,
+         "visdrone: one evaluation per class + class averages (default: the five evaluated classes merged "
+         "into one)");
+  p.group("output");
+  p.option("--json", o.json, "FILE", "per sequence and COMBINED, TrackEval's field names, ratios in [0,1]")
+      .no_default();
+  p.option("--csv", o.csv, "FILE", "the same as CSV").no_default();
+  p.flag("--quiet", o.quiet, "no table, no notes");
+}
+
+void check(const EvalOptions& o) {
+  auto bad = [](const std::string& m) { throw depthmot::cli::UsageError("expected " + m); };
   const bool single = !o.gt.empty() || !o.res.empty(), root = !o.gt_root.empty() || !o.res_root.empty();
-  auto bad = [](const std::string& m) { throw std::invalid_argument("[depthmot-eval] expected " + m); };
   if (single == root) bad("either --gt/--res or --gt-root/--res-root");
   if (single && (o.gt.empty() || o.res.empty())) bad("both --gt and --res");
   if (root && (o.gt_root.empty() || o.res_root.empty())) bad("both --gt-root and --res-root");
@@ -122,57 +74,38 @@ CliOptions parse_cli(const std::vector<std::string>& args) {
   if (o.proto.per_class && p != EvalProtocol::kVisDrone) bad("--per-class only with --protocol visdrone");
   if (!o.ignore.empty() && p != EvalProtocol::kUavdt) bad("--ignore only with --protocol uavdt");
   if (!o.seqinfo.empty() && p == EvalProtocol::kVisDrone) bad("--seqinfo not with --protocol visdrone");
-  return o;
 }
 
-
-int run_eval_cli(const std::vector<std::string>& args, std::string& out, std::string& err) {
-  CliOptions o;
-  try {
-    o = parse_cli(args);
-  } catch (const std::invalid_argument& e) {
-    err += std::string("depthmot-eval: ") + e.what() + "\n\n" + eval_usage_text();
-    return 2;
+int evaluate(const EvalOptions& o) {
+  check(o);
+  const std::vector<SequenceFiles> files =
+      o.gt.empty() ? discover_sequences(o.gt_root, o.res_root, o.proto.protocol)
+                   : std::vector<SequenceFiles>{sequence_files(o.gt, o.res, o.proto.protocol, o.name,
+                                                               o.seq_length, o.seqinfo, o.ignore)};
+  std::vector<std::string> notes;
+  const EvalReport rep = evaluate_sequences(files, o.proto, &notes);
+  if (!o.json.empty()) depthmot::core::io::write_file_atomic(o.json, format_report_json(rep));
+  if (!o.csv.empty()) depthmot::core::io::write_file_atomic(o.csv, format_report_csv(rep));
+  if (!o.quiet) {
+    for (const std::string& n : notes) std::fprintf(stderr, "depthmot-eval: %s\n", n.c_str());
+    if (o.proto.protocol == EvalProtocol::kUavdt)
+      for (const SequenceFiles& f : files)
+        if (f.ignore_path.empty())
+          std::fprintf(stderr, "depthmot-eval: %s: no ignore file, no ignore regions\n", f.name.c_str());
+    std::fputs(format_report_table(rep).c_str(), stdout);
   }
-  if (o.help) {
-    out += eval_usage_text();
-    return 0;
-  }
-  try {
-    std::vector<SequenceFiles> files;
-    if (!o.gt.empty()) {
-      files.push_back(sequence_files(o.gt, o.res, o.proto.protocol, o.name, o.seq_length, o.seqinfo, o.ignore));
-    } else {
-      files = discover_sequences(o.gt_root, o.res_root, o.proto.protocol);
-    }
-    std::vector<std::string> notes;
-    const EvalReport rep = evaluate_sequences(files, o.proto, &notes);
-    if (!o.json.empty()) core::io::write_file_atomic(o.json, format_report_json(rep));
-    if (!o.csv.empty()) core::io::write_file_atomic(o.csv, format_report_csv(rep));
-    if (!o.quiet) {
-      for (const std::string& n : notes) err += "depthmot-eval: " + n + "\n";
-      if (o.proto.protocol == EvalProtocol::kUavdt)
-        for (const SequenceFiles& f : files)
-          if (f.ignore_path.empty())
-            err += "depthmot-eval: " + f.name + ": no ignore file, no ignore regions\n";
-      out += format_report_table(rep);
-    }
-    return 0;
-  } catch (const std::exception& e) {
-    err += std::string("depthmot-eval: ") + e.what() + "\n";
-    return 1;
-  }
+  return depthmot::cli::kExitOk;
 }
 
-
-}  // namespace depthmot::tracker::eval
+}  // namespace
 
 int main(int argc, char** argv) {
   depthmot::cli::use_batch_heap(512ull << 20);
-  std::vector<std::string> args(argv + 1, argv + argc);
-  std::string out, err;
-  const int rc = depthmot::tracker::eval::run_eval_cli(args, out, err);
-  std::fputs(out.c_str(), stdout);
-  std::fputs(err.c_str(), stderr);
-  return rc;
+  EvalOptions o;
+  depthmot::cli::Parser p("depthmot-eval",
+                          "--gt GT.txt --res RES.txt [--seq-length N | --seqinfo seqinfo.ini] [options]\n"
+                          "--gt-root DIR --res-root DIR [options]",
+                          "MOT metrics with TrackEval's numbers (HOTA, CLEAR, Identity).");
+  declare(p, o);
+  return depthmot::cli::run(argc, argv, p, [&] { return evaluate(o); });
 }

@@ -3,13 +3,12 @@
 #include <omp.h>
 
 #include <cstdio>
-#include <cstdlib>
-#include <exception>
 #include <map>
 #include <string>
 
-#include "depth/models.h"
+#include "apps/cli/cli.h"
 #include "apps/pipeline/preprocess.h"
+#include "depth/models.h"
 #include "core/autograd/grad_mode.h"
 #include "core/io/safetensors.h"
 #include "depth/dla_depth.h"
@@ -17,75 +16,43 @@
 
 namespace {
 
-void usage(FILE* out) {
-  std::fprintf(
-      out,
-      "usage: depthmot-infer --arch {fairmot-dla34|depthmot-dla34} --weights CKPT --image IMG\n"
-      "                      --input-size WxH --dump OUT.safetensors [options]\n\n"
-      "Reads IMG with OpenCV (BGR -> RGB), resizes it to WxH (bilinear), divides by 255, runs the network "
-      "in\n"
-      "eval mode and writes its raw outputs as float32 NCHW tensors: hm (logits, before the sigmoid), wh, "
-      "reg,\n"
-      "id (when the network has it) and, for DepthMOT, disp_0 .. disp_3 (sigmoid disparities, disp_0 at the\n"
-      "input size) and with --prev-image also axisangle, translation ([1, 2, 1, 3], after the x 0.01 scale)\n"
-      "and transform ([1, 4, 4], previous camera -> current camera, invert = false).\n\n"
-      "options:\n"
-      "  --num-classes C     heatmap classes (default 1 for fairmot-dla34, 5 for depthmot-dla34)\n"
-      "  --prev-image IMG    the previous frame, for DepthMOT's pose network (input cat[prev, cur])\n"
-      "  --letterbox         FairMOT's letterbox preprocessing instead of the plain resize\n"
-      "  --non-strict        load matching keys only (FairMOT's load_model) and report the rest\n"
-      "  --threads N         OpenMP threads (default: all cores)\n");
+struct Options {
+  std::string arch, weights, image, prev_image, dump;
+  int64_t num_classes = 0, width = 0, height = 0;
+  int threads = 0;
+  bool letterbox = false, strict = true;
+};
+
+void declare(depthmot::cli::Parser& p, Options& o) {
+  using depthmot::cli::PathKind;
+  p.choice("--arch", o.arch, depthmot::depth::arch_names(), "the network").required();
+  p.option("--weights", o.weights, "CKPT", "safetensors or PyTorch .pth").required().must_exist(PathKind::kFile);
+  p.option("--image", o.image, "IMG", "the frame").required().must_exist(PathKind::kFile);
+  p.size("--input-size", o.width, o.height, "WxH", "network input").required().range(32, 8192).multiple_of(32);
+  p.option("--dump", o.dump, "OUT.safetensors", "where the outputs go").required();
+  p.option("--num-classes", o.num_classes, "C", "heatmap classes")
+      .range(1, 1000)
+      .default_text("1 for fairmot-dla34, 5 for depthmot-dla34");
+  p.option("--prev-image", o.prev_image, "IMG", "the previous frame, for DepthMOT's pose network (input cat[prev, cur])")
+      .must_exist(PathKind::kFile)
+      .no_default();
+  p.flag("--letterbox", o.letterbox, "FairMOT's letterbox preprocessing instead of the plain resize");
+  p.flag("--non-strict", o.strict, false, "load matching keys only (FairMOT's load_model) and report the rest");
+  p.option("--threads", o.threads, "N", "OpenMP threads").range(1, 1024).default_text("all cores");
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
+int infer(const Options& opt) {
   using namespace depthmot;
-  std::string arch, weights, image, prev_image, dump, size;
-  int64_t num_classes = 0;
-  bool letterbox = false, strict = true;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto value = [&](std::string* out) {
-      if (i + 1 >= argc) return false;
-      *out = argv[++i];
-      return true;
-    };
-    std::string v;
-    if (a == "--help" || a == "-h") {
-      usage(stdout);
-      return 0;
-    } else if (a == "--arch" && value(&arch)) {
-    } else if (a == "--weights" && value(&weights)) {
-    } else if (a == "--image" && value(&image)) {
-    } else if (a == "--prev-image" && value(&prev_image)) {
-    } else if (a == "--dump" && value(&dump)) {
-    } else if (a == "--input-size" && value(&size)) {
-    } else if (a == "--num-classes" && value(&v)) {
-      num_classes = std::atoll(v.c_str());
-    } else if (a == "--threads" && value(&v)) {
-      omp_set_num_threads(std::atoi(v.c_str()));
-    } else if (a == "--letterbox") {
-      letterbox = true;
-    } else if (a == "--non-strict") {
-      strict = false;
-    } else {
-      std::fprintf(stderr, "depthmot-infer: unexpected argument '%s'\n\n", a.c_str());
-      usage(stderr);
-      return 2;
-    }
-  }
-  int64_t width = 0, height = 0;
-  if (arch.empty() || weights.empty() || image.empty() || dump.empty() ||
-      !depthmot::pipeline::parse_size(size, &width, &height)) {
-    std::fprintf(stderr,
-                 "depthmot-infer: --arch, --weights, --image, --input-size WxH and --dump are required\n\n");
-    usage(stderr);
-    return 2;
-  }
-  try {
-    depth::Model model = depth::make_model(arch, num_classes);
-    std::fprintf(stderr, "%s\n", depth::load_weights(model, weights, strict).c_str());
+  if (opt.threads > 0) omp_set_num_threads(opt.threads);
+  const std::string& arch = opt.arch;
+  const std::string& image = opt.image;
+  const std::string& prev_image = opt.prev_image;
+  const std::string& dump = opt.dump;
+  const int64_t width = opt.width, height = opt.height;
+  const bool letterbox = opt.letterbox;
+  {
+    depth::Model model = depth::make_model(arch, opt.num_classes);
+    std::fprintf(stderr, "%s\n", depth::load_weights(model, opt.weights, opt.strict).c_str());
     model.module->eval();
     core::NoGradGuard no_grad;
     const core::Tensor x = pipeline::load_image(image, width, height, letterbox);
@@ -104,13 +71,27 @@ int main(int argc, char** argv) {
         out["transform"] = pose.transform;
       }
     }
-    core::io::save_safetensors(dump, out, {{"arch", arch}, {"image", image}, {"input_size", size}});
+    core::io::save_safetensors(dump, out, {{"arch", arch}, {"image", image}, {"input_size", std::to_string(width) + "x" + std::to_string(height)}});
     for (const auto& [name, t] : out)
       std::fprintf(stderr, "%-12s %s\n", name.c_str(), core::shape_str(t.sizes()).c_str());
     std::fprintf(stderr, "wrote %s\n", dump.c_str());
     return 0;
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "depthmot-infer: %s\n", e.what());
-    return 1;
   }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Options o;
+  depthmot::cli::Parser p(
+      "depthmot-infer",
+      "--arch {fairmot-dla34|depthmot-dla34} --weights CKPT --image IMG --input-size WxH --dump OUT.safetensors "
+      "[options]",
+      "Reads IMG with OpenCV (BGR -> RGB), resizes it to WxH (bilinear), divides by 255, runs the network in "
+      "eval mode and writes its raw outputs as float32 NCHW tensors: hm (logits, before the sigmoid), wh, reg, "
+      "id (when the network has it) and, for DepthMOT, disp_0 .. disp_3 (sigmoid disparities, disp_0 at the "
+      "input size) and with --prev-image also axisangle, translation ([1, 2, 1, 3], after the x 0.01 scale) and "
+      "transform ([1, 4, 4], previous camera -> current camera, invert = false).");
+  declare(p, o);
+  return depthmot::cli::run(argc, argv, p, [&] { return infer(o); });
 }

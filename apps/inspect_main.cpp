@@ -1,55 +1,26 @@
 // depthmot-inspect: what a checkpoint holds, and how it fits an architecture.
 
 #include <cstdio>
-#include <cstring>
-#include <exception>
 #include <map>
 #include <string>
 
-#include "depth/models.h"
+#include "apps/cli/cli.h"
 #include "core/io/pth.h"
 #include "core/shape.h"
+#include "depth/models.h"
 
 namespace {
 
-void usage(FILE* out) {
-  std::fprintf(out,
-               "usage: depthmot-inspect CKPT [--arch A] [--num-classes C]\n\n"
-               "Lists the tensors of CKPT (PyTorch .pth in the zip or legacy format, or safetensors): name,\n"
-               "shape, dtype, and the non-tensor entries that were skipped. With --arch (fairmot-dla34,\n"
-               "depthmot-dla34) also compares the keys with that architecture: missing, unexpected and\n"
-               "wrong-shape keys; the exit status is 0 when a strict load would succeed, 1 otherwise.\n"
-               "  --num-classes C   heatmap classes of the architecture (default: 1 FairMOT, 5 DepthMOT)\n");
-}
-
-}  // namespace
-
-int main(int argc, char** argv) {
-  using namespace depthmot;
+struct Options {
   std::string path, arch;
   int64_t num_classes = 0;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--help" || a == "-h") {
-      usage(stdout);
-      return 0;
-    } else if (a == "--arch" && i + 1 < argc) {
-      arch = argv[++i];
-    } else if (a == "--num-classes" && i + 1 < argc) {
-      num_classes = std::atoll(argv[++i]);
-    } else if (!a.empty() && a[0] != '-' && path.empty()) {
-      path = a;
-    } else {
-      std::fprintf(stderr, "depthmot-inspect: unexpected argument '%s'\n\n", a.c_str());
-      usage(stderr);
-      return 2;
-    }
-  }
-  if (path.empty()) {
-    usage(stderr);
-    return 2;
-  }
-  try {
+};
+
+int inspect(const Options& o) {
+  using namespace depthmot;
+  const std::string& path = o.path;
+  const std::string& arch = o.arch;
+  {
     core::io::CheckpointInfo info;
     const auto tensors = core::io::load_checkpoint(path, &info);
     int64_t numel = 0;
@@ -64,7 +35,7 @@ int main(int argc, char** argv) {
                   core::dtype_name(t.dtype()));
     if (arch.empty()) return 0;
 
-    depth::Model model = depth::make_model(arch, num_classes);
+    depth::Model model = depth::make_model(arch, o.num_classes);
     const nn::LoadReport report = model.module->load_state_dict(tensors, false, depth::unused_prefixes(arch));
     std::printf("\nagainst %s (%zu state_dict entries): %lld match\n", arch.c_str(),
                 model.module->state_dict().size(), static_cast<long long>(report.loaded));
@@ -77,8 +48,22 @@ int main(int argc, char** argv) {
     }
     std::printf("%s", report.describe().c_str());
     return 1;
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "depthmot-inspect: %s\n", e.what());
-    return 1;
   }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Options o;
+  depthmot::cli::Parser p("depthmot-inspect", "CKPT [--arch A] [--num-classes C]",
+                          "Lists the tensors of CKPT (PyTorch .pth in the zip or legacy format, or safetensors): "
+                          "name, shape, dtype, and the non-tensor entries that were skipped. With --arch also "
+                          "compares the keys with that architecture: missing, unexpected and wrong-shape keys; "
+                          "the exit status is 0 when a strict load would succeed, 1 otherwise.");
+  p.positional("CKPT", o.path, "the checkpoint").required().must_exist(depthmot::cli::PathKind::kFile);
+  p.choice("--arch", o.arch, depthmot::depth::arch_names(), "compare with this architecture").no_default();
+  p.option("--num-classes", o.num_classes, "C", "heatmap classes of the architecture")
+      .range(1, 1000)
+      .default_text("1 FairMOT, 5 DepthMOT");
+  return depthmot::cli::run(argc, argv, p, [&] { return inspect(o); });
 }

@@ -9,6 +9,7 @@
 #include <cstring>
 #include <string>
 
+#include "apps/cli/cli.h"
 #include "core/autograd/gradcheck.h"
 #include "core/core.h"
 
@@ -24,53 +25,12 @@ struct Options {
   double target_loss = 0.15;
 };
 
-void usage() {
-  std::printf(
-      "usage: depthmot-selfcheck [--steps N] [--hidden H] [--lr LR] [--seed S] [--target-loss L]\n\n"
-      "Checks the tensor/autograd engine: a float64 finite-difference gradient check of a composite\n"
-      "function, then a 2-H-H-3 tanh MLP trained with SGD (momentum 0.9) on a synthetic 3-arm spiral.\n"
-      "Fails (exit 1) if the gradient check fails or the final loss is above --target-loss.\n\n"
-      "  --steps N         training steps (default 400)\n"
-      "  --hidden H        hidden width (default 64)\n"
-      "  --lr LR           learning rate (default 0.1)\n"
-      "  --seed S          data and initialisation seed (default 1)\n"
-      "  --target-loss L   loss the run must reach (default 0.15)\n");
-}
-
-Options parse(int argc, char** argv) {
-  Options o;
-  for (int i = 1; i < argc; ++i) {
-    std::string a = argv[i];
-    auto value = [&]() -> const char* {
-      if (i + 1 >= argc) {
-        std::fprintf(stderr, "depthmot-selfcheck: %s needs a value\n", a.c_str());
-        std::exit(2);
-      }
-      return argv[++i];
-    };
-    if (a == "-h" || a == "--help") {
-      usage();
-      std::exit(0);
-    } else if (a == "--steps") {
-      o.steps = std::atoi(value());
-    } else if (a == "--hidden") {
-      o.hidden = std::atoi(value());
-    } else if (a == "--lr") {
-      o.lr = std::atof(value());
-    } else if (a == "--seed") {
-      o.seed = std::strtoull(value(), nullptr, 10);
-    } else if (a == "--target-loss") {
-      o.target_loss = std::atof(value());
-    } else {
-      std::fprintf(stderr, "depthmot-selfcheck: unknown option %s (see --help)\n", a.c_str());
-      std::exit(2);
-    }
-  }
-  if (o.steps <= 0 || o.hidden <= 0 || !(o.lr > 0)) {
-    std::fprintf(stderr, "depthmot-selfcheck: --steps, --hidden and --lr must be positive\n");
-    std::exit(2);
-  }
-  return o;
+void declare(depthmot::cli::Parser& p, Options& o) {
+  p.option("--steps", o.steps, "N", "training steps").range(1, 1000000);
+  p.option("--hidden", o.hidden, "H", "hidden width").range(1, 4096);
+  p.option("--lr", o.lr, "LR", "learning rate").greater_than(0).max(100);
+  p.option("--seed", o.seed, "S", "data and initialisation seed");
+  p.option("--target-loss", o.target_loss, "L", "loss the run must reach").greater_than(0);
 }
 
 bool run_gradcheck() {
@@ -116,10 +76,7 @@ Tensor init_uniform(const Shape& sizes, int64_t fan_in, Generator& gen) {
   return t.set_requires_grad();
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
-  Options opt = parse(argc, argv);
+int check(const Options& opt) {
   bool ok = run_gradcheck();
 
   Generator gen(opt.seed);
@@ -161,5 +118,18 @@ int main(int argc, char** argv) {
   bool trained = last < opt.target_loss && last < first;
   std::printf("loss %.4f -> %.4f in %d steps (%.2f s): %s (target < %.3g)\n", first, last, opt.steps, seconds,
               trained ? "ok" : "FAILED", opt.target_loss);
-  return ok && trained ? 0 : 1;
+  return ok && trained ? depthmot::cli::kExitOk : depthmot::cli::kExitData;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Options o;
+  depthmot::cli::Parser p("depthmot-selfcheck", "[--steps N] [--hidden H] [--lr LR] [--seed S] [--target-loss L]",
+                          "Checks the tensor/autograd engine: a float64 finite-difference gradient check of a "
+                          "composite function, then a 2-H-H-3 tanh MLP trained with SGD (momentum 0.9) on a "
+                          "synthetic 3-arm spiral. Fails (exit 1) if the gradient check fails or the final loss "
+                          "is above --target-loss.");
+  declare(p, o);
+  return depthmot::cli::run(argc, argv, p, [&] { return check(o); });
 }

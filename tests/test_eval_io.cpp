@@ -19,6 +19,8 @@
 using namespace depthmot;
 using namespace depthmot::tracker::eval;
 using Catch::Matchers::Contains;
+using Catch::Matchers::EndsWith;
+using Catch::Matchers::StartsWith;
 namespace fs = std::filesystem;
 using depthmot::testing::TempDir;
 
@@ -447,26 +449,31 @@ TEST_CASE("depthmot-eval CLI on a MOTChallenge layout: table, --json, --csv, exi
   CHECK(out.empty());
   err.clear();
   CHECK(run_eval_cli({"--gt", (d.path / "nope.txt").string(), "--res", (d.path / "res/seqB.txt").string()},
-                     out, err) == 1);
-  CHECK_THAT(err, Contains("nope.txt: no such file"));
+                     out, err) == 2);  // a missing input is a usage error, found before any work
+  CHECK_THAT(err, Contains("depthmot-eval: --gt: no such file '" + (d.path / "nope.txt").string() + "'"));
   err.clear();
   CHECK(run_eval_cli({"--gt", (d.path / "gt/seqA/gt/gt.txt").string(), "--res",
                       (d.path / "res/seqA.txt").string(), "--seq-length", "3"},
                      out, err) == 1);
   CHECK_THAT(err, Contains("seqA.txt:4: frame 4 is outside 1..3"));
-  for (const std::vector<std::string>& bad : std::vector<std::vector<std::string>>{
-           {"--bogus"},
-           {"--gt", "a.txt"},
-           {"--gt", "a", "--res", "b", "--gt-root", "c", "--res-root", "d"},
-           {"--gt", "a", "--res", "b", "--per-class"},
-           {"--gt", "a", "--res", "b", "--protocol", "visdrone", "--preproc"},
-           {"--gt", "a", "--res", "b", "--protocol", "kitti"},
-           {"--gt", "a", "--res", "b", "--seq-length", "0"}}) {
+  const std::string g = (d.path / "gt/seqB/gt/gt.txt").string(), r = (d.path / "res/seqB.txt").string();
+  const std::string root = (d.path / "gt").string(), res_root = (d.path / "res").string();
+  const std::vector<std::pair<std::vector<std::string>, std::string>> usage_errors = {
+      {{"--bogus"}, "unknown option '--bogus'"},
+      {{"--gt", g}, "expected both --gt and --res"},
+      {{"--gt", g, "--res", r, "--gt-root", root, "--res-root", res_root},
+       "expected either --gt/--res or --gt-root/--res-root"},
+      {{"--gt", g, "--res", r, "--per-class"}, "expected --per-class only with --protocol visdrone"},
+      {{"--gt", g, "--res", r, "--protocol", "visdrone", "--preproc"}, "expected --preproc only with --protocol mot"},
+      {{"--gt", g, "--res", r, "--protocol", "kitti"}, "--protocol: expected one of mot, visdrone, uavdt, got 'kitti'"},
+      {{"--gt", g, "--res", r, "--seq-length", "0"}, "--seq-length: expected an integer in [1, 10000000], got '0'"}};
+  for (const auto& [bad, message] : usage_errors) {
     err.clear();
     CHECK(run_eval_cli(bad, out, err) == 2);
-    CHECK_THAT(err, Contains("usage: depthmot-eval"));
+    CHECK(err == "depthmot-eval: " + message + "\nTry 'depthmot-eval --help'.\n");
   }
   out.clear();
   CHECK(run_eval_cli({"--help"}, out, err) == 0);
   CHECK_THAT(out, Contains("--protocol {mot,visdrone,uavdt}"));
+  CHECK_THAT(out, Contains("Exit status: 0 success, 1 bad data or a failed run, 2 usage error"));
 }

@@ -15,16 +15,6 @@ core::Tensor load_image(const std::string& path, int64_t width, int64_t height, 
   return image_to_tensor(bgr, width, height, letterbox);
 }
 
-bool parse_size(const std::string& s, int64_t* w, int64_t* h) {
-  const size_t x = s.find('x');
-  if (x == std::string::npos) return false;
-  char* end = nullptr;
-  *w = std::strtoll(s.c_str(), &end, 10);
-  if (end != s.c_str() + x) return false;
-  *h = std::strtoll(s.c_str() + x + 1, &end, 10);
-  return *end == '\0' && *w > 0 && *h > 0;
-}
-
 core::Tensor image_to_tensor(const cv::Mat& bgr, int64_t width, int64_t height, bool letterbox) {
   if (bgr.empty() || bgr.type() != CV_8UC3)
     throw std::invalid_argument("[image_to_tensor] expected a non-empty 8-bit BGR image");

@@ -20,7 +20,4 @@ core::Tensor load_image(const std::string& path, int64_t width, int64_t height, 
 /// The same preprocessing on a BGR 8-bit image already in memory.
 core::Tensor image_to_tensor(const cv::Mat& bgr, int64_t width, int64_t height, bool letterbox = false);
 
-/// Parses "WxH" (both positive); false when malformed.
-bool parse_size(const std::string& s, int64_t* width, int64_t* height);
-
 }  // namespace depthmot::pipeline

@@ -210,13 +210,6 @@ PreparedSequence prepare_uavdt(const SequenceFiles& f) {
 
 }  // namespace
 
-EvalProtocol parse_protocol(const std::string& name) {
-  if (name == "mot") return EvalProtocol::kMot;
-  if (name == "visdrone") return EvalProtocol::kVisDrone;
-  if (name == "uavdt") return EvalProtocol::kUavdt;
-  throw std::invalid_argument("[parse_protocol] expected mot, visdrone or uavdt, got '" + name + "'");
-}
-
 const char* protocol_name(EvalProtocol p) {
   switch (p) {
     case EvalProtocol::kMot:

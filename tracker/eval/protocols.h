@@ -55,8 +55,7 @@ namespace depthmot::tracker::eval {
 
 enum class EvalProtocol { kMot, kVisDrone, kUavdt };
 
-/// "mot", "visdrone", "uavdt" (throws std::invalid_argument "[parse_protocol] expected ..., got ...").
-EvalProtocol parse_protocol(const std::string& name);
+/// "mot", "visdrone", "uavdt".
 const char* protocol_name(EvalProtocol p);
 
 struct ProtocolOptions {

@@ -46,7 +46,6 @@ struct SynthOptions {
   int quality = 95;                        // JPEG quality 1..100
   bool detections = false;                 // also write DIR/detections/<seq>.txt (a simulated detector)
   train::synth::DetectorOptions detector;  // its rates (the seed is derived from the sequence's)
-  bool help = false;
 };
 
 /// World options of sequence `index` (its seed is derived from options.seed and index). The ground image
