@@ -29,24 +29,27 @@ void declare(depthmot::cli::Parser& p, EvalOptions& o) {
   p.option("--name", o.name, "NAME", "the sequence's name").default_text("from the gt path");
   p.option("--seq-length", o.seq_length, "N", "sequence length")
       .range(1, kMaxEvalFrame)
-      .default_text("seqinfo.ini, then the last frame in either file; visdrone: the last gt frame, later "
-                    "result rows dropped");
+      .default_text(
+          "seqinfo.ini, then the last frame in either file; visdrone: the last gt frame, later "
+          "result rows dropped");
   p.option("--seqinfo", o.seqinfo, "FILE", "seqinfo.ini giving seqLength")
       .must_exist(PathKind::kFile)
       .default_text("<seq>/seqinfo.ini for <seq>/gt/gt.txt");
   p.option("--ignore", o.ignore, "FILE", "uavdt: the *_gt_ignore.txt")
       .must_exist(PathKind::kFile)
       .default_text("next to the gt file when present");
-  p.option("--gt-root", o.gt_root, "DIR",
-           "every sequence of a dataset folder, combined: mot: DIR/<seq>/gt/gt.txt (+ seqinfo.ini); visdrone: "
-           "DIR/annotations/<seq>.txt; uavdt: DIR/<seq>_gt_whole.txt (or _gt.txt) + <seq>_gt_ignore.txt")
+  p.option(
+       "--gt-root", o.gt_root, "DIR",
+       "every sequence of a dataset folder, combined: mot: DIR/<seq>/gt/gt.txt (+ seqinfo.ini); visdrone: "
+       "DIR/annotations/<seq>.txt; uavdt: DIR/<seq>_gt_whole.txt (or _gt.txt) + <seq>_gt_ignore.txt")
       .must_exist(PathKind::kDirectory);
   p.option("--res-root", o.res_root, "DIR", "results RESDIR/<seq>.txt of every sequence")
       .must_exist(PathKind::kDirectory);
   p.group("protocol");
-  p.choice("--protocol", o.proto.protocol,
-           {{"mot", EvalProtocol::kMot}, {"visdrone", EvalProtocol::kVisDrone}, {"uavdt", EvalProtocol::kUavdt}},
-           "which rows are evaluated, ignore regions (tracker/eval/protocols.h)");
+  p.choice(
+      "--protocol", o.proto.protocol,
+      {{"mot", EvalProtocol::kMot}, {"visdrone", EvalProtocol::kVisDrone}, {"uavdt", EvalProtocol::kUavdt}},
+      "which rows are evaluated, ignore regions (tracker/eval/protocols.h)");
   p.flag("--preproc", o.proto.preproc, "mot: MOT17-style distractor removal, gt class 1 only");
   p.flag("--mot20", o.proto.mot20, "with --preproc: class 6 is a distractor too");
   p.flag("--per-class", o.proto.per_class,

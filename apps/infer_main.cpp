@@ -8,10 +8,10 @@
 
 #include "apps/cli/cli.h"
 #include "apps/pipeline/preprocess.h"
-#include "depth/models.h"
 #include "core/autograd/grad_mode.h"
 #include "core/io/safetensors.h"
 #include "depth/dla_depth.h"
+#include "depth/models.h"
 #include "nn/dla.h"
 
 namespace {
@@ -26,18 +26,25 @@ struct Options {
 void declare(depthmot::cli::Parser& p, Options& o) {
   using depthmot::cli::PathKind;
   p.choice("--arch", o.arch, depthmot::depth::arch_names(), "the network").required();
-  p.option("--weights", o.weights, "CKPT", "safetensors or PyTorch .pth").required().must_exist(PathKind::kFile);
+  p.option("--weights", o.weights, "CKPT", "safetensors or PyTorch .pth")
+      .required()
+      .must_exist(PathKind::kFile);
   p.option("--image", o.image, "IMG", "the frame").required().must_exist(PathKind::kFile);
-  p.size("--input-size", o.width, o.height, "WxH", "network input").required().range(32, 8192).multiple_of(32);
+  p.size("--input-size", o.width, o.height, "WxH", "network input")
+      .required()
+      .range(32, 8192)
+      .multiple_of(32);
   p.option("--dump", o.dump, "OUT.safetensors", "where the outputs go").required();
   p.option("--num-classes", o.num_classes, "C", "heatmap classes")
       .range(1, 1000)
       .default_text("1 for fairmot-dla34, 5 for depthmot-dla34");
-  p.option("--prev-image", o.prev_image, "IMG", "the previous frame, for DepthMOT's pose network (input cat[prev, cur])")
+  p.option("--prev-image", o.prev_image, "IMG",
+           "the previous frame, for DepthMOT's pose network (input cat[prev, cur])")
       .must_exist(PathKind::kFile)
       .no_default();
   p.flag("--letterbox", o.letterbox, "FairMOT's letterbox preprocessing instead of the plain resize");
-  p.flag("--non-strict", o.strict, false, "load matching keys only (FairMOT's load_model) and report the rest");
+  p.flag("--non-strict", o.strict, false,
+         "load matching keys only (FairMOT's load_model) and report the rest");
   p.option("--threads", o.threads, "N", "OpenMP threads").range(1, 1024).default_text("all cores");
 }
 
@@ -71,7 +78,10 @@ int infer(const Options& opt) {
         out["transform"] = pose.transform;
       }
     }
-    core::io::save_safetensors(dump, out, {{"arch", arch}, {"image", image}, {"input_size", std::to_string(width) + "x" + std::to_string(height)}});
+    core::io::save_safetensors(dump, out,
+                               {{"arch", arch},
+                                {"image", image},
+                                {"input_size", std::to_string(width) + "x" + std::to_string(height)}});
     for (const auto& [name, t] : out)
       std::fprintf(stderr, "%-12s %s\n", name.c_str(), core::shape_str(t.sizes()).c_str());
     std::fprintf(stderr, "wrote %s\n", dump.c_str());
@@ -85,12 +95,15 @@ int main(int argc, char** argv) {
   Options o;
   depthmot::cli::Parser p(
       "depthmot-infer",
-      "--arch {fairmot-dla34|depthmot-dla34} --weights CKPT --image IMG --input-size WxH --dump OUT.safetensors "
+      "--arch {fairmot-dla34|depthmot-dla34} --weights CKPT --image IMG --input-size WxH --dump "
+      "OUT.safetensors "
       "[options]",
       "Reads IMG with OpenCV (BGR -> RGB), resizes it to WxH (bilinear), divides by 255, runs the network in "
-      "eval mode and writes its raw outputs as float32 NCHW tensors: hm (logits, before the sigmoid), wh, reg, "
+      "eval mode and writes its raw outputs as float32 NCHW tensors: hm (logits, before the sigmoid), wh, "
+      "reg, "
       "id (when the network has it) and, for DepthMOT, disp_0 .. disp_3 (sigmoid disparities, disp_0 at the "
-      "input size) and with --prev-image also axisangle, translation ([1, 2, 1, 3], after the x 0.01 scale) and "
+      "input size) and with --prev-image also axisangle, translation ([1, 2, 1, 3], after the x 0.01 scale) "
+      "and "
       "transform ([1, 4, 4], previous camera -> current camera, invert = false).");
   declare(p, o);
   return depthmot::cli::run(argc, argv, p, [&] { return infer(o); });

@@ -55,11 +55,12 @@ int inspect(const Options& o) {
 
 int main(int argc, char** argv) {
   Options o;
-  depthmot::cli::Parser p("depthmot-inspect", "CKPT [--arch A] [--num-classes C]",
-                          "Lists the tensors of CKPT (PyTorch .pth in the zip or legacy format, or safetensors): "
-                          "name, shape, dtype, and the non-tensor entries that were skipped. With --arch also "
-                          "compares the keys with that architecture: missing, unexpected and wrong-shape keys; "
-                          "the exit status is 0 when a strict load would succeed, 1 otherwise.");
+  depthmot::cli::Parser p(
+      "depthmot-inspect", "CKPT [--arch A] [--num-classes C]",
+      "Lists the tensors of CKPT (PyTorch .pth in the zip or legacy format, or safetensors): "
+      "name, shape, dtype, and the non-tensor entries that were skipped. With --arch also "
+      "compares the keys with that architecture: missing, unexpected and wrong-shape keys; "
+      "the exit status is 0 when a strict load would succeed, 1 otherwise.");
   p.positional("CKPT", o.path, "the checkpoint").required().must_exist(depthmot::cli::PathKind::kFile);
   p.choice("--arch", o.arch, depthmot::depth::arch_names(), "compare with this architecture").no_default();
   p.option("--num-classes", o.num_classes, "C", "heatmap classes of the architecture")

@@ -125,11 +125,12 @@ int check(const Options& opt) {
 
 int main(int argc, char** argv) {
   Options o;
-  depthmot::cli::Parser p("depthmot-selfcheck", "[--steps N] [--hidden H] [--lr LR] [--seed S] [--target-loss L]",
-                          "Checks the tensor/autograd engine: a float64 finite-difference gradient check of a "
-                          "composite function, then a 2-H-H-3 tanh MLP trained with SGD (momentum 0.9) on a "
-                          "synthetic 3-arm spiral. Fails (exit 1) if the gradient check fails or the final loss "
-                          "is above --target-loss.");
+  depthmot::cli::Parser p(
+      "depthmot-selfcheck", "[--steps N] [--hidden H] [--lr LR] [--seed S] [--target-loss L]",
+      "Checks the tensor/autograd engine: a float64 finite-difference gradient check of a "
+      "composite function, then a 2-H-H-3 tanh MLP trained with SGD (momentum 0.9) on a "
+      "synthetic 3-arm spiral. Fails (exit 1) if the gradient check fails or the final loss "
+      "is above --target-loss.");
   declare(p, o);
   return depthmot::cli::run(argc, argv, p, [&] { return check(o); });
 }

@@ -27,12 +27,15 @@ void declare(depthmot::cli::Parser& p, SynthOptions& o) {
   p.group("camera");
   p.option("--speed", o.speed, "V", "drone forward speed, m/s").range(0, 200);
   p.option("--altitude", o.altitude, "A", "mean drone height, m").greater_than(1).max(5000);
-  p.option("--pitch", o.pitch, "D", "mean camera depression below the horizon, degrees").greater_than(0).max(89.9);
+  p.option("--pitch", o.pitch, "D", "mean camera depression below the horizon, degrees")
+      .greater_than(0)
+      .max(89.9);
   p.option("--hfov", o.hfov, "D", "horizontal field of view, degrees").greater_than(1).max(169);
   p.option("--yaw-amplitude", o.yaw_amplitude, "D", "slow heading oscillation, degrees").range(0, 180);
-  p.option("--jerk", o.jerk, "X",
-           "sudden camera jerks: rotations up to X degrees per axis and translations up to 0.25 X m per axis, "
-           "decaying over ~6 frames; 0 = none")
+  p.option(
+       "--jerk", o.jerk, "X",
+       "sudden camera jerks: rotations up to X degrees per axis and translations up to 0.25 X m per axis, "
+       "decaying over ~6 frames; 0 = none")
       .range(0, 45);
   p.option("--jerk-rate", o.jerk_rate, "R", "probability that a frame starts a jerk").range(0, 1);
   p.option("--ground", o.ground, "IMAGE", "image spread over the ground (procedural ground outside it)")
@@ -47,7 +50,8 @@ void declare(depthmot::cli::Parser& p, SynthOptions& o) {
          "frame,-1,x,y,w,h,score,category,-1,-1; misses grow with occlusion, low scores on occluded objects; "
          "train/synth/detector.h)");
   p.option("--det-miss", o.detector.miss_rate, "R", "its miss rate on fully visible objects").range(0, 1);
-  p.option("--det-jitter", o.detector.jitter, "J", "its box-edge noise, fraction of the box side").range(0, 1);
+  p.option("--det-jitter", o.detector.jitter, "J", "its box-edge noise, fraction of the box side")
+      .range(0, 1);
   p.option("--det-fp", o.detector.false_positives, "N", "its false positives per frame, mean").range(0, 1000);
   p.allow_config();
 }
@@ -74,10 +78,13 @@ int main(int argc, char** argv) {
   SynthOptions o;
   depthmot::cli::Parser p(
       "depthmot-synth", "--out DIR [--seed S] [options]",
-      "Renders synthetic drone sequences (textured ground with roads, cuboid pedestrians, cars, vans, trucks, "
-      "buses) with exact depth and camera poses, in the VisDrone2019-MOT layout: DIR/sequences/<seq>/0000001.jpg, "
+      "Renders synthetic drone sequences (textured ground with roads, cuboid pedestrians, cars, vans, "
+      "trucks, "
+      "buses) with exact depth and camera poses, in the VisDrone2019-MOT layout: "
+      "DIR/sequences/<seq>/0000001.jpg, "
       "DIR/annotations/<seq>.txt, plus DIR/depth/<seq>/0000001.png (uint16, cm), DIR/poses/<seq>.txt "
-      "(camera-to-world 3x4), DIR/calib/<seq>.txt (fx fy cx cy), DIR/preview/<seq>.jpg (four frames with boxes "
+      "(camera-to-world 3x4), DIR/calib/<seq>.txt (fx fy cx cy), DIR/preview/<seq>.jpg (four frames with "
+      "boxes "
       "above their depth) and DIR/manifest.json. The same options give byte-identical files.");
   declare(p, o);
   return depthmot::cli::run(argc, argv, p, [&] { return synthesize(o); });

@@ -10,10 +10,11 @@
 int main(int argc, char** argv) {
   using namespace depthmot;
   pipeline::TrackOptions o;
-  cli::Parser p("depthmot-track", "[INPUT] (--detections DET.txt | --weights CKPT --arch A) [options]",
-                "Tracks the objects of INPUT with ByteTrack, DepthMOT's tracker or SORT, from given detections "
-                "or from a FairMOT / DepthMOT network, and writes MOTChallenge or VisDrone result rows. With "
-                "--detections alone INPUT is optional.");
+  cli::Parser p(
+      "depthmot-track", "[INPUT] (--detections DET.txt | --weights CKPT --arch A) [options]",
+      "Tracks the objects of INPUT with ByteTrack, DepthMOT's tracker or SORT, from given detections "
+      "or from a FairMOT / DepthMOT network, and writes MOTChallenge or VisDrone result rows. With "
+      "--detections alone INPUT is optional.");
   pipeline::declare_track_options(p, o);
   return cli::run(argc, argv, p, [&] {
     pipeline::check_track_options(o);

@@ -12,7 +12,9 @@ namespace depthmot::depth {
 
 namespace {
 
-std::string where(const std::string& path, int line) { return path + ":" + std::to_string(line) + ": "; }
+std::string where(const std::string& path, int line) {
+  return path + ":" + std::to_string(line) + ": ";
+}
 
 // Non-blank lines as numbers (spaces or commas between them), with their 1-based line numbers.
 std::vector<std::pair<int, std::vector<double>>> read_number_lines(const std::string& path) {

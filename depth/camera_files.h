@@ -21,5 +21,4 @@ struct PoseRow {
 /// std::runtime_error "path:line: reason" for a malformed line or a frame given twice.
 std::map<int, PoseRow> read_pose_file(const std::string& path);
 
-
 }  // namespace depthmot::depth

@@ -9,11 +9,11 @@
 
 #include <opencv2/imgcodecs.hpp>
 
-#include "depth/models.h"
 #include "apps/pipeline/preprocess.h"
 #include "core/core.h"
 #include "core/io/safetensors.h"
 #include "depth/dla_depth.h"
+#include "depth/models.h"
 #include "nn/dla.h"
 #include "nn/seeded.h"
 

@@ -72,7 +72,8 @@ TEST_CASE("AtomicFile: an abandoned or failed write leaves the old file and no t
   CHECK(read_all(path) == "replaced");
 }
 
-TEST_CASE("AtomicFile: parents on request, and a name-only temporary for writers that open it", "[io][atomic]") {
+TEST_CASE("AtomicFile: parents on request, and a name-only temporary for writers that open it",
+          "[io][atomic]") {
   TempDir d("atomic_opts");
   const std::string nested = d.file("missing/out.bin");
   CHECK_THROWS_WITH(AtomicFile(nested, {.create_parents = false}),

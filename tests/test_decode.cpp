@@ -19,10 +19,10 @@
 #include "fixtures.h"
 
 using namespace depthmot;
-using pipeline::RawDetection;
 using Catch::Matchers::Contains;
 using depthmot::testing::fixture_tensor;
 using depthmot::testing::load_fixture;
+using pipeline::RawDetection;
 
 namespace {
 

@@ -12,9 +12,9 @@
 #include <sstream>
 #include <string>
 
-#include "tracker/eval/readers.h"
-#include "tracker/eval/protocols.h"
 #include "fixtures.h"
+#include "tracker/eval/protocols.h"
+#include "tracker/eval/readers.h"
 
 using namespace depthmot;
 using namespace depthmot::tracker::eval;
@@ -464,9 +464,12 @@ TEST_CASE("depthmot-eval CLI on a MOTChallenge layout: table, --json, --csv, exi
       {{"--gt", g, "--res", r, "--gt-root", root, "--res-root", res_root},
        "expected either --gt/--res or --gt-root/--res-root"},
       {{"--gt", g, "--res", r, "--per-class"}, "expected --per-class only with --protocol visdrone"},
-      {{"--gt", g, "--res", r, "--protocol", "visdrone", "--preproc"}, "expected --preproc only with --protocol mot"},
-      {{"--gt", g, "--res", r, "--protocol", "kitti"}, "--protocol: expected one of mot, visdrone, uavdt, got 'kitti'"},
-      {{"--gt", g, "--res", r, "--seq-length", "0"}, "--seq-length: expected an integer in [1, 10000000], got '0'"}};
+      {{"--gt", g, "--res", r, "--protocol", "visdrone", "--preproc"},
+       "expected --preproc only with --protocol mot"},
+      {{"--gt", g, "--res", r, "--protocol", "kitti"},
+       "--protocol: expected one of mot, visdrone, uavdt, got 'kitti'"},
+      {{"--gt", g, "--res", r, "--seq-length", "0"},
+       "--seq-length: expected an integer in [1, 10000000], got '0'"}};
   for (const auto& [bad, message] : usage_errors) {
     err.clear();
     CHECK(run_eval_cli(bad, out, err) == 2);

@@ -8,9 +8,9 @@
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
 
-#include "train/synth/io.h"
 #include "tests/fixtures.h"
 #include "train/datasets.h"
+#include "train/synth/io.h"
 #include "train/synth/render.h"
 #include "train/synth/world.h"
 
@@ -376,7 +376,7 @@ TEST_CASE("synth writer produces the VisDrone layout, byte-identical for a seed"
     if (e.is_regular_file()) files.push_back(fs::relative(e.path(), d1.path).string());
   std::sort(files.begin(), files.end());
   CHECK(files.size() == 2u * (3 + 3 + 3 + 1) + 1);  // per sequence 3 jpg, 3 png, annotations, poses, calib,
-                                                   // preview; the manifest
+                                                    // preview; the manifest
   bool any_difference = false;
   for (const std::string& name : files) {
     INFO(name);

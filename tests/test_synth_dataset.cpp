@@ -11,17 +11,17 @@
 #include <vector>
 
 #include "apps/pipeline/camera_truth.h"
-#include "tracker/eval/protocols.h"
-#include "train/synth/io.h"
 #include "apps/pipeline/track_options.h"
 #include "apps/pipeline/tracking.h"
 #include "depth/metrics.h"
 #include "tests/fixtures.h"
 #include "tracker/cmc.h"
+#include "tracker/eval/protocols.h"
 #include "train/datasets.h"
 #include "train/loader.h"
 #include "train/samples.h"
 #include "train/synth/detector.h"
+#include "train/synth/io.h"
 #include "train/synth/world.h"
 
 namespace {
@@ -235,9 +235,9 @@ std::map<std::string, double> track_and_eval(const fs::path& root, const std::st
   args.insert(args.end(), extra.begin(), extra.end());
   pipeline::run_tracking(pipeline::parse_track_options(args));
   const std::string json_path = (root / (tag + ".json")).string();
-  const testing::ToolRun run = testing::run_tool(
-      "depthmot-eval", {"--gt-root", root.string(), "--res-root", (root / tag).string(), "--protocol", "visdrone",
-                        "--json", json_path});
+  const testing::ToolRun run =
+      testing::run_tool("depthmot-eval", {"--gt-root", root.string(), "--res-root", (root / tag).string(),
+                                          "--protocol", "visdrone", "--json", json_path});
   INFO(run.err);
   REQUIRE(run.exit_code == 0);
   std::ifstream j(json_path);

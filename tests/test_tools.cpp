@@ -41,8 +41,10 @@ TEST_CASE("every tool: --help, --version and an unknown option", "[tools]") {
     const ToolRun help = run_tool(tool, {"--help"});
     CHECK(help.exit_code == 0);
     CHECK_THAT(help.out, StartsWith("usage: " + tool + " "));
-    CHECK_THAT(help.out,
-               EndsWith("Exit status: 0 success, 1 bad data or a failed run, 2 usage error (bad option or value).\n"));
+    CHECK_THAT(
+        help.out,
+        EndsWith(
+            "Exit status: 0 success, 1 bad data or a failed run, 2 usage error (bad option or value).\n"));
     CHECK(help.err.empty());
     const ToolRun version = run_tool(tool, {"--version"});
     CHECK(version.exit_code == 0);
@@ -59,7 +61,8 @@ TEST_CASE("every tool: a bad value is a usage error naming the option, the value
   require_usage_error(run_tool("depthmot-selfcheck", {"--hidden", "0x10"}), "depthmot-selfcheck",
                       "--hidden: expected an integer in [1, 4096], got '0x10'");
   require_usage_error(run_tool("depthmot-inspect", {}), "depthmot-inspect", "missing CKPT");
-  require_usage_error(run_tool("depthmot-track", {"--detections"}), "depthmot-track", "--detections: expected a value");
+  require_usage_error(run_tool("depthmot-track", {"--detections"}), "depthmot-track",
+                      "--detections: expected a value");
   require_usage_error(run_tool("depthmot-eval", {"--protocol", "kitti"}), "depthmot-eval",
                       "--protocol: expected one of mot, visdrone, uavdt, got 'kitti'");
   require_usage_error(run_tool("depthmot-synth", {"--out", "x", "--size", "96"}), "depthmot-synth",
@@ -70,12 +73,14 @@ TEST_CASE("every tool: a bad value is a usage error naming the option, the value
                       "--jerk: expected a number in [0, 45], got '-1'");
   require_usage_error(run_tool("depthmot-synth", {"--seed", "1"}), "depthmot-synth", "missing --out DIR");
   require_usage_error(run_tool("depthmot-synth", {"--out", "x", "--frames", "100000", "--objects", "1000"}),
-                      "depthmot-synth", "--frames times --objects: expected at most 20000000, got 100000 x 1000");
+                      "depthmot-synth",
+                      "--frames times --objects: expected at most 20000000, got 100000 x 1000");
   TempDir d("tools_usage");
   const std::string img = d.write("img.jpg", "not an image");
-  require_usage_error(run_tool("depthmot-infer", {"--arch", "fairmot-dla34", "--weights", img, "--image", img,
-                                                  "--input-size", "100x60", "--dump", d.file("o.safetensors")}),
-                      "depthmot-infer", "--input-size: expected WxH with multiples of 32 in [32, 8192], got '100x60'");
+  require_usage_error(
+      run_tool("depthmot-infer", {"--arch", "fairmot-dla34", "--weights", img, "--image", img, "--input-size",
+                                  "100x60", "--dump", d.file("o.safetensors")}),
+      "depthmot-infer", "--input-size: expected WxH with multiples of 32 in [32, 8192], got '100x60'");
 }
 
 TEST_CASE("every tool: bad data is exit status 1 with the cause named once", "[tools]") {
@@ -91,8 +96,8 @@ TEST_CASE("every tool: bad data is exit status 1 with the cause named once", "[t
                      "depthmot-track", "det.txt:2");
   const std::string gt = d.write("gt.txt", "1,1,10,10,20,20,1,1,1\n");
   const std::string res = d.write("res.txt", "5,1,10,10,20,20,1,-1,-1,-1\n");
-  require_data_error(run_tool("depthmot-eval", {"--gt", gt, "--res", res, "--seq-length", "3"}), "depthmot-eval",
-                     "res.txt:1: frame 5 is outside 1..3");
+  require_data_error(run_tool("depthmot-eval", {"--gt", gt, "--res", res, "--seq-length", "3"}),
+                     "depthmot-eval", "res.txt:1: frame 5 is outside 1..3");
   require_data_error(run_tool("depthmot-synth", {"--out", d.file("synth"), "--ground", img, "--frames", "1"}),
                      "depthmot-synth", "img.jpg");
   const ToolRun failed = run_tool("depthmot-selfcheck", {"--steps", "2", "--target-loss", "1e-9"});

@@ -13,10 +13,10 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "depth/models.h"
 #include "apps/pipeline/track_options.h"
 #include "apps/pipeline/tracking.h"
 #include "core/io/safetensors.h"
+#include "depth/models.h"
 #include "nn/seeded.h"
 #include "tests/fixtures.h"
 #include "tracker/byte_tracker.h"
@@ -119,9 +119,10 @@ TEST_CASE("depthmot-track options: defaults, values and clear errors", "[track-a
 TEST_CASE("depthmot-track --config: a JSON file of options, overridden by the command line", "[track-app]") {
   TempDir d("track_cfg");
   const std::string det = d.write("d.txt", "");
-  const std::string cfg = d.write(
-      "cfg.json", "{\"detections\": \"" + det + "\", \"tracker\": \"depthmot\", \"track-thresh\": 0.45,\n"
-                  " \"classes\": [1, 3], \"quiet\": true, \"input-size\": \"576x320\"}");
+  const std::string cfg =
+      d.write("cfg.json", "{\"detections\": \"" + det +
+                              "\", \"tracker\": \"depthmot\", \"track-thresh\": 0.45,\n"
+                              " \"classes\": [1, 3], \"quiet\": true, \"input-size\": \"576x320\"}");
   const pipeline::TrackOptions o = parse({"--config", cfg, "--track-thresh", "0.3"});
   CHECK(o.detections == det);
   CHECK(o.tracker == pipeline::TrackerKind::kDepthMot);
@@ -139,7 +140,7 @@ TEST_CASE("depthmot-track on given detections equals the tracker library frame b
   const fs::path dir = temp_dir("dets");
   write_text(dir / "det.txt", two_walkers());
   pipeline::TrackOptions o = parse({"--detections", (dir / "det.txt").string(), "--out",
-                                (dir / "res.txt").string(), "--quiet", "--precision", "3"});
+                                    (dir / "res.txt").string(), "--quiet", "--precision", "3"});
   const pipeline::TrackSummary s = pipeline::run_tracking(o);
   CHECK(s.frames == 12);
   CHECK(s.tracker_calls == 12);  // frame 8 is empty but the tracker is still called
@@ -194,8 +195,8 @@ TEST_CASE("depthmot-track reads seqinfo.ini, per-class trackers and warp files",
     dets += std::to_string(f) + ",-1," + std::to_string(200 + f) + ",10,30,60,0.9,2\n";
   }
   write_text(dir / "det.txt", dets);
-  pipeline::TrackOptions o = parse({(dir / "seq").string(), "--detections", (dir / "det.txt").string(), "--out",
-                                (dir / "res.txt").string(), "--classes", "all", "--quiet"});
+  pipeline::TrackOptions o = parse({(dir / "seq").string(), "--detections", (dir / "det.txt").string(),
+                                    "--out", (dir / "res.txt").string(), "--classes", "all", "--quiet"});
   const pipeline::TrackSummary s = pipeline::run_tracking(o);
   CHECK(s.frames == 14);  // seqLength, beyond the last detection
   CHECK(s.tracks == 2);
@@ -241,25 +242,25 @@ TEST_CASE("depthmot-track runs the DepthMOT network with pose compensation on ti
     cv::imwrite((dir / "frames" / name).string(), img);
   }
   pipeline::TrackOptions o = parse({(dir / "frames").string(),
-                                "--weights",
-                                (dir / "dm.safetensors").string(),
-                                "--arch",
-                                "depthmot-dla34",
-                                "--input-size",
-                                "96x64",
-                                "--tracker",
-                                "depthmot",
-                                "--track-thresh",
-                                "0.0",
-                                "--cmc",
-                                "pose",
-                                "--out",
-                                (dir / "res.txt").string(),
-                                "--json-lines",
-                                (dir / "res.jsonl").string(),
-                                "--render",
-                                (dir / "render").string(),
-                                "--quiet"});
+                                    "--weights",
+                                    (dir / "dm.safetensors").string(),
+                                    "--arch",
+                                    "depthmot-dla34",
+                                    "--input-size",
+                                    "96x64",
+                                    "--tracker",
+                                    "depthmot",
+                                    "--track-thresh",
+                                    "0.0",
+                                    "--cmc",
+                                    "pose",
+                                    "--out",
+                                    (dir / "res.txt").string(),
+                                    "--json-lines",
+                                    (dir / "res.jsonl").string(),
+                                    "--render",
+                                    (dir / "render").string(),
+                                    "--quiet"});
   const pipeline::TrackSummary s = pipeline::run_tracking(o);
   CHECK(s.frames == 3);
   CHECK(s.tracker_calls == 3);
@@ -289,7 +290,7 @@ TEST_CASE("depthmot-track with detections takes the length of an image folder wi
   }
   write_text(dir / "det.txt", two_walkers());  // detections up to frame 12
   pipeline::TrackOptions o = parse({(dir / "frames").string(), "--detections", (dir / "det.txt").string(),
-                                "--out", (dir / "res.txt").string(), "--quiet"});
+                                    "--out", (dir / "res.txt").string(), "--quiet"});
   const pipeline::TrackSummary s = pipeline::run_tracking(o);
   CHECK(s.frames == 15);  // the folder's 15 images, not the last detection's frame
   CHECK(s.tracker_calls == 15);

@@ -336,7 +336,8 @@ TEST_CASE("track_io: format_result_line writes MOT and VisDrone lines", "[track-
         "3,7,10.13,0.00,30.00,40.50,0.88,-1,-1,-1");
   CHECK(pipeline::format_result_line(3, t, pipeline::ResultFormat::kMot, true) ==
         "3,7,10.13,0.00,30.00,40.50,0.88,2,-1,-1");
-  CHECK(pipeline::format_result_line(3, t, pipeline::ResultFormat::kMot, false, 0) == "3,7,10,0,30,40,1,-1,-1,-1");
+  CHECK(pipeline::format_result_line(3, t, pipeline::ResultFormat::kMot, false, 0) ==
+        "3,7,10,0,30,40,1,-1,-1,-1");
   CHECK(pipeline::format_result_line(3, t, pipeline::ResultFormat::kMot, false, 4) ==
         "3,7,10.1260,-0.0010,30.0000,40.5000,0.8760,-1,-1,-1");
   CHECK(pipeline::format_result_line(12, t, pipeline::ResultFormat::kVisDrone, false) ==
@@ -347,9 +348,11 @@ TEST_CASE("track_io: format_result_line writes MOT and VisDrone lines", "[track-
   CHECK_THROWS_AS(
       pipeline::format_result_line(1, track(1, 0, 0, 1, 1, 1, 10), pipeline::ResultFormat::kVisDrone, false),
       std::invalid_argument);
-  CHECK_THROWS_AS(pipeline::format_result_line(0, t, pipeline::ResultFormat::kMot, false), std::invalid_argument);
-  CHECK_THROWS_AS(pipeline::format_result_line(1, track(1, NAN, 0, 1, 1, 1), pipeline::ResultFormat::kMot, false),
+  CHECK_THROWS_AS(pipeline::format_result_line(0, t, pipeline::ResultFormat::kMot, false),
                   std::invalid_argument);
+  CHECK_THROWS_AS(
+      pipeline::format_result_line(1, track(1, NAN, 0, 1, 1, 1), pipeline::ResultFormat::kMot, false),
+      std::invalid_argument);
 }
 
 TEST_CASE("track_io: ResultWriter commits atomically with exact content", "[track-io]") {

@@ -18,8 +18,8 @@
 #include <opencv2/core.hpp>
 
 #include "core/io/atomic_file.h"
-#include "tracker/eval/seqinfo.h"
 #include "tracker/byte_tracker.h"
+#include "tracker/eval/seqinfo.h"
 
 namespace cv {
 class VideoCapture;

@@ -17,10 +17,11 @@ std::string arch_list() {
 }  // namespace
 
 void declare_track_options(cli::Parser& p, TrackOptions& o) {
-  p.positional("INPUT", o.input,
-               "a video file, a folder of images, or a MOTChallenge (seqinfo.ini + img1/), VisDrone "
-               "(sequences/<seq>/) or UAVDT (<seq>/img000001.jpg) sequence folder; needed to run the network, "
-               "for --cmc gmc / truth and for --render")
+  p.positional(
+       "INPUT", o.input,
+       "a video file, a folder of images, or a MOTChallenge (seqinfo.ini + img1/), VisDrone "
+       "(sequences/<seq>/) or UAVDT (<seq>/img000001.jpg) sequence folder; needed to run the network, "
+       "for --cmc gmc / truth and for --render")
       .must_exist();
 
   p.group("detections");
@@ -45,7 +46,8 @@ void declare_track_options(cli::Parser& p, TrackOptions& o) {
 
   p.group("tracker");
   p.choice("--tracker", o.tracker,
-           {{"bytetrack", TrackerKind::kByteTrack}, {"depthmot", TrackerKind::kDepthMot},
+           {{"bytetrack", TrackerKind::kByteTrack},
+            {"depthmot", TrackerKind::kDepthMot},
             {"sort", TrackerKind::kSort}},
            "depthmot = DepthMOT's update_depth");
   p.option("--track-thresh", o.track_thresh, "T", "high-score threshold")
@@ -72,7 +74,8 @@ void declare_track_options(cli::Parser& p, TrackOptions& o) {
   p.flag("--mot20", o.mot20, "no score fusion (ByteTrack's mot20 flag)");
   p.flag("--no-kf-quirk", o.kf_quirk, false,
          "depthmot: predict with the xywh filter instead of the released xyah noise");
-  p.option("--depth-levels", o.depth_levels, "N", "depth-cascade levels of stage 1 (1 = plain IoU, as released)")
+  p.option("--depth-levels", o.depth_levels, "N",
+           "depth-cascade levels of stage 1 (1 = plain IoU, as released)")
       .range(1, 64);
   p.option("--depth-levels-low", o.depth_levels_low, "N", "depth-cascade levels of stage 2").range(1, 64);
   p.choice("--depth-source", o.depth_source,
@@ -152,7 +155,8 @@ void check_track_options(const TrackOptions& o) {
   if (!o.render.empty() && o.input.empty()) bad("--render needs the INPUT frames");
   if ((o.depth_levels > 1 || o.depth_levels_low > 1) && o.depth_source == DepthSourceKind::kNetwork &&
       o.arch != "depthmot-dla34")
-    bad("--depth-levels > 1 with --depth-source network needs the DepthMOT network; use --depth-source pseudo "
+    bad("--depth-levels > 1 with --depth-source network needs the DepthMOT network; use --depth-source "
+        "pseudo "
         "with given detections");
 }
 

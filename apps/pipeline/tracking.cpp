@@ -13,17 +13,16 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "core/progress.h"
 #include "apps/pipeline/camera_truth.h"
 #include "apps/pipeline/decode.h"
 #include "apps/pipeline/gmc.h"
-#include "depth/models.h"
 #include "apps/pipeline/preprocess.h"
-#include "core/progress.h"
 #include "apps/pipeline/render.h"
 #include "apps/pipeline/track_io.h"
 #include "core/autograd/grad_mode.h"
+#include "core/progress.h"
 #include "depth/dla_depth.h"
+#include "depth/models.h"
 #include "nn/dla.h"
 #include "tracker/byte_tracker.h"
 #include "tracker/sort.h"
@@ -89,8 +88,8 @@ AnyTracker make_tracker(const TrackOptions& o, double frame_rate) {
   c.depth_levels = o.depth_levels;
   c.depth_levels_low = o.depth_levels_low;
   c.depth_source = o.depth_source == DepthSourceKind::kPseudo ? tracker::DepthSource::kPseudo
-                   : o.depth_value == DepthValueKind::kDepth ? tracker::DepthSource::kDepth
-                                              : tracker::DepthSource::kDisparity;
+                   : o.depth_value == DepthValueKind::kDepth  ? tracker::DepthSource::kDepth
+                                                              : tracker::DepthSource::kDisparity;
   t.byte = std::make_unique<tracker::ByteTracker>(c);
   return t;
 }
@@ -157,8 +156,9 @@ class Network {
       d.score = r.score;
       d.cls = r.cls;
       if (has_depth())
-        d.depth = o_.depth_value == DepthValueKind::kDepth ? box_mean_disparity(f.depth, r.x1, r.y1, r.x2, r.y2)
-                                            : box_depth(f.disparity, r.x1, r.y1, r.x2, r.y2);
+        d.depth = o_.depth_value == DepthValueKind::kDepth
+                      ? box_mean_disparity(f.depth, r.x1, r.y1, r.x2, r.y2)
+                      : box_depth(f.disparity, r.x1, r.y1, r.x2, r.y2);
       f.dets.push_back(d);
     }
     return f;

@@ -52,7 +52,9 @@ AtomicFile::AtomicFile(AtomicFile&& other) noexcept
   other.done_ = true;
 }
 
-AtomicFile::~AtomicFile() { discard(); }
+AtomicFile::~AtomicFile() {
+  discard();
+}
 
 void AtomicFile::discard() noexcept {
   if (fd_ >= 0) ::close(fd_);

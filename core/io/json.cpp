@@ -329,6 +329,8 @@ std::string json_escape(std::string_view s) {
   return out;
 }
 
-std::string json_quote(std::string_view s) { return '"' + json_escape(s) + '"'; }
+std::string json_quote(std::string_view s) {
+  return '"' + json_escape(s) + '"';
+}
 
 }  // namespace depthmot::core::io

@@ -47,9 +47,9 @@
 #include <string>
 #include <vector>
 
+#include "tracker/eval/metrics.h"
 #include "tracker/eval/readers.h"
 #include "tracker/eval/report.h"
-#include "tracker/eval/metrics.h"
 
 namespace depthmot::tracker::eval {
 
@@ -134,7 +134,7 @@ EvalReport evaluate_sequences(const std::vector<SequenceFiles>& files, const Pro
 /// to the gt file when present. Throws std::runtime_error "path: no such file" for a named file that is
 /// missing.
 SequenceFiles sequence_files(const std::string& gt, const std::string& res, EvalProtocol protocol,
-                             const std::string& name = "", int seq_length = 0, const std::string& seqinfo = "",
-                             const std::string& ignore = "");
+                             const std::string& name = "", int seq_length = 0,
+                             const std::string& seqinfo = "", const std::string& ignore = "");
 
 }  // namespace depthmot::tracker::eval

@@ -10,9 +10,9 @@
 #include <unordered_map>
 #include <unordered_set>
 
+#include "tracker/eval/metrics.h"
 #include "tracker/eval/seqinfo.h"
 #include "tracker/eval/text.h"
-#include "tracker/eval/metrics.h"
 
 namespace depthmot::tracker::eval {
 

@@ -233,7 +233,8 @@ std::vector<SynthSequenceSummary> write_synth_dataset(const SynthOptions& o, boo
     cv::hconcat(tiles, sheet);
     std::filesystem::create_directories(root + "preview", ec);
     const std::string preview_path = root + "preview/" + sum.name + ".jpg";
-    core::io::write_file_atomic(preview_path, encode(".jpg", sheet, {cv::IMWRITE_JPEG_QUALITY, 90}, preview_path));
+    core::io::write_file_atomic(preview_path,
+                                encode(".jpg", sheet, {cv::IMWRITE_JPEG_QUALITY, 90}, preview_path));
     for (int i = 0; i < world.frames(); ++i) {
       for (const train::Annotation& a : per_frame[i]) {
         rows.push_back({i + 1, a});
