@@ -14,6 +14,7 @@ add_library(core STATIC
   ops/softmax.cpp
   ops/shape_ops.cpp
   ops/index.cpp
+  ops/conv_geometry.cpp
   ops/conv.cpp
   ops/conv_transpose.cpp
   ops/deform_conv.cpp

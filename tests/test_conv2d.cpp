@@ -10,12 +10,13 @@
 #include "core/check.h"
 #include "core/core.h"
 #include "core/kernels/conv2d.h"
+#include "core/ops/conv_geometry.h"
 #include "fixtures.h"
 #include "gradcheck.h"
 
 using namespace depthmot::core;
 using depthmot::testing::rand_leaf;
-using kernels::Conv2dParams;
+using kernels::ConvGeometry;
 
 namespace {
 
@@ -24,24 +25,19 @@ struct Case {
   bool bias;
 };
 
-Conv2dParams params(const Case& c) {
-  Conv2dParams p;
-  p.batch = c.n;
-  p.in_channels = c.cin;
-  p.in_h = c.h;
-  p.in_w = c.w;
-  p.out_channels = c.cout;
-  p.kernel_h = c.kh;
-  p.kernel_w = c.kw;
-  p.stride_h = c.sh;
-  p.stride_w = c.sw;
-  p.pad_h = c.ph;
-  p.pad_w = c.pw;
-  p.dil_h = c.dh;
-  p.dil_w = c.dw;
-  p.groups = c.groups;
-  kernels::conv2d_output_size(p);
-  return p;
+Conv2dOptions options(int64_t sh, int64_t sw, int64_t ph, int64_t pw, int64_t dh, int64_t dw,
+                      int64_t groups) {
+  Conv2dOptions o;
+  o.stride = {sh, sw};
+  o.padding = {ph, pw};
+  o.dilation = {dh, dw};
+  o.groups = groups;
+  return o;
+}
+
+ConvGeometry geometry(const Case& c) {
+  return conv_geometry({c.n, c.cin, c.h, c.w}, {c.cout, c.cin / c.groups, c.kh, c.kw},
+                       options(c.sh, c.sw, c.ph, c.pw, c.dh, c.dw, c.groups));
 }
 
 std::string describe(const Case& c) {
@@ -71,7 +67,7 @@ void require_close(const std::vector<float>& got, const std::vector<float>& want
 
 // The fast float kernels against the reference loops: forward, backward-input, backward-weight and bias.
 void check_against_ref(const Case& c, uint64_t seed) {
-  const Conv2dParams p = params(c);
+  const ConvGeometry p = geometry(c);
   INFO(describe(c) << " -> output " << p.out_h << "x" << p.out_w);
   REQUIRE(p.out_h >= 1);
   REQUIRE(p.out_w >= 1);
@@ -181,8 +177,9 @@ TEST_CASE("conv2d: fast kernels match the reference on random geometries", "[con
     c.ph = gen.integer(0, c.kh / 2 + 2);
     c.pw = gen.integer(0, c.kw / 2 + 2);
     c.bias = gen.integer(0, 2) == 1;
-    const Conv2dParams p = params(c);
-    if (p.out_h < 1 || p.out_w < 1) continue;
+    if (kernels::conv_output_size(c.h, c.kh, c.sh, c.ph, c.dh) < 1 ||
+        kernels::conv_output_size(c.w, c.kw, c.sw, c.pw, c.dw) < 1)
+      continue;
     check_against_ref(c, 5000 + uint64_t(checked) * 7);
     ++checked;
   }
@@ -237,7 +234,7 @@ TEST_CASE("conv2d: float kernels give the same bits with 1 and 2 threads", "[con
                         Case{1, 8, 20, 50, 40, 3, 3, 1, 1, 1, 1, 1, 1, 1, true},
                         Case{1, 32, 9, 37, 64, 3, 3, 1, 1, 1, 1, 1, 1, 1, true}}) {
     INFO(describe(c));
-    const Conv2dParams p = params(c);
+    const ConvGeometry p = geometry(c);
     const size_t nx = size_t(p.batch * p.in_channels * p.in_h * p.in_w);
     const size_t nw = size_t(p.out_channels * p.in_per_group() * 9);
     const size_t ny = size_t(p.batch * p.out_channels * p.out_h * p.out_w), nb = size_t(p.out_channels);
@@ -263,20 +260,6 @@ TEST_CASE("conv2d: float kernels give the same bits with 1 and 2 threads", "[con
     REQUIRE(two == again);
   }
 }
-
-namespace {
-
-Conv2dOptions options(int64_t sh, int64_t sw, int64_t ph, int64_t pw, int64_t dh, int64_t dw,
-                      int64_t groups) {
-  Conv2dOptions o;
-  o.stride = {sh, sw};
-  o.padding = {ph, pw};
-  o.dilation = {dh, dw};
-  o.groups = groups;
-  return o;
-}
-
-}  // namespace
 
 TEST_CASE("conv2d: forward and gradients match PyTorch (fixture), in float64 and float32", "[conv2d]") {
   // params = [stride_h, stride_w, pad_h, pad_w, dil_h, dil_w, groups, has_bias].
@@ -362,33 +345,36 @@ TEST_CASE("conv2d: only the gradients that are needed are computed", "[conv2d]")
 
 TEST_CASE("conv2d: argument errors name the shapes", "[conv2d][errors]") {
   const Tensor x = zeros({1, 6, 5, 5}), w = zeros({4, 3, 3, 3});
-  REQUIRE_THROWS_WITH(conv2d(zeros({1, 3, 5}), w), "[conv2d] expected 4-D input [N, C, H, W], got [1, 3, 5]");
+  REQUIRE_THROWS_WITH(conv2d(zeros({1, 3, 5}), w),
+                      "[conv2d] expected a 4-D input [N, C_in, H, W], got [1, 3, 5]");
   REQUIRE_THROWS_WITH(conv2d(x, zeros({4, 3, 3})),
-                      "[conv2d] expected 4-D weight [C_out, C_in / groups, kH, kW], got [4, 3, 3]");
+                      "[conv2d] expected a 4-D weight [C_out, C_in / groups, kH, kW], got [4, 3, 3]");
   REQUIRE_THROWS_WITH(
       conv2d(x, zeros({4, 4, 3, 3}), Tensor(), options(1, 1, 0, 0, 1, 1, 2)),
-      "[conv2d] expected input with 8 channels (weight [4, 4, 3, 3] x groups 2), got [1, 6, 5, 5]");
+      "[conv2d] expected input with 8 channels for weight [4, 4, 3, 3] and groups = 2, got [1, 6, 5, 5]");
   REQUIRE_THROWS_WITH(conv2d(x, w),
-                      "[conv2d] expected input with 3 channels (weight [4, 3, 3, 3] x groups 1), "
+                      "[conv2d] expected input with 3 channels for weight [4, 3, 3, 3] and groups = 1, "
                       "got [1, 6, 5, 5]");
-  REQUIRE_THROWS_WITH(conv2d(x, zeros({3, 2, 3, 3}), Tensor(), options(1, 1, 0, 0, 1, 1, 3 - 1)),
-                      "[conv2d] expected C_out divisible by groups 2, got weight [3, 2, 3, 3]");
+  REQUIRE_THROWS_WITH(
+      conv2d(x, zeros({3, 2, 3, 3}), Tensor(), options(1, 1, 0, 0, 1, 1, 3 - 1)),
+      "[conv2d] expected groups dividing the 3 output channels, got groups = 2 for weight [3, 2, 3, 3]");
   REQUIRE_THROWS_WITH(
       conv2d(zeros({1, 1, 2, 5}), zeros({1, 1, 3, 3})),
       "[conv2d] expected an output of at least 1x1, got 0x3 from input [1, 1, 2, 5] with weight "
-      "[1, 1, 3, 3], padding (0, 0), dilation (1, 1)");
+      "[1, 1, 3, 3], padding [0, 0] and dilation [1, 1]");
   REQUIRE_THROWS_WITH(
       conv2d(zeros({1, 1, 5, 5}), zeros({1, 1, 3, 3}), Tensor(), options(1, 1, 0, 0, 3, 1, 1)),
       "[conv2d] expected an output of at least 1x1, got 0x3 from input [1, 1, 5, 5] with weight "
-      "[1, 1, 3, 3], padding (0, 0), dilation (3, 1)");
+      "[1, 1, 3, 3], padding [0, 0] and dilation [3, 1]");
   REQUIRE_THROWS_WITH(conv2d(zeros({1, 3, 5, 5}), w, zeros({3})),
-                      "[conv2d] expected bias of shape [4], got [3]");
-  REQUIRE_THROWS_WITH(conv2d(zeros({1, 3, 5, 5}), w, zeros({4, 1})),
-                      "[conv2d] expected bias of shape [4], got [4, 1]");
+                      "[conv2d] expected bias of shape [4] for weight [4, 3, 3, 3] and groups = 1, got [3]");
+  REQUIRE_THROWS_WITH(
+      conv2d(zeros({1, 3, 5, 5}), w, zeros({4, 1})),
+      "[conv2d] expected bias of shape [4] for weight [4, 3, 3, 3] and groups = 1, got [4, 1]");
   REQUIRE_THROWS_WITH(conv2d(zeros({1, 3, 5, 5}), w, Tensor(), options(0, 1, 0, 0, 1, 1, 1)),
-                      "[conv2d] expected strides >= 1, got (0, 1)");
+                      "[conv2d] expected stride >= 1, got [0, 1]");
   REQUIRE_THROWS_WITH(conv2d(zeros({1, 3, 5, 5}), w, Tensor(), options(1, 1, -1, 0, 1, 1, 1)),
-                      "[conv2d] expected paddings >= 0, got (-1, 0)");
+                      "[conv2d] expected padding >= 0, got [-1, 0]");
   REQUIRE_THROWS_WITH(conv2d(zeros({1, 3, 5, 5}), w, Tensor(), options(1, 1, 0, 0, 1, 1, 0)),
                       "[conv2d] expected groups >= 1, got 0");
   REQUIRE_THROWS_WITH(conv2d(zeros({1, 3, 5, 5}, DType::Float64), w),
@@ -418,7 +404,7 @@ TEST_CASE("conv2d: inference reuses packed weights only while their contents are
   const std::vector<float> first = conv2d(x, w, Tensor(), o).to_vector<float>();
   CHECK(close(first, reference(w)));
   CHECK(conv2d(x, w, Tensor(), o).to_vector<float>() == first);  // cached: same bits
-  w.mul_(2.0);                                                     // in place: version bumps
+  w.mul_(2.0);                                                   // in place: version bumps
   CHECK(close(conv2d(x, w, Tensor(), o).to_vector<float>(), reference(w)));
   const Tensor w2 = randn({32, 8, 3, 3}, DType::Float32, &gen);  // another tensor, maybe the same address
   CHECK(close(conv2d(x, w2, Tensor(), o).to_vector<float>(), reference(w2)));

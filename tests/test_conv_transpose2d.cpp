@@ -6,6 +6,7 @@
 
 #include "core/core.h"
 #include "core/kernels/conv_transpose2d.h"
+#include "core/ops/conv_geometry.h"
 #include "fixtures.h"
 #include "gradcheck.h"
 
@@ -16,7 +17,7 @@ using depthmot::testing::load_fixture;
 using depthmot::testing::rand_leaf;
 using depthmot::testing::sliced_leaf;
 using depthmot::testing::transposed_leaf;
-using kernels::ConvTranspose2dParams;
+using kernels::ConvGeometry;
 using kernels::ConvTransposeAlgo;
 
 namespace {
@@ -24,28 +25,6 @@ namespace {
 struct Case {
   int64_t n, c_in, c_out, groups, h, w, kh, kw, sh, sw, ph, pw, dh, dw, oph, opw;
 };
-
-ConvTranspose2dParams params_of(const Case& c, ConvTransposeAlgo algo) {
-  ConvTranspose2dParams p;
-  p.n = c.n;
-  p.c_in = c.c_in;
-  p.h = c.h;
-  p.w = c.w;
-  p.c_out = c.c_out;
-  p.kh = c.kh;
-  p.kw = c.kw;
-  p.stride_h = c.sh;
-  p.stride_w = c.sw;
-  p.pad_h = c.ph;
-  p.pad_w = c.pw;
-  p.dil_h = c.dh;
-  p.dil_w = c.dw;
-  p.out_pad_h = c.oph;
-  p.out_pad_w = c.opw;
-  p.groups = c.groups;
-  p.algo = algo;
-  return p;
-}
 
 ConvTranspose2dOptions options_of(const Case& c) {
   ConvTranspose2dOptions o;
@@ -55,6 +34,11 @@ ConvTranspose2dOptions options_of(const Case& c) {
   o.output_padding = {c.oph, c.opw};
   o.groups = c.groups;
   return o;
+}
+
+ConvGeometry geometry_of(const Case& c) {
+  return conv_transpose_geometry({c.n, c.c_in, c.h, c.w}, {c.c_in, c.c_out / c.groups, c.kh, c.kw},
+                                 options_of(c));
 }
 
 // max |a - b| <= rtol * max |b| + atol.
@@ -106,8 +90,8 @@ const std::vector<Case> kCases = {
 TEST_CASE("conv_transpose2d: direct and gemm kernels match the reference", "[conv_transpose2d]") {
   Generator gen(42);
   for (const Case& c : kCases) {
-    ConvTranspose2dParams ref = params_of(c, ConvTransposeAlgo::Auto);
-    const int64_t ho = ref.h_out(), wo = ref.w_out();
+    const ConvGeometry p = geometry_of(c);
+    const int64_t ho = p.out_h, wo = p.out_w;
     CAPTURE(c.n, c.c_in, c.c_out, c.groups, c.h, c.w, c.kh, c.kw, c.sh, c.sw, c.ph, c.pw, c.dh, c.dw, c.oph,
             c.opw);
     REQUIRE(ho > 0);
@@ -118,23 +102,23 @@ TEST_CASE("conv_transpose2d: direct and gemm kernels match the reference", "[con
     auto gy = random_vector(n_out, gen);
     std::vector<float> y_ref(static_cast<size_t>(n_out)), gx_ref(static_cast<size_t>(n_in)),
         gw_ref(static_cast<size_t>(n_w)), gb_ref(static_cast<size_t>(c.c_out));
-    kernels::conv_transpose2d_forward_ref(ref, x.data(), wt.data(), b.data(), y_ref.data());
-    kernels::conv_transpose2d_backward_input_ref(ref, gy.data(), wt.data(), gx_ref.data());
-    kernels::conv_transpose2d_backward_weight_ref(ref, x.data(), gy.data(), gw_ref.data(), gb_ref.data());
+    kernels::conv_transpose2d_forward_ref(p, x.data(), wt.data(), b.data(), y_ref.data());
+    kernels::conv_transpose2d_backward_input_ref(p, gy.data(), wt.data(), gx_ref.data());
+    kernels::conv_transpose2d_backward_weight_ref(p, x.data(), gy.data(), gw_ref.data(), gb_ref.data());
     for (ConvTransposeAlgo algo :
          {ConvTransposeAlgo::Direct, ConvTransposeAlgo::Gemm, ConvTransposeAlgo::Auto}) {
       CAPTURE(int(algo));
-      ConvTranspose2dParams p = params_of(c, algo);
       std::vector<float> y(size_t(n_out), NAN), gx(size_t(n_in), NAN), gw(size_t(n_w), NAN),
           gb(size_t(c.c_out), NAN);
-      kernels::conv_transpose2d_forward(p, x.data(), wt.data(), b.data(), y.data());
+      kernels::conv_transpose2d_forward(p, x.data(), wt.data(), b.data(), y.data(), algo);
       require_close(y, y_ref);
-      kernels::conv_transpose2d_forward(p, x.data(), wt.data(), static_cast<const float*>(nullptr), y.data());
+      kernels::conv_transpose2d_forward(p, x.data(), wt.data(), static_cast<const float*>(nullptr), y.data(),
+                                        algo);
       for (int64_t i = 0; i < n_out; ++i) y[size_t(i)] += b[size_t((i / (ho * wo)) % c.c_out)];
       require_close(y, y_ref);
-      kernels::conv_transpose2d_backward_input(p, gy.data(), wt.data(), gx.data());
+      kernels::conv_transpose2d_backward_input(p, gy.data(), wt.data(), gx.data(), algo);
       require_close(gx, gx_ref);
-      kernels::conv_transpose2d_backward_weight(p, x.data(), gy.data(), gw.data(), gb.data());
+      kernels::conv_transpose2d_backward_weight(p, x.data(), gy.data(), gw.data(), gb.data(), algo);
       require_close(gw, gw_ref);
       require_close(gb, gb_ref);
     }
@@ -144,23 +128,23 @@ TEST_CASE("conv_transpose2d: direct and gemm kernels match the reference", "[con
 TEST_CASE("conv_transpose2d: float64 kernels match the reference", "[conv_transpose2d]") {
   Generator gen(5);
   for (const Case& c : {kCases[1], kCases[3], kCases[10]}) {
-    ConvTranspose2dParams p = params_of(c, ConvTransposeAlgo::Auto);
+    const ConvGeometry p = geometry_of(c);
     Tensor x = randn({c.n, c.c_in, c.h, c.w}, DType::Float64, &gen);
     Tensor w = randn({c.c_in, c.c_out / c.groups, c.kh, c.kw}, DType::Float64, &gen);
-    Tensor gy = randn({c.n, c.c_out, p.h_out(), p.w_out()}, DType::Float64, &gen);
+    Tensor gy = randn({c.n, c.c_out, p.out_h, p.out_w}, DType::Float64, &gen);
     for (ConvTransposeAlgo algo : {ConvTransposeAlgo::Direct, ConvTransposeAlgo::Gemm}) {
-      p.algo = algo;
       Tensor y = empty(gy.sizes(), DType::Float64), y_ref = empty(gy.sizes(), DType::Float64);
       Tensor gx = empty_like(x), gx_ref = empty_like(x), gw = empty_like(w), gw_ref = empty_like(w);
       kernels::conv_transpose2d_forward<double>(p, x.data<double>(), w.data<double>(), nullptr,
-                                                y.data<double>());
+                                                y.data<double>(), algo);
       kernels::conv_transpose2d_forward_ref<double>(p, x.data<double>(), w.data<double>(), nullptr,
                                                     y_ref.data<double>());
-      kernels::conv_transpose2d_backward_input(p, gy.data<double>(), w.data<double>(), gx.data<double>());
+      kernels::conv_transpose2d_backward_input(p, gy.data<double>(), w.data<double>(), gx.data<double>(),
+                                               algo);
       kernels::conv_transpose2d_backward_input_ref(p, gy.data<double>(), w.data<double>(),
                                                    gx_ref.data<double>());
       kernels::conv_transpose2d_backward_weight<double>(p, x.data<double>(), gy.data<double>(),
-                                                        gw.data<double>(), nullptr);
+                                                        gw.data<double>(), nullptr, algo);
       kernels::conv_transpose2d_backward_weight_ref<double>(p, x.data<double>(), gy.data<double>(),
                                                             gw_ref.data<double>(), nullptr);
       REQUIRE(max(abs(y - y_ref)).item() <= 1e-12 * max(abs(y_ref)).item());
@@ -178,8 +162,8 @@ TEST_CASE("conv_transpose2d: the op takes strided views and matches the kernels"
   Tensor w = randn({c.c_out / c.groups, c.c_in, c.kh, c.kw}, DType::Float32, &gen).transpose(0, 1);
   Tensor b = randn({c.c_out}, DType::Float32, &gen);
   Tensor y = conv_transpose2d(x, w, b, options_of(c));
-  ConvTranspose2dParams p = params_of(c, ConvTransposeAlgo::Auto);
-  REQUIRE(y.sizes() == Shape{c.n, c.c_out, p.h_out(), p.w_out()});
+  const ConvGeometry p = geometry_of(c);
+  REQUIRE(y.sizes() == Shape{c.n, c.c_out, p.out_h, p.out_w});
   Tensor xc = x.contiguous(), wc = w.contiguous();
   std::vector<float> y_ref(static_cast<size_t>(y.numel()));
   kernels::conv_transpose2d_forward_ref(p, xc.data<float>(), wc.data<float>(), b.data<float>(), y_ref.data());
@@ -285,10 +269,8 @@ TEST_CASE("conv_transpose2d: errors name the shapes", "[conv_transpose2d][errors
   o.padding = {3, 3};
   REQUIRE_THROWS_WITH(
       conv_transpose2d(zeros({1, 4, 1, 1}), w, Tensor(), o),
-      "[conv_transpose2d] expected a positive output size, got [1, 2, -3, -3] for input [1, 4, 1, 1] "
-      "and weight [4, 2, 3, 3]");
-  REQUIRE_THROWS_WITH(
-      conv_transpose2d(x, zeros({4, 2, 3, 3}, DType::Float64)),
-      "[conv_transpose2d] expected float32 or float64 input and weight of one dtype, got float32 and "
-      "float64");
+      "[conv_transpose2d] expected an output of at least 1x1, got -3x-3 from input [1, 4, 1, 1] with weight "
+      "[4, 2, 3, 3], stride [1, 1], padding [3, 3], output_padding [0, 0] and dilation [1, 1]");
+  REQUIRE_THROWS_WITH(conv_transpose2d(x, zeros({4, 2, 3, 3}, DType::Float64)),
+                      "[conv_transpose2d] expected a weight of the input's dtype float32, got float64");
 }

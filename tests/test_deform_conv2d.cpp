@@ -6,6 +6,7 @@
 
 #include "core/core.h"
 #include "core/kernels/deform_conv2d.h"
+#include "core/ops/conv_geometry.h"
 #include "fixtures.h"
 #include "gradcheck.h"
 
@@ -17,7 +18,7 @@ using depthmot::testing::rand_leaf;
 using depthmot::testing::rand_leaf_away;
 using depthmot::testing::sliced_leaf;
 using depthmot::testing::transposed_leaf;
-using kernels::DeformConv2dParams;
+using kernels::ConvGeometry;
 
 namespace {
 
@@ -26,25 +27,6 @@ struct Case {
   double reach;  // offsets lie in (-reach, reach)
 };
 
-DeformConv2dParams params_of(const Case& c) {
-  DeformConv2dParams p;
-  p.n = c.n;
-  p.c_in = c.c_in;
-  p.h = c.h;
-  p.w = c.w;
-  p.c_out = c.c_out;
-  p.kh = c.kh;
-  p.kw = c.kw;
-  p.stride_h = c.sh;
-  p.stride_w = c.sw;
-  p.pad_h = c.ph;
-  p.pad_w = c.pw;
-  p.dil_h = c.dh;
-  p.dil_w = c.dw;
-  p.groups = c.groups;
-  return p;
-}
-
 Conv2dOptions options_of(const Case& c) {
   Conv2dOptions o;
   o.stride = {c.sh, c.sw};
@@ -52,6 +34,11 @@ Conv2dOptions options_of(const Case& c) {
   o.dilation = {c.dh, c.dw};
   o.groups = c.groups;
   return o;
+}
+
+ConvGeometry geometry_of(const Case& c) {
+  return conv_geometry({c.n, c.c_in, c.h, c.w}, {c.c_out, c.c_in / c.groups, c.kh, c.kw}, options_of(c),
+                       "deform_conv2d");
 }
 
 // Offsets in (-reach, reach) whose fractional parts stay in [0.05, 0.95]: the sampling positions (integer
@@ -111,8 +98,8 @@ TEST_CASE("deform_conv2d: fast kernels match the reference", "[deform_conv2d]") 
     for (bool with_mask : {true, false}) {
       CAPTURE(c.n, c.c_in, c.c_out, c.groups, c.h, c.w, c.kh, c.kw, c.sh, c.sw, c.ph, c.pw, c.dh, c.dw,
               with_mask);
-      const DeformConv2dParams p = params_of(c);
-      const int64_t kk = c.kh * c.kw, np = p.h_out() * p.w_out();
+      const ConvGeometry p = geometry_of(c);
+      const int64_t kk = c.kh * c.kw, np = p.out_h * p.out_w;
       REQUIRE(np > 0);
       const int64_t n_in = c.n * c.c_in * c.h * c.w, n_w = c.c_out * (c.c_in / c.groups) * kk;
       const int64_t n_out = c.n * c.c_out * np, n_off = c.n * 2 * kk * np, n_mask = c.n * kk * np;
@@ -185,8 +172,8 @@ TEST_CASE("deform_conv2d: samples outside the image are 0", "[deform_conv2d]") {
 TEST_CASE("deform_conv2d: float64 kernels match the reference", "[deform_conv2d]") {
   Generator gen(3);
   for (const Case& c : {kCases[1], kCases[4], kCases[8], kCases[9]}) {
-    const DeformConv2dParams p = params_of(c);
-    const int64_t kk = c.kh * c.kw, ho = p.h_out(), wo = p.w_out();
+    const ConvGeometry p = geometry_of(c);
+    const int64_t kk = c.kh * c.kw, ho = p.out_h, wo = p.out_w;
     Tensor x = from_vector(uniform<double>(c.n * c.c_in * c.h * c.w, -1, 1, gen), {c.n, c.c_in, c.h, c.w});
     Tensor off = from_vector(offsets<double>(c.n * 2 * kk * ho * wo, c.reach, gen), {c.n, 2 * kk, ho, wo});
     Tensor m = from_vector(uniform<double>(c.n * kk * ho * wo, 0.05, 0.95, gen), {c.n, kk, ho, wo});
@@ -219,8 +206,8 @@ TEST_CASE("deform_conv2d: float64 kernels match the reference", "[deform_conv2d]
 TEST_CASE("deform_conv2d: the op takes strided views and matches the kernels", "[deform_conv2d]") {
   Generator gen(23);
   const Case c = kCases[1];
-  const DeformConv2dParams p = params_of(c);
-  const int64_t kk = c.kh * c.kw, ho = p.h_out(), wo = p.w_out();
+  const ConvGeometry p = geometry_of(c);
+  const int64_t kk = c.kh * c.kw, ho = p.out_h, wo = p.out_w;
   Tensor x =
       from_vector(uniform<float>(c.n * c.c_in * c.h * 2 * c.w, -1, 1, gen), {c.n, c.c_in, c.h, 2 * c.w})
           .slice(3, 0, 2 * c.w, 2);
@@ -304,8 +291,8 @@ TEST_CASE("deform_conv2d: FairMOT's DCN (chunk, cat, sigmoid of the 27-channel c
 TEST_CASE("gradcheck: deform_conv2d", "[gradcheck][deform_conv2d]") {
   const std::vector<double> integers = {-3, -2, -1, 0, 1, 2, 3};
   auto run = [&](const Case& c, Tensor x, Tensor w, bool with_mask, bool with_bias, uint64_t seed) {
-    const DeformConv2dParams p = params_of(c);
-    const int64_t kk = c.kh * c.kw, ho = p.h_out(), wo = p.w_out();
+    const ConvGeometry p = geometry_of(c);
+    const int64_t kk = c.kh * c.kw, ho = p.out_h, wo = p.out_w;
     // Offsets 0.1 away from the integers keep every sample off the kinks of bilinear interpolation.
     Tensor off = rand_leaf_away({c.n, 2 * kk, ho, wo}, integers, 0.1, -c.reach, c.reach, seed);
     Tensor m = rand_leaf({c.n, kk, ho, wo}, 0.1, 0.9, seed + 1);
@@ -354,8 +341,9 @@ TEST_CASE("deform_conv2d: errors name the shapes", "[deform_conv2d][errors]") {
   REQUIRE_THROWS_WITH(deform_conv2d(x, off, zeros({1, 18, 5, 5}), w, Tensor(), o),
                       "[deform_conv2d] expected mask of shape [1, 9, 5, 5] for input [1, 4, 5, 5] and weight "
                       "[6, 4, 3, 3], got [1, 18, 5, 5]");
-  REQUIRE_THROWS_WITH(deform_conv2d(x, off, m, w, zeros({4}), o),
-                      "[deform_conv2d] expected bias of shape [6] for weight [6, 4, 3, 3], got [4]");
+  REQUIRE_THROWS_WITH(
+      deform_conv2d(x, off, m, w, zeros({4}), o),
+      "[deform_conv2d] expected bias of shape [6] for weight [6, 4, 3, 3] and groups = 1, got [4]");
   o.groups = 4;
   REQUIRE_THROWS_WITH(
       deform_conv2d(x, off, m, w, Tensor(), o),
@@ -363,8 +351,8 @@ TEST_CASE("deform_conv2d: errors name the shapes", "[deform_conv2d][errors]") {
       "[6, 4, 3, 3]");
   o.groups = 1;
   REQUIRE_THROWS_WITH(deform_conv2d(x, off.to(DType::Float64), m, w, Tensor(), o),
-                      "[deform_conv2d] expected an offset of dtype float32, got float64");
+                      "[deform_conv2d] expected an offset of the input's dtype float32, got float64");
   REQUIRE_THROWS_WITH(deform_conv2d(zeros({1, 4, 1, 1}), zeros({1, 18, 1, 1}), Tensor(), w),
-                      "[deform_conv2d] expected an input at least as large as the dilated kernel, got input "
-                      "[1, 4, 1, 1] for weight [6, 4, 3, 3] with padding [0, 0] and dilation [1, 1]");
+                      "[deform_conv2d] expected an output of at least 1x1, got 0x0 from input [1, 4, 1, 1] "
+                      "with weight [6, 4, 3, 3], padding [0, 0] and dilation [1, 1]");
 }

@@ -45,7 +45,7 @@ struct Im2col {
 };
 
 // The im2col of the forward pass over the output grid (src is set per image and group).
-Im2col forward_im2col(const Conv2dParams& p) {
+Im2col forward_im2col(const ConvGeometry& p) {
   Im2col g;
   g.h = p.in_h;
   g.w = p.in_w;
@@ -471,7 +471,7 @@ void pack_many(const std::vector<int64_t>& ms, const std::vector<int64_t>& ks, i
 // ---------------------------------------------------------------------------------------------------------
 // The three passes in float.
 
-void forward_f32(const Conv2dParams& p, const float* input, const float* weight, const float* bias,
+void forward_f32(const ConvGeometry& p, const float* input, const float* weight, const float* bias,
                  float* out) {
   const int64_t cig = p.in_per_group(), cog = p.out_per_group(), taps = p.kernel_h * p.kernel_w;
   const int64_t k = cig * taps, in_plane = p.in_h * p.in_w, out_plane = p.out_h * p.out_w;
@@ -517,7 +517,7 @@ struct Phase {
   int64_t grid_h = 0, grid_w = 0;
 };
 
-std::vector<Phase> make_phases(const Conv2dParams& p) {
+std::vector<Phase> make_phases(const ConvGeometry& p) {
   std::vector<Phase> phases;
   for (int64_t r = 0; r < std::min(p.stride_h, p.in_h); ++r)
     for (int64_t c = 0; c < std::min(p.stride_w, p.in_w); ++c) {
@@ -544,7 +544,7 @@ std::vector<Phase> make_phases(const Conv2dParams& p) {
   return phases;
 }
 
-void backward_input_f32(const Conv2dParams& p, const float* grad_out, const float* weight,
+void backward_input_f32(const ConvGeometry& p, const float* grad_out, const float* weight,
                         float* grad_input) {
   const int64_t cig = p.in_per_group(), cog = p.out_per_group(), taps = p.kernel_h * p.kernel_w;
   const int64_t in_plane = p.in_h * p.in_w, out_plane = p.out_h * p.out_w;
@@ -605,7 +605,7 @@ void backward_input_f32(const Conv2dParams& p, const float* grad_out, const floa
   run_gemms(gemms);
 }
 
-void bias_grad_f32(const Conv2dParams& p, const float* grad_out, float* grad_bias) {
+void bias_grad_f32(const ConvGeometry& p, const float* grad_out, float* grad_bias) {
   const int64_t plane = p.out_h * p.out_w;
   parallel_for(p.out_channels, std::max<int64_t>(1, 65536 / std::max<int64_t>(plane * p.batch, 1)),
                [&](int64_t begin, int64_t end) {
@@ -629,7 +629,7 @@ void bias_grad_f32(const Conv2dParams& p, const float* grad_out, float* grad_bia
 // micro-kernel, reducing over pixel blocks of kGemmPixels: A = the grad_out block (channels x pixels, packed
 // by sgemm_pack_a), B = im2col^T (pixels x weight columns; im2col rows packed, then transposed by
 // sgemm_pack_b); weight tiles accumulate over the blocks. Threads own disjoint panels of weight columns.
-void backward_weight_gemm_f32(const Conv2dParams& p, const float* input, const float* grad_out,
+void backward_weight_gemm_f32(const ConvGeometry& p, const float* input, const float* grad_out,
                               float* grad_weight) {
   const int64_t cig = p.in_per_group(), cog = p.out_per_group(), taps = p.kernel_h * p.kernel_w;
   const int64_t k = cig * taps, in_plane = p.in_h * p.in_w, out_plane = p.out_h * p.out_w;
@@ -681,7 +681,7 @@ void backward_weight_gemm_f32(const Conv2dParams& p, const float* input, const f
 // dot micro-kernel, threads owning disjoint weight columns (c, t). With unit stride along x an im2col row is
 // a shifted input row, read in place (blocks of whole output rows); otherwise blocks of pixels are packed.
 // The 4 x 6 tiles carry unreduced partial sums across blocks when there are several.
-void backward_weight_f32(const Conv2dParams& p, const float* input, const float* grad_out,
+void backward_weight_f32(const ConvGeometry& p, const float* input, const float* grad_out,
                          float* grad_weight) {
   const int64_t cig = p.in_per_group(), cog = p.out_per_group(), taps = p.kernel_h * p.kernel_w;
   const int64_t k = cig * taps, in_plane = p.in_h * p.in_w, out_plane = p.out_h * p.out_w;
@@ -771,30 +771,30 @@ void backward_weight_f32(const Conv2dParams& p, const float* input, const float*
 }  // namespace
 
 template <>
-void conv2d_forward<float>(const Conv2dParams& p, const float* input, const float* weight, const float* bias,
-                           float* out) {
-  if (conv2d_cv_forward_applicable(p)) return conv2d_cv_forward(p, input, weight, bias, out);
+void conv2d_forward<float>(const ConvGeometry& p, const float* input, const float* weight, const float* bias,
+                           float* out, const WeightIdentity& weight_id) {
+  if (conv2d_cv_forward_applicable(p)) return conv2d_cv_forward(p, input, weight, bias, out, weight_id);
   forward_f32(p, input, weight, bias, out);
 }
 template <>
-void conv2d_forward<double>(const Conv2dParams& p, const double* input, const double* weight,
-                            const double* bias, double* out) {
+void conv2d_forward<double>(const ConvGeometry& p, const double* input, const double* weight,
+                            const double* bias, double* out, const WeightIdentity&) {
   conv2d_forward_ref(p, input, weight, bias, out);
 }
 template <>
-void conv2d_backward_input<float>(const Conv2dParams& p, const float* grad_out, const float* weight,
+void conv2d_backward_input<float>(const ConvGeometry& p, const float* grad_out, const float* weight,
                                   float* grad_input) {
   if (conv2d_cv_backward_input_applicable(p))
     return conv2d_cv_backward_input(p, grad_out, weight, grad_input);
   backward_input_f32(p, grad_out, weight, grad_input);
 }
 template <>
-void conv2d_backward_input<double>(const Conv2dParams& p, const double* grad_out, const double* weight,
+void conv2d_backward_input<double>(const ConvGeometry& p, const double* grad_out, const double* weight,
                                    double* grad_input) {
   conv2d_backward_input_ref(p, grad_out, weight, grad_input);
 }
 template <>
-void conv2d_backward_weight<float>(const Conv2dParams& p, const float* input, const float* grad_out,
+void conv2d_backward_weight<float>(const ConvGeometry& p, const float* input, const float* grad_out,
                                    float* grad_weight, float* grad_bias) {
   if (grad_weight) {
     // The GEMM form wins from 32 output channels per group on (measured); below, the in-place dot form.
@@ -809,7 +809,7 @@ void conv2d_backward_weight<float>(const Conv2dParams& p, const float* input, co
   if (grad_bias) bias_grad_f32(p, grad_out, grad_bias);
 }
 template <>
-void conv2d_backward_weight<double>(const Conv2dParams& p, const double* input, const double* grad_out,
+void conv2d_backward_weight<double>(const ConvGeometry& p, const double* input, const double* grad_out,
                                     double* grad_weight, double* grad_bias) {
   conv2d_backward_weight_ref(p, input, grad_out, grad_weight, grad_bias);
 }

@@ -28,48 +28,37 @@
 
 #include <cstdint>
 
+#include "core/kernels/conv_geometry.h"
+
 namespace depthmot::core::kernels {
 
-struct Conv2dParams {
-  int64_t batch = 1, in_channels = 1, in_h = 1, in_w = 1;
-  int64_t out_channels = 1, kernel_h = 1, kernel_w = 1;
-  int64_t stride_h = 1, stride_w = 1, pad_h = 0, pad_w = 0, dil_h = 1, dil_w = 1;
-  int64_t groups = 1;
-  int64_t out_h = 1, out_w = 1;  // set by conv2d_output_size
-  /// Identity of the weight's contents (storage id, element offset, version; id 0 = unknown). When set,
-  /// the forward may reuse weights it packed before for the same contents (inference: the weights do not
-  /// change between frames); the caller guarantees that equal identities mean equal values.
-  uint64_t weight_id = 0, weight_version = 0;
-  int64_t weight_offset = 0;
-
-  int64_t in_per_group() const { return in_channels / groups; }
-  int64_t out_per_group() const { return out_channels / groups; }
-  /// Multiply-adds of one forward pass (the FLOP count is twice this).
-  int64_t macs() const { return batch * out_channels * out_h * out_w * in_per_group() * kernel_h * kernel_w; }
+/// Identity of a weight's contents (storage id, element offset, version; id 0 = unknown). When set, the
+/// forward may reuse weights it packed before for the same contents (inference: the weights do not change
+/// between frames); the caller guarantees that equal identities mean equal values.
+struct WeightIdentity {
+  uint64_t id = 0, version = 0;
+  int64_t offset = 0;
 };
-
-/// Fills out_h / out_w from the other fields: (in + 2 pad - dil (k - 1) - 1) / stride + 1 (floor division;
-/// the result may be < 1, which callers must reject).
-void conv2d_output_size(Conv2dParams& p);
 
 /// out = conv(input, weight) + bias (bias may be null).
 template <class T>
-void conv2d_forward(const Conv2dParams& p, const T* input, const T* weight, const T* bias, T* out);
+void conv2d_forward(const ConvGeometry& p, const T* input, const T* weight, const T* bias, T* out,
+                    const WeightIdentity& weight_id = {});
 /// grad_input = d<out, grad_out>/d input (overwritten).
 template <class T>
-void conv2d_backward_input(const Conv2dParams& p, const T* grad_out, const T* weight, T* grad_input);
+void conv2d_backward_input(const ConvGeometry& p, const T* grad_out, const T* weight, T* grad_input);
 /// grad_weight (may be null) and grad_bias (may be null) of <out, grad_out>, overwritten.
 template <class T>
-void conv2d_backward_weight(const Conv2dParams& p, const T* input, const T* grad_out, T* grad_weight,
+void conv2d_backward_weight(const ConvGeometry& p, const T* input, const T* grad_out, T* grad_weight,
                             T* grad_bias);
 
 /// Naive loop twins of the three passes (the test oracle; the float64 path). Sums in double for float.
 template <class T>
-void conv2d_forward_ref(const Conv2dParams& p, const T* input, const T* weight, const T* bias, T* out);
+void conv2d_forward_ref(const ConvGeometry& p, const T* input, const T* weight, const T* bias, T* out);
 template <class T>
-void conv2d_backward_input_ref(const Conv2dParams& p, const T* grad_out, const T* weight, T* grad_input);
+void conv2d_backward_input_ref(const ConvGeometry& p, const T* grad_out, const T* weight, T* grad_input);
 template <class T>
-void conv2d_backward_weight_ref(const Conv2dParams& p, const T* input, const T* grad_out, T* grad_weight,
+void conv2d_backward_weight_ref(const ConvGeometry& p, const T* input, const T* grad_out, T* grad_weight,
                                 T* grad_bias);
 
 }  // namespace depthmot::core::kernels

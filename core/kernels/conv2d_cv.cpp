@@ -306,18 +306,16 @@ void run_convs(const std::vector<CvConv>& convs) {
 }
 
 // Packed forward weights kept across calls for weights that do not change (inference), keyed by the
-// caller's contents identity (Conv2dParams::weight_id / version / offset) and the geometry. Least recently
-// used entries go once the total passes kCacheBytes.
+// caller's contents identity (WeightIdentity) and the geometry. Least recently used entries go once the
+// total passes kCacheBytes.
 class PackedWeightCache {
  public:
   static constexpr size_t kCacheBytes = size_t(512) << 20;
 
   // The packed weights of p (all groups, [group][block][tap][c][32]), packing them on a miss.
-  const float* get(const Conv2dParams& p, const float* weight) {
-    const std::array<int64_t, 8> key{int64_t(p.weight_id), int64_t(p.weight_version),
-                                     p.weight_offset,      p.out_channels,
-                                     p.in_per_group(),     p.kernel_h,
-                                     p.kernel_w,           p.groups};
+  const float* get(const ConvGeometry& p, const WeightIdentity& id, const float* weight) {
+    const std::array<int64_t, 8> key{int64_t(id.id),   int64_t(id.version), id.offset,  p.out_channels,
+                                     p.in_per_group(), p.kernel_h,          p.kernel_w, p.groups};
     std::lock_guard<std::mutex> lock(mutex_);
     for (auto it = entries_.begin(); it != entries_.end(); ++it)
       if (it->key == key) {
@@ -370,7 +368,7 @@ PackedWeightCache& packed_weight_cache() {
 
 }  // namespace
 
-bool conv2d_cv_forward_applicable(const Conv2dParams& p) {
+bool conv2d_cv_forward_applicable(const ConvGeometry& p) {
   // A deep 1x1 conv over a large image is a plain GEMM streaming whole input rows, which the implicit-GEMM
   // kernel does faster (measured: 256 -> 128 at 152 x 272); small images and shallow 1x1 convs stay here.
   const bool deep_1x1 = p.kernel_h * p.kernel_w == 1 && p.stride_h == 1 && p.stride_w == 1 &&
@@ -378,10 +376,10 @@ bool conv2d_cv_forward_applicable(const Conv2dParams& p) {
   return !deep_1x1 && p.out_per_group() % kCvBlock == 0 && p.kernel_h <= 64 && p.out_h > 0 && p.out_w > 0;
 }
 
-void conv2d_cv_forward(const Conv2dParams& p, const float* input, const float* weight, const float* bias,
-                       float* out) {
+void conv2d_cv_forward(const ConvGeometry& p, const float* input, const float* weight, const float* bias,
+                       float* out, const WeightIdentity& weight_id) {
   const int64_t cig = p.in_per_group(), cog = p.out_per_group(), taps = p.kernel_h * p.kernel_w;
-  const float* packed = p.weight_id ? packed_weight_cache().get(p, weight) : nullptr;
+  const float* packed = weight_id.id ? packed_weight_cache().get(p, weight_id, weight) : nullptr;
   std::vector<CvConv> convs;
   for (int64_t n = 0; n < p.batch; ++n)
     for (int64_t g = 0; g < p.groups; ++g) {
@@ -407,12 +405,12 @@ void conv2d_cv_forward(const Conv2dParams& p, const float* input, const float* w
   run_convs(convs);
 }
 
-bool conv2d_cv_backward_input_applicable(const Conv2dParams& p) {
+bool conv2d_cv_backward_input_applicable(const ConvGeometry& p) {
   return p.stride_h == 1 && p.stride_w == 1 && p.in_per_group() % kCvBlock == 0 && p.kernel_h <= 64 &&
          p.out_h > 0 && p.out_w > 0;
 }
 
-void conv2d_cv_backward_input(const Conv2dParams& p, const float* grad_out, const float* weight,
+void conv2d_cv_backward_input(const ConvGeometry& p, const float* grad_out, const float* weight,
                               float* grad_input) {
   const int64_t cig = p.in_per_group(), cog = p.out_per_group(), kh = p.kernel_h, kw = p.kernel_w;
   const int64_t taps = kh * kw;
@@ -441,14 +439,15 @@ void conv2d_cv_backward_input(const Conv2dParams& p, const float* grad_out, cons
 
 #else  // no AVX-512: never applicable
 
-bool conv2d_cv_forward_applicable(const Conv2dParams&) {
+bool conv2d_cv_forward_applicable(const ConvGeometry&) {
   return false;
 }
-void conv2d_cv_forward(const Conv2dParams&, const float*, const float*, const float*, float*) {}
-bool conv2d_cv_backward_input_applicable(const Conv2dParams&) {
+void conv2d_cv_forward(const ConvGeometry&, const float*, const float*, const float*, float*,
+                       const WeightIdentity&) {}
+bool conv2d_cv_backward_input_applicable(const ConvGeometry&) {
   return false;
 }
-void conv2d_cv_backward_input(const Conv2dParams&, const float*, const float*, float*) {}
+void conv2d_cv_backward_input(const ConvGeometry&, const float*, const float*, float*) {}
 
 #endif
 

@@ -13,22 +13,22 @@ namespace depthmot::core::kernels {
 inline constexpr int64_t kCvBlock = 32;
 
 /// True when conv2d_cv_forward handles p (AVX-512 build, out_per_group a multiple of kCvBlock, ...).
-bool conv2d_cv_forward_applicable(const Conv2dParams& p);
+bool conv2d_cv_forward_applicable(const ConvGeometry& p);
 /// out = conv(input, weight) + bias (bias may be null); requires conv2d_cv_forward_applicable(p).
-void conv2d_cv_forward(const Conv2dParams& p, const float* input, const float* weight, const float* bias,
-                       float* out);
+void conv2d_cv_forward(const ConvGeometry& p, const float* input, const float* weight, const float* bias,
+                       float* out, const WeightIdentity& weight_id);
 
 /// True when conv2d_cv_backward_input handles p (stride 1; in_per_group a multiple of kCvBlock, ...).
-bool conv2d_cv_backward_input_applicable(const Conv2dParams& p);
+bool conv2d_cv_backward_input_applicable(const ConvGeometry& p);
 /// grad_input (overwritten) of a stride-1 conv: the forward kernel on grad_out with the flipped,
 /// transposed weight.
-void conv2d_cv_backward_input(const Conv2dParams& p, const float* grad_out, const float* weight,
+void conv2d_cv_backward_input(const ConvGeometry& p, const float* grad_out, const float* weight,
                               float* grad_input);
 
 /// True when conv2d_cv_backward_weight handles p.
-bool conv2d_cv_backward_weight_applicable(const Conv2dParams& p);
+bool conv2d_cv_backward_weight_applicable(const ConvGeometry& p);
 /// grad_weight (overwritten, OIHW) = sum over images and output pixels of grad_out x im2col(input).
-void conv2d_cv_backward_weight(const Conv2dParams& p, const float* input, const float* grad_out,
+void conv2d_cv_backward_weight(const ConvGeometry& p, const float* input, const float* grad_out,
                                float* grad_weight);
 
 }  // namespace depthmot::core::kernels

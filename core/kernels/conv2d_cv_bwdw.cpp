@@ -143,7 +143,7 @@ void valid_range(int64_t out, int64_t size, int64_t stride, int64_t off, int64_t
 }  // namespace
 #endif
 
-bool conv2d_cv_backward_weight_applicable(const Conv2dParams& p) {
+bool conv2d_cv_backward_weight_applicable(const ConvGeometry& p) {
 #if defined(__AVX512F__)
   if (p.groups < 1 || p.out_per_group() < kCvBlock || p.out_per_group() % kCvBlock != 0 ||
       p.in_per_group() < 1)
@@ -160,7 +160,7 @@ bool conv2d_cv_backward_weight_applicable(const Conv2dParams& p) {
 #endif
 }
 
-void conv2d_cv_backward_weight(const Conv2dParams& p, const float* input, const float* grad_out,
+void conv2d_cv_backward_weight(const ConvGeometry& p, const float* input, const float* grad_out,
                                float* grad_weight) {
 #if defined(__AVX512F__)
   const int64_t cig = p.in_per_group(), cog = p.out_per_group(), taps = p.kernel_h * p.kernel_w;
@@ -185,7 +185,8 @@ void conv2d_cv_backward_weight(const Conv2dParams& p, const float* input, const 
     return octets >= chunks ? octets * chunk / chunks * taps : tiles * chunk / chunks;
   };
   const int64_t items = co_items * chunks;
-  const int64_t work = p.macs() / std::max<int64_t>(items, 1);
+  const int64_t macs = p.batch * p.out_channels * p.out_h * p.out_w * cig * taps;
+  const int64_t work = macs / std::max<int64_t>(items, 1);
   parallel_for(
       items, std::max<int64_t>(1, (int64_t(1) << 22) / std::max<int64_t>(work, 1)),
       [&](int64_t begin, int64_t end) {

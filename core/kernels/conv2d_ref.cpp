@@ -8,15 +8,6 @@
 
 namespace depthmot::core::kernels {
 
-void conv2d_output_size(Conv2dParams& p) {
-  auto out = [](int64_t in, int64_t pad, int64_t dil, int64_t k, int64_t stride) {
-    const int64_t span = in + 2 * pad - dil * (k - 1) - 1;
-    return span < 0 ? 0 : span / stride + 1;
-  };
-  p.out_h = out(p.in_h, p.pad_h, p.dil_h, p.kernel_h, p.stride_h);
-  p.out_w = out(p.in_w, p.pad_w, p.dil_w, p.kernel_w, p.stride_w);
-}
-
 namespace {
 // Work per parallel item large enough to be worth a thread.
 int64_t grain(int64_t work_per_item) {
@@ -25,7 +16,7 @@ int64_t grain(int64_t work_per_item) {
 }  // namespace
 
 template <class T>
-void conv2d_forward_ref(const Conv2dParams& p, const T* input, const T* weight, const T* bias, T* out) {
+void conv2d_forward_ref(const ConvGeometry& p, const T* input, const T* weight, const T* bias, T* out) {
   const int64_t cig = p.in_per_group(), cog = p.out_per_group();
   const int64_t kh = p.kernel_h, kw = p.kernel_w;
   const int64_t work = p.out_h * p.out_w * cig * kh * kw;
@@ -57,7 +48,7 @@ void conv2d_forward_ref(const Conv2dParams& p, const T* input, const T* weight, 
 }
 
 template <class T>
-void conv2d_backward_input_ref(const Conv2dParams& p, const T* grad_out, const T* weight, T* grad_input) {
+void conv2d_backward_input_ref(const ConvGeometry& p, const T* grad_out, const T* weight, T* grad_input) {
   const int64_t cig = p.in_per_group(), cog = p.out_per_group();
   const int64_t kh = p.kernel_h, kw = p.kernel_w;
   const int64_t work = p.out_h * p.out_w * cog * kh * kw;
@@ -92,7 +83,7 @@ void conv2d_backward_input_ref(const Conv2dParams& p, const T* grad_out, const T
 }
 
 template <class T>
-void conv2d_backward_weight_ref(const Conv2dParams& p, const T* input, const T* grad_out, T* grad_weight,
+void conv2d_backward_weight_ref(const ConvGeometry& p, const T* input, const T* grad_out, T* grad_weight,
                                 T* grad_bias) {
   const int64_t cig = p.in_per_group(), cog = p.out_per_group();
   const int64_t kh = p.kernel_h, kw = p.kernel_w;
@@ -132,9 +123,9 @@ void conv2d_backward_weight_ref(const Conv2dParams& p, const T* input, const T* 
 }
 
 #define DM_INSTANTIATE(T)                                                                     \
-  template void conv2d_forward_ref<T>(const Conv2dParams&, const T*, const T*, const T*, T*); \
-  template void conv2d_backward_input_ref<T>(const Conv2dParams&, const T*, const T*, T*);    \
-  template void conv2d_backward_weight_ref<T>(const Conv2dParams&, const T*, const T*, T*, T*);
+  template void conv2d_forward_ref<T>(const ConvGeometry&, const T*, const T*, const T*, T*); \
+  template void conv2d_backward_input_ref<T>(const ConvGeometry&, const T*, const T*, T*);    \
+  template void conv2d_backward_weight_ref<T>(const ConvGeometry&, const T*, const T*, T*, T*);
 DM_INSTANTIATE(float)
 DM_INSTANTIATE(double)
 #undef DM_INSTANTIATE

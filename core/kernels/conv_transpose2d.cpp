@@ -239,40 +239,39 @@ void for_tasks(int64_t n, int64_t grain, Fn&& fn) {
 }
 
 template <class T>
-void direct_forward(const ConvTranspose2dParams& p, const T* input, const T* weight, const T* bias,
-                    T* output) {
-  const int64_t cig = p.c_in_per_group(), cog = p.c_out_per_group(), ho = p.h_out(), wo = p.w_out();
-  const int64_t hw = p.h * p.w, sw = p.stride_w;
-  const ForwardTapsX tx = forward_taps_x(p.w, wo, p.kw, sw, p.pad_w, p.dil_w);
-  const ForwardTapsY ty = forward_taps_y(p.h, ho, p.kh, p.stride_h, p.pad_h, p.dil_h);
-  const int64_t work = cig * cog * ho * wo * p.kh * p.kw / (p.stride_h * p.stride_w) + cig * hw;
-  for_tasks(p.n * p.groups, grain_for(work), [&](int64_t begin, int64_t end) {
-    T* planes = scratch<T>(size_t(cig * p.h * tx.length), 0);
+void direct_forward(const ConvGeometry& p, const T* input, const T* weight, const T* bias, T* output) {
+  const int64_t cig = p.in_per_group(), cog = p.out_per_group(), ho = p.out_h, wo = p.out_w;
+  const int64_t hw = p.in_h * p.in_w, sw = p.stride_w;
+  const ForwardTapsX tx = forward_taps_x(p.in_w, wo, p.kernel_w, sw, p.pad_w, p.dil_w);
+  const ForwardTapsY ty = forward_taps_y(p.in_h, ho, p.kernel_h, p.stride_h, p.pad_h, p.dil_h);
+  const int64_t work = cig * cog * ho * wo * p.kernel_h * p.kernel_w / (p.stride_h * p.stride_w) + cig * hw;
+  for_tasks(p.batch * p.groups, grain_for(work), [&](int64_t begin, int64_t end) {
+    T* planes = scratch<T>(size_t(cig * p.in_h * tx.length), 0);
     T* tmp = scratch<T>(size_t(sw * tx.q_max), 1);
-    TapList<T> taps(cig * p.kh * p.kw);
+    TapList<T> taps(cig * p.kernel_h * p.kernel_w);
     for (int64_t task = begin; task < end; ++task) {
       const int64_t n = task / p.groups, g = task % p.groups;
       for (int64_t cl = 0; cl < cig; ++cl) {
-        const T* src = input + (n * p.c_in + g * cig + cl) * hw;
-        for (int64_t iy = 0; iy < p.h; ++iy) {
-          T* row = planes + (cl * p.h + iy) * tx.length;
+        const T* src = input + (n * p.in_channels + g * cig + cl) * hw;
+        for (int64_t iy = 0; iy < p.in_h; ++iy) {
+          T* row = planes + (cl * p.in_h + iy) * tx.length;
           std::fill(row, row + tx.margin, T(0));
-          std::copy(src + iy * p.w, src + (iy + 1) * p.w, row + tx.margin);
-          std::fill(row + tx.margin + p.w, row + tx.length, T(0));
+          std::copy(src + iy * p.in_w, src + (iy + 1) * p.in_w, row + tx.margin);
+          std::fill(row + tx.margin + p.in_w, row + tx.length, T(0));
         }
       }
       for (int64_t ol = 0; ol < cog; ++ol) {
         const int64_t co = g * cog + ol;
         const T b = bias ? bias[co] : T(0);
-        T* out_plane = output + (n * p.c_out + co) * ho * wo;
+        T* out_plane = output + (n * p.out_channels + co) * ho * wo;
         for (int64_t oy = 0; oy < ho; ++oy) {
           for (int64_t r = 0; r < sw; ++r) {
             taps.size = 0;
             for (int64_t cl = 0; cl < cig; ++cl)
               for (int64_t j = ty.first[size_t(oy)]; j < ty.first[size_t(oy) + 1]; ++j) {
                 const int64_t ky = ty.ky[size_t(j)];
-                const T* row = planes + (cl * p.h + ty.iy[size_t(j)]) * tx.length + tx.margin;
-                const T* wk = weight + (((g * cig + cl) * cog + ol) * p.kh + ky) * p.kw;
+                const T* row = planes + (cl * p.in_h + ty.iy[size_t(j)]) * tx.length + tx.margin;
+                const T* wk = weight + (((g * cig + cl) * cog + ol) * p.kernel_h + ky) * p.kernel_w;
                 for (const auto& tap : tx.phase[size_t(r)]) taps.push(row + tap.m, wk[tap.kx]);
               }
             if (sw == 1) {  // a single phase: straight into the output row
@@ -291,39 +290,38 @@ void direct_forward(const ConvTranspose2dParams& p, const T* input, const T* wei
 }
 
 template <class T>
-void direct_backward_input(const ConvTranspose2dParams& p, const T* grad_output, const T* weight,
-                           T* grad_input) {
-  const int64_t cig = p.c_in_per_group(), cog = p.c_out_per_group(), ho = p.h_out(), wo = p.w_out();
+void direct_backward_input(const ConvGeometry& p, const T* grad_output, const T* weight, T* grad_input) {
+  const int64_t cig = p.in_per_group(), cog = p.out_per_group(), ho = p.out_h, wo = p.out_w;
   const int64_t sw = p.stride_w;
-  const BackwardTapsX tx = backward_taps_x(p.w, p.kw, sw, p.pad_w, p.dil_w);
+  const BackwardTapsX tx = backward_taps_x(p.in_w, p.kernel_w, sw, p.pad_w, p.dil_w);
   const int64_t row_len = sw * tx.length;  // one split output row: all its phases
-  const int64_t work = cig * cog * p.h * p.w * p.kh * p.kw + cog * ho * row_len;
-  for_tasks(p.n * p.groups, grain_for(work), [&](int64_t begin, int64_t end) {
+  const int64_t work = cig * cog * p.in_h * p.in_w * p.kernel_h * p.kernel_w + cog * ho * row_len;
+  for_tasks(p.batch * p.groups, grain_for(work), [&](int64_t begin, int64_t end) {
     T* split = scratch<T>(size_t(cog * ho * row_len), 0);
     T* pad_buf = scratch<T>(size_t(row_len), 1);
-    TapList<T> taps(cog * p.kh * p.kw);
+    TapList<T> taps(cog * p.kernel_h * p.kernel_w);
     for (int64_t task = begin; task < end; ++task) {
       const int64_t n = task / p.groups, g = task % p.groups;
       for (int64_t ol = 0; ol < cog; ++ol) {
-        const T* src = grad_output + (n * p.c_out + g * cog + ol) * ho * wo;
+        const T* src = grad_output + (n * p.out_channels + g * cog + ol) * ho * wo;
         for (int64_t oy = 0; oy < ho; ++oy)
           split_row(src + oy * wo, wo, tx, sw, pad_buf, split + (ol * ho + oy) * row_len);
       }
       for (int64_t cl = 0; cl < cig; ++cl) {
         const int64_t ci = g * cig + cl;
-        T* dst = grad_input + (n * p.c_in + ci) * p.h * p.w;
-        for (int64_t iy = 0; iy < p.h; ++iy) {
+        T* dst = grad_input + (n * p.in_channels + ci) * p.in_h * p.in_w;
+        for (int64_t iy = 0; iy < p.in_h; ++iy) {
           taps.size = 0;
           for (int64_t ol = 0; ol < cog; ++ol)
-            for (int64_t ky = 0; ky < p.kh; ++ky) {
+            for (int64_t ky = 0; ky < p.kernel_h; ++ky) {
               const int64_t oy = iy * p.stride_h - p.pad_h + ky * p.dil_h;
               if (oy < 0 || oy >= ho) continue;
               const T* base = split + (ol * ho + oy) * row_len;
-              const T* wk = weight + ((ci * cog + ol) * p.kh + ky) * p.kw;
-              for (int64_t kx = 0; kx < p.kw; ++kx)
+              const T* wk = weight + ((ci * cog + ol) * p.kernel_h + ky) * p.kernel_w;
+              for (int64_t kx = 0; kx < p.kernel_w; ++kx)
                 taps.push(base + tx.r[size_t(kx)] * tx.length + tx.c[size_t(kx)], wk[kx]);
             }
-          sum_taps(p.w, taps.size, taps.src, taps.w, dst + iy * p.w, false);
+          sum_taps(p.in_w, taps.size, taps.src, taps.w, dst + iy * p.in_w, false);
         }
       }
     }
@@ -342,15 +340,14 @@ void dot_lanes(int64_t n, const T* __restrict x, const T* __restrict y, T* __res
 }
 
 template <class T>
-void direct_backward_weight(const ConvTranspose2dParams& p, const T* input, const T* grad_output,
-                            T* grad_weight) {
-  const int64_t cig = p.c_in_per_group(), cog = p.c_out_per_group(), ho = p.h_out(), wo = p.w_out();
-  const int64_t sw = p.stride_w, kk = p.kh * p.kw;
-  const BackwardTapsX tx = backward_taps_x(p.w, p.kw, sw, p.pad_w, p.dil_w);
+void direct_backward_weight(const ConvGeometry& p, const T* input, const T* grad_output, T* grad_weight) {
+  const int64_t cig = p.in_per_group(), cog = p.out_per_group(), ho = p.out_h, wo = p.out_w;
+  const int64_t sw = p.stride_w, kk = p.kernel_h * p.kernel_w;
+  const BackwardTapsX tx = backward_taps_x(p.in_w, p.kernel_w, sw, p.pad_w, p.dil_w);
   const int64_t row_len = sw * tx.length;
   // One task per output channel: it owns grad_weight[:, co % cog] of its group, summed over images in order.
-  const int64_t work = p.n * (cig * p.h * p.w * kk + ho * row_len);
-  for_tasks(p.c_out, grain_for(work), [&](int64_t begin, int64_t end) {
+  const int64_t work = p.batch * (cig * p.in_h * p.in_w * kk + ho * row_len);
+  for_tasks(p.out_channels, grain_for(work), [&](int64_t begin, int64_t end) {
     T* split = scratch<T>(size_t(ho * row_len), 0);
     T* pad_buf = scratch<T>(size_t(row_len), 1);
     double* acc = scratch<double>(size_t(cig * kk), 3);  // slot 3: T may be double too
@@ -358,22 +355,23 @@ void direct_backward_weight(const ConvTranspose2dParams& p, const T* input, cons
     for (int64_t co = begin; co < end; ++co) {
       const int64_t g = co / cog, ol = co % cog;
       std::fill(acc, acc + cig * kk, 0.0);
-      for (int64_t n = 0; n < p.n; ++n) {
-        const T* src = grad_output + (n * p.c_out + co) * ho * wo;
+      for (int64_t n = 0; n < p.batch; ++n) {
+        const T* src = grad_output + (n * p.out_channels + co) * ho * wo;
         for (int64_t oy = 0; oy < ho; ++oy)
           split_row(src + oy * wo, wo, tx, sw, pad_buf, split + oy * row_len);
         std::fill(part, part + cig * kk * kLanes, T(0));
         for (int64_t cl = 0; cl < cig; ++cl) {
-          const T* in_plane = input + (n * p.c_in + g * cig + cl) * p.h * p.w;
-          for (int64_t iy = 0; iy < p.h; ++iy) {
-            for (int64_t ky = 0; ky < p.kh; ++ky) {
+          const T* in_plane = input + (n * p.in_channels + g * cig + cl) * p.in_h * p.in_w;
+          for (int64_t iy = 0; iy < p.in_h; ++iy) {
+            for (int64_t ky = 0; ky < p.kernel_h; ++ky) {
               const int64_t oy = iy * p.stride_h - p.pad_h + ky * p.dil_h;
               if (oy < 0 || oy >= ho) continue;
               const T* base = split + oy * row_len;
-              const int64_t t0 = (cl * p.kh + ky) * p.kw;
-              for (int64_t kx = 0; kx < p.kw; ++kx)
-                dot_lanes(p.w, in_plane + iy * p.w, base + tx.r[size_t(kx)] * tx.length + tx.c[size_t(kx)],
-                          part + (t0 + kx) * kLanes, acc[t0 + kx]);
+              const int64_t t0 = (cl * p.kernel_h + ky) * p.kernel_w;
+              for (int64_t kx = 0; kx < p.kernel_w; ++kx)
+                dot_lanes(p.in_w, in_plane + iy * p.in_w,
+                          base + tx.r[size_t(kx)] * tx.length + tx.c[size_t(kx)], part + (t0 + kx) * kLanes,
+                          acc[t0 + kx]);
             }
           }
         }
@@ -393,23 +391,23 @@ void direct_backward_weight(const ConvTranspose2dParams& p, const T* input, cons
 // output plane(s) of one group += col2im(col): parallel over output channels, so no two threads add into
 // the same element.
 template <class T>
-void col2im_add(const ConvTranspose2dParams& p, const T* col, T* out_group) {
-  const int64_t cog = p.c_out_per_group(), ho = p.h_out(), wo = p.w_out(), hw = p.h * p.w;
-  parallel_for(cog, grain_for(p.kh * p.kw * hw), [&](int64_t begin, int64_t end) {
+void col2im_add(const ConvGeometry& p, const T* col, T* out_group) {
+  const int64_t cog = p.out_per_group(), ho = p.out_h, wo = p.out_w, hw = p.in_h * p.in_w;
+  parallel_for(cog, grain_for(p.kernel_h * p.kernel_w * hw), [&](int64_t begin, int64_t end) {
     for (int64_t ol = begin; ol < end; ++ol) {
       T* plane = out_group + ol * ho * wo;
-      for (int64_t ky = 0; ky < p.kh; ++ky)
-        for (int64_t kx = 0; kx < p.kw; ++kx) {
-          const T* c = col + ((ol * p.kh + ky) * p.kw + kx) * hw;
+      for (int64_t ky = 0; ky < p.kernel_h; ++ky)
+        for (int64_t kx = 0; kx < p.kernel_w; ++kx) {
+          const T* c = col + ((ol * p.kernel_h + ky) * p.kernel_w + kx) * hw;
           const int64_t x0 = kx * p.dil_w - p.pad_w;
           // Valid ix: 0 <= ix stride + x0 < wo.
           const int64_t ix_lo = std::max<int64_t>(0, (-x0 + p.stride_w - 1) / p.stride_w);
-          const int64_t ix_hi = std::min<int64_t>(p.w, floor_div(wo - 1 - x0, p.stride_w) + 1);
-          for (int64_t iy = 0; iy < p.h; ++iy) {
+          const int64_t ix_hi = std::min<int64_t>(p.in_w, floor_div(wo - 1 - x0, p.stride_w) + 1);
+          for (int64_t iy = 0; iy < p.in_h; ++iy) {
             const int64_t oy = iy * p.stride_h - p.pad_h + ky * p.dil_h;
             if (oy < 0 || oy >= ho) continue;
             T* orow = plane + oy * wo;
-            const T* crow = c + iy * p.w;
+            const T* crow = c + iy * p.in_w;
             for (int64_t ix = ix_lo; ix < ix_hi; ++ix) orow[ix * p.stride_w + x0] += crow[ix];
           }
         }
@@ -419,24 +417,24 @@ void col2im_add(const ConvTranspose2dParams& p, const T* col, T* out_group) {
 
 // col[(ol, ky, kx), (iy, ix)] = grad_output of the group at the tap position, 0 outside.
 template <class T>
-void im2col(const ConvTranspose2dParams& p, const T* gout_group, T* col) {
-  const int64_t cog = p.c_out_per_group(), ho = p.h_out(), wo = p.w_out(), hw = p.h * p.w;
-  const int64_t kk = p.kh * p.kw;
+void im2col(const ConvGeometry& p, const T* gout_group, T* col) {
+  const int64_t cog = p.out_per_group(), ho = p.out_h, wo = p.out_w, hw = p.in_h * p.in_w;
+  const int64_t kk = p.kernel_h * p.kernel_w;
   parallel_for(cog * kk, grain_for(hw), [&](int64_t begin, int64_t end) {
     for (int64_t row = begin; row < end; ++row) {
-      const int64_t ol = row / kk, ky = (row % kk) / p.kw, kx = row % p.kw;
+      const int64_t ol = row / kk, ky = (row % kk) / p.kernel_w, kx = row % p.kernel_w;
       const T* plane = gout_group + ol * ho * wo;
       T* c = col + row * hw;
       const int64_t x0 = kx * p.dil_w - p.pad_w;
-      for (int64_t iy = 0; iy < p.h; ++iy) {
+      for (int64_t iy = 0; iy < p.in_h; ++iy) {
         const int64_t oy = iy * p.stride_h - p.pad_h + ky * p.dil_h;
-        T* crow = c + iy * p.w;
+        T* crow = c + iy * p.in_w;
         if (oy < 0 || oy >= ho) {
-          std::fill(crow, crow + p.w, T(0));
+          std::fill(crow, crow + p.in_w, T(0));
           continue;
         }
         const T* orow = plane + oy * wo;
-        for (int64_t ix = 0; ix < p.w; ++ix) {
+        for (int64_t ix = 0; ix < p.in_w; ++ix) {
           const int64_t ox = ix * p.stride_w + x0;
           crow[ix] = (ox >= 0 && ox < wo) ? orow[ox] : T(0);
         }
@@ -446,13 +444,13 @@ void im2col(const ConvTranspose2dParams& p, const T* gout_group, T* col) {
 }
 
 template <class T>
-void gemm_forward(const ConvTranspose2dParams& p, const T* input, const T* weight, const T* bias, T* output) {
-  const int64_t cig = p.c_in_per_group(), cog = p.c_out_per_group(), hw = p.h * p.w;
-  const int64_t ho = p.h_out(), wo = p.w_out(), kk = p.kh * p.kw;
+void gemm_forward(const ConvGeometry& p, const T* input, const T* weight, const T* bias, T* output) {
+  const int64_t cig = p.in_per_group(), cog = p.out_per_group(), hw = p.in_h * p.in_w;
+  const int64_t ho = p.out_h, wo = p.out_w, kk = p.kernel_h * p.kernel_w;
   std::vector<T> col(size_t(cog * kk * hw));
-  parallel_for(p.n * p.c_out, grain_for(ho * wo), [&](int64_t begin, int64_t end) {
+  parallel_for(p.batch * p.out_channels, grain_for(ho * wo), [&](int64_t begin, int64_t end) {
     for (int64_t i = begin; i < end; ++i)
-      std::fill_n(output + i * ho * wo, ho * wo, bias ? bias[i % p.c_out] : T(0));
+      std::fill_n(output + i * ho * wo, ho * wo, bias ? bias[i % p.out_channels] : T(0));
   });
   GemmParams gp;
   gp.m = cog * kk;
@@ -464,18 +462,17 @@ void gemm_forward(const ConvTranspose2dParams& p, const T* input, const T* weigh
   gp.b_col_stride = 1;
   gp.c_row_stride = hw;
   gp.c_col_stride = 1;
-  for (int64_t n = 0; n < p.n; ++n)
+  for (int64_t n = 0; n < p.batch; ++n)
     for (int64_t g = 0; g < p.groups; ++g) {
-      gemm<T>(gp, weight + g * cig * cog * kk, input + (n * p.c_in + g * cig) * hw, col.data());
-      col2im_add(p, col.data(), output + (n * p.c_out + g * cog) * ho * wo);
+      gemm<T>(gp, weight + g * cig * cog * kk, input + (n * p.in_channels + g * cig) * hw, col.data());
+      col2im_add(p, col.data(), output + (n * p.out_channels + g * cog) * ho * wo);
     }
 }
 
 template <class T>
-void gemm_backward_input(const ConvTranspose2dParams& p, const T* grad_output, const T* weight,
-                         T* grad_input) {
-  const int64_t cig = p.c_in_per_group(), cog = p.c_out_per_group(), hw = p.h * p.w;
-  const int64_t ho = p.h_out(), wo = p.w_out(), kk = p.kh * p.kw;
+void gemm_backward_input(const ConvGeometry& p, const T* grad_output, const T* weight, T* grad_input) {
+  const int64_t cig = p.in_per_group(), cog = p.out_per_group(), hw = p.in_h * p.in_w;
+  const int64_t ho = p.out_h, wo = p.out_w, kk = p.kernel_h * p.kernel_w;
   std::vector<T> col(size_t(cog * kk * hw));
   GemmParams gp;
   gp.m = cig;
@@ -487,18 +484,17 @@ void gemm_backward_input(const ConvTranspose2dParams& p, const T* grad_output, c
   gp.b_col_stride = 1;
   gp.c_row_stride = hw;
   gp.c_col_stride = 1;
-  for (int64_t n = 0; n < p.n; ++n)
+  for (int64_t n = 0; n < p.batch; ++n)
     for (int64_t g = 0; g < p.groups; ++g) {
-      im2col(p, grad_output + (n * p.c_out + g * cog) * ho * wo, col.data());
-      gemm<T>(gp, weight + g * cig * cog * kk, col.data(), grad_input + (n * p.c_in + g * cig) * hw);
+      im2col(p, grad_output + (n * p.out_channels + g * cog) * ho * wo, col.data());
+      gemm<T>(gp, weight + g * cig * cog * kk, col.data(), grad_input + (n * p.in_channels + g * cig) * hw);
     }
 }
 
 template <class T>
-void gemm_backward_weight(const ConvTranspose2dParams& p, const T* input, const T* grad_output,
-                          T* grad_weight) {
-  const int64_t cig = p.c_in_per_group(), cog = p.c_out_per_group(), hw = p.h * p.w;
-  const int64_t ho = p.h_out(), wo = p.w_out(), kk = p.kh * p.kw;
+void gemm_backward_weight(const ConvGeometry& p, const T* input, const T* grad_output, T* grad_weight) {
+  const int64_t cig = p.in_per_group(), cog = p.out_per_group(), hw = p.in_h * p.in_w;
+  const int64_t ho = p.out_h, wo = p.out_w, kk = p.kernel_h * p.kernel_w;
   std::vector<T> col(size_t(cog * kk * hw));
   GemmParams gp;
   gp.m = cig;
@@ -510,22 +506,22 @@ void gemm_backward_weight(const ConvTranspose2dParams& p, const T* input, const 
   gp.b_col_stride = hw;
   gp.c_row_stride = cog * kk;
   gp.c_col_stride = 1;
-  for (int64_t n = 0; n < p.n; ++n)
+  for (int64_t n = 0; n < p.batch; ++n)
     for (int64_t g = 0; g < p.groups; ++g) {
-      im2col(p, grad_output + (n * p.c_out + g * cog) * ho * wo, col.data());
+      im2col(p, grad_output + (n * p.out_channels + g * cog) * ho * wo, col.data());
       gp.beta = n == 0 ? 0.0 : 1.0;
-      gemm<T>(gp, input + (n * p.c_in + g * cig) * hw, col.data(), grad_weight + g * cig * cog * kk);
+      gemm<T>(gp, input + (n * p.in_channels + g * cig) * hw, col.data(), grad_weight + g * cig * cog * kk);
     }
 }
 
 template <class T>
-void bias_grad(const ConvTranspose2dParams& p, const T* grad_output, T* grad_bias) {
-  const int64_t plane = p.h_out() * p.w_out();
-  parallel_for(p.c_out, grain_for(p.n * plane), [&](int64_t begin, int64_t end) {
+void bias_grad(const ConvGeometry& p, const T* grad_output, T* grad_bias) {
+  const int64_t plane = p.out_h * p.out_w;
+  parallel_for(p.out_channels, grain_for(p.batch * plane), [&](int64_t begin, int64_t end) {
     for (int64_t co = begin; co < end; ++co) {
       double acc = 0;
-      for (int64_t n = 0; n < p.n; ++n) {
-        const T* src = grad_output + (n * p.c_out + co) * plane;
+      for (int64_t n = 0; n < p.batch; ++n) {
+        const T* src = grad_output + (n * p.out_channels + co) * plane;
         T s = 0;
 #pragma omp simd reduction(+ : s)
         for (int64_t i = 0; i < plane; ++i) s += src[i];
@@ -538,16 +534,16 @@ void bias_grad(const ConvTranspose2dParams& p, const T* grad_output, T* grad_bia
 
 }  // namespace
 
-ConvTransposeAlgo resolve_algo(const ConvTranspose2dParams& p) {
-  if (p.algo != ConvTransposeAlgo::Auto) return p.algo;
-  return p.c_in_per_group() * p.c_out_per_group() <= 16 ? ConvTransposeAlgo::Direct : ConvTransposeAlgo::Gemm;
+ConvTransposeAlgo resolve_algo(const ConvGeometry& p, ConvTransposeAlgo algo) {
+  if (algo != ConvTransposeAlgo::Auto) return algo;
+  return p.in_per_group() * p.out_per_group() <= 16 ? ConvTransposeAlgo::Direct : ConvTransposeAlgo::Gemm;
 }
 
 template <class T>
-void conv_transpose2d_forward(const ConvTranspose2dParams& p, const T* input, const T* weight, const T* bias,
-                              T* output) {
-  if (p.n == 0 || p.c_out == 0) return;
-  if (resolve_algo(p) == ConvTransposeAlgo::Direct) {
+void conv_transpose2d_forward(const ConvGeometry& p, const T* input, const T* weight, const T* bias,
+                              T* output, ConvTransposeAlgo algo) {
+  if (p.batch == 0 || p.out_channels == 0) return;
+  if (resolve_algo(p, algo) == ConvTransposeAlgo::Direct) {
     direct_forward(p, input, weight, bias, output);
   } else {
     gemm_forward(p, input, weight, bias, output);
@@ -555,10 +551,10 @@ void conv_transpose2d_forward(const ConvTranspose2dParams& p, const T* input, co
 }
 
 template <class T>
-void conv_transpose2d_backward_input(const ConvTranspose2dParams& p, const T* grad_output, const T* weight,
-                                     T* grad_input) {
-  if (p.n == 0 || p.c_in == 0) return;
-  if (resolve_algo(p) == ConvTransposeAlgo::Direct) {
+void conv_transpose2d_backward_input(const ConvGeometry& p, const T* grad_output, const T* weight,
+                                     T* grad_input, ConvTransposeAlgo algo) {
+  if (p.batch == 0 || p.in_channels == 0) return;
+  if (resolve_algo(p, algo) == ConvTransposeAlgo::Direct) {
     direct_backward_input(p, grad_output, weight, grad_input);
   } else {
     gemm_backward_input(p, grad_output, weight, grad_input);
@@ -566,13 +562,13 @@ void conv_transpose2d_backward_input(const ConvTranspose2dParams& p, const T* gr
 }
 
 template <class T>
-void conv_transpose2d_backward_weight(const ConvTranspose2dParams& p, const T* input, const T* grad_output,
-                                      T* grad_weight, T* grad_bias) {
+void conv_transpose2d_backward_weight(const ConvGeometry& p, const T* input, const T* grad_output,
+                                      T* grad_weight, T* grad_bias, ConvTransposeAlgo algo) {
   if (grad_bias) bias_grad(p, grad_output, grad_bias);
-  if (!grad_weight || p.c_in == 0 || p.c_out == 0) return;
-  if (p.n == 0) {
-    std::fill_n(grad_weight, p.c_in * p.c_out_per_group() * p.kh * p.kw, T(0));
-  } else if (resolve_algo(p) == ConvTransposeAlgo::Direct) {
+  if (!grad_weight || p.in_channels == 0 || p.out_channels == 0) return;
+  if (p.batch == 0) {
+    std::fill_n(grad_weight, p.in_channels * p.out_per_group() * p.kernel_h * p.kernel_w, T(0));
+  } else if (resolve_algo(p, algo) == ConvTransposeAlgo::Direct) {
     direct_backward_weight(p, input, grad_output, grad_weight);
   } else {
     gemm_backward_weight(p, input, grad_output, grad_weight);
@@ -583,28 +579,28 @@ void conv_transpose2d_backward_weight(const ConvTranspose2dParams& p, const T* i
 // References.
 
 template <class T>
-void conv_transpose2d_forward_ref(const ConvTranspose2dParams& p, const T* input, const T* weight,
-                                  const T* bias, T* output) {
-  const int64_t cig = p.c_in_per_group(), cog = p.c_out_per_group(), ho = p.h_out(), wo = p.w_out();
-  std::vector<double> acc(size_t(p.n * p.c_out * ho * wo));
-  for (int64_t n = 0; n < p.n; ++n)
-    for (int64_t co = 0; co < p.c_out; ++co)
+void conv_transpose2d_forward_ref(const ConvGeometry& p, const T* input, const T* weight, const T* bias,
+                                  T* output) {
+  const int64_t cig = p.in_per_group(), cog = p.out_per_group(), ho = p.out_h, wo = p.out_w;
+  std::vector<double> acc(size_t(p.batch * p.out_channels * ho * wo));
+  for (int64_t n = 0; n < p.batch; ++n)
+    for (int64_t co = 0; co < p.out_channels; ++co)
       for (int64_t i = 0; i < ho * wo; ++i)
-        acc[size_t((n * p.c_out + co) * ho * wo + i)] = bias ? bias[co] : 0.0;
-  for (int64_t n = 0; n < p.n; ++n)
-    for (int64_t ci = 0; ci < p.c_in; ++ci) {
+        acc[size_t((n * p.out_channels + co) * ho * wo + i)] = bias ? bias[co] : 0.0;
+  for (int64_t n = 0; n < p.batch; ++n)
+    for (int64_t ci = 0; ci < p.in_channels; ++ci) {
       const int64_t g = ci / cig;
-      for (int64_t iy = 0; iy < p.h; ++iy)
-        for (int64_t ix = 0; ix < p.w; ++ix) {
-          const double v = input[((n * p.c_in + ci) * p.h + iy) * p.w + ix];
+      for (int64_t iy = 0; iy < p.in_h; ++iy)
+        for (int64_t ix = 0; ix < p.in_w; ++ix) {
+          const double v = input[((n * p.in_channels + ci) * p.in_h + iy) * p.in_w + ix];
           for (int64_t ol = 0; ol < cog; ++ol)
-            for (int64_t ky = 0; ky < p.kh; ++ky)
-              for (int64_t kx = 0; kx < p.kw; ++kx) {
+            for (int64_t ky = 0; ky < p.kernel_h; ++ky)
+              for (int64_t kx = 0; kx < p.kernel_w; ++kx) {
                 const int64_t oy = iy * p.stride_h - p.pad_h + ky * p.dil_h;
                 const int64_t ox = ix * p.stride_w - p.pad_w + kx * p.dil_w;
                 if (oy < 0 || oy >= ho || ox < 0 || ox >= wo) continue;
-                acc[size_t(((n * p.c_out + g * cog + ol) * ho + oy) * wo + ox)] +=
-                    v * weight[((ci * cog + ol) * p.kh + ky) * p.kw + kx];
+                acc[size_t(((n * p.out_channels + g * cog + ol) * ho + oy) * wo + ox)] +=
+                    v * weight[((ci * cog + ol) * p.kernel_h + ky) * p.kernel_w + kx];
               }
         }
     }
@@ -612,72 +608,71 @@ void conv_transpose2d_forward_ref(const ConvTranspose2dParams& p, const T* input
 }
 
 template <class T>
-void conv_transpose2d_backward_input_ref(const ConvTranspose2dParams& p, const T* grad_output,
-                                         const T* weight, T* grad_input) {
-  const int64_t cig = p.c_in_per_group(), cog = p.c_out_per_group(), ho = p.h_out(), wo = p.w_out();
-  for (int64_t n = 0; n < p.n; ++n)
-    for (int64_t ci = 0; ci < p.c_in; ++ci) {
+void conv_transpose2d_backward_input_ref(const ConvGeometry& p, const T* grad_output, const T* weight,
+                                         T* grad_input) {
+  const int64_t cig = p.in_per_group(), cog = p.out_per_group(), ho = p.out_h, wo = p.out_w;
+  for (int64_t n = 0; n < p.batch; ++n)
+    for (int64_t ci = 0; ci < p.in_channels; ++ci) {
       const int64_t g = ci / cig;
-      for (int64_t iy = 0; iy < p.h; ++iy)
-        for (int64_t ix = 0; ix < p.w; ++ix) {
+      for (int64_t iy = 0; iy < p.in_h; ++iy)
+        for (int64_t ix = 0; ix < p.in_w; ++ix) {
           double acc = 0;
           for (int64_t ol = 0; ol < cog; ++ol)
-            for (int64_t ky = 0; ky < p.kh; ++ky)
-              for (int64_t kx = 0; kx < p.kw; ++kx) {
+            for (int64_t ky = 0; ky < p.kernel_h; ++ky)
+              for (int64_t kx = 0; kx < p.kernel_w; ++kx) {
                 const int64_t oy = iy * p.stride_h - p.pad_h + ky * p.dil_h;
                 const int64_t ox = ix * p.stride_w - p.pad_w + kx * p.dil_w;
                 if (oy < 0 || oy >= ho || ox < 0 || ox >= wo) continue;
-                acc += double(grad_output[((n * p.c_out + g * cog + ol) * ho + oy) * wo + ox]) *
-                       weight[((ci * cog + ol) * p.kh + ky) * p.kw + kx];
+                acc += double(grad_output[((n * p.out_channels + g * cog + ol) * ho + oy) * wo + ox]) *
+                       weight[((ci * cog + ol) * p.kernel_h + ky) * p.kernel_w + kx];
               }
-          grad_input[((n * p.c_in + ci) * p.h + iy) * p.w + ix] = T(acc);
+          grad_input[((n * p.in_channels + ci) * p.in_h + iy) * p.in_w + ix] = T(acc);
         }
     }
 }
 
 template <class T>
-void conv_transpose2d_backward_weight_ref(const ConvTranspose2dParams& p, const T* input,
-                                          const T* grad_output, T* grad_weight, T* grad_bias) {
-  const int64_t cig = p.c_in_per_group(), cog = p.c_out_per_group(), ho = p.h_out(), wo = p.w_out();
+void conv_transpose2d_backward_weight_ref(const ConvGeometry& p, const T* input, const T* grad_output,
+                                          T* grad_weight, T* grad_bias) {
+  const int64_t cig = p.in_per_group(), cog = p.out_per_group(), ho = p.out_h, wo = p.out_w;
   if (grad_weight)
-    for (int64_t ci = 0; ci < p.c_in; ++ci) {
+    for (int64_t ci = 0; ci < p.in_channels; ++ci) {
       const int64_t g = ci / cig;
       for (int64_t ol = 0; ol < cog; ++ol)
-        for (int64_t ky = 0; ky < p.kh; ++ky)
-          for (int64_t kx = 0; kx < p.kw; ++kx) {
+        for (int64_t ky = 0; ky < p.kernel_h; ++ky)
+          for (int64_t kx = 0; kx < p.kernel_w; ++kx) {
             double acc = 0;
-            for (int64_t n = 0; n < p.n; ++n)
-              for (int64_t iy = 0; iy < p.h; ++iy)
-                for (int64_t ix = 0; ix < p.w; ++ix) {
+            for (int64_t n = 0; n < p.batch; ++n)
+              for (int64_t iy = 0; iy < p.in_h; ++iy)
+                for (int64_t ix = 0; ix < p.in_w; ++ix) {
                   const int64_t oy = iy * p.stride_h - p.pad_h + ky * p.dil_h;
                   const int64_t ox = ix * p.stride_w - p.pad_w + kx * p.dil_w;
                   if (oy < 0 || oy >= ho || ox < 0 || ox >= wo) continue;
-                  acc += double(input[((n * p.c_in + ci) * p.h + iy) * p.w + ix]) *
-                         grad_output[((n * p.c_out + g * cog + ol) * ho + oy) * wo + ox];
+                  acc += double(input[((n * p.in_channels + ci) * p.in_h + iy) * p.in_w + ix]) *
+                         grad_output[((n * p.out_channels + g * cog + ol) * ho + oy) * wo + ox];
                 }
-            grad_weight[((ci * cog + ol) * p.kh + ky) * p.kw + kx] = T(acc);
+            grad_weight[((ci * cog + ol) * p.kernel_h + ky) * p.kernel_w + kx] = T(acc);
           }
     }
   if (grad_bias)
-    for (int64_t co = 0; co < p.c_out; ++co) {
+    for (int64_t co = 0; co < p.out_channels; ++co) {
       double acc = 0;
-      for (int64_t n = 0; n < p.n; ++n)
-        for (int64_t i = 0; i < ho * wo; ++i) acc += grad_output[(n * p.c_out + co) * ho * wo + i];
+      for (int64_t n = 0; n < p.batch; ++n)
+        for (int64_t i = 0; i < ho * wo; ++i) acc += grad_output[(n * p.out_channels + co) * ho * wo + i];
       grad_bias[co] = T(acc);
     }
 }
 
-#define DM_INSTANTIATE(T)                                                                                    \
-  template void conv_transpose2d_forward<T>(const ConvTranspose2dParams&, const T*, const T*, const T*, T*); \
-  template void conv_transpose2d_backward_input<T>(const ConvTranspose2dParams&, const T*, const T*, T*);    \
-  template void conv_transpose2d_backward_weight<T>(const ConvTranspose2dParams&, const T*, const T*, T*,    \
-                                                    T*);                                                     \
-  template void conv_transpose2d_forward_ref<T>(const ConvTranspose2dParams&, const T*, const T*, const T*,  \
-                                                T*);                                                         \
-  template void conv_transpose2d_backward_input_ref<T>(const ConvTranspose2dParams&, const T*, const T*,     \
-                                                       T*);                                                  \
-  template void conv_transpose2d_backward_weight_ref<T>(const ConvTranspose2dParams&, const T*, const T*,    \
-                                                        T*, T*);
+#define DM_INSTANTIATE(T)                                                                               \
+  template void conv_transpose2d_forward<T>(const ConvGeometry&, const T*, const T*, const T*, T*,      \
+                                            ConvTransposeAlgo);                                         \
+  template void conv_transpose2d_backward_input<T>(const ConvGeometry&, const T*, const T*, T*,         \
+                                                   ConvTransposeAlgo);                                  \
+  template void conv_transpose2d_backward_weight<T>(const ConvGeometry&, const T*, const T*, T*, T*,    \
+                                                    ConvTransposeAlgo);                                 \
+  template void conv_transpose2d_forward_ref<T>(const ConvGeometry&, const T*, const T*, const T*, T*); \
+  template void conv_transpose2d_backward_input_ref<T>(const ConvGeometry&, const T*, const T*, T*);    \
+  template void conv_transpose2d_backward_weight_ref<T>(const ConvGeometry&, const T*, const T*, T*, T*);
 DM_INSTANTIATE(float)
 DM_INSTANTIATE(double)
 #undef DM_INSTANTIATE

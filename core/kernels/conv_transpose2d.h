@@ -6,7 +6,8 @@
 // [N, C_out, H_out, W_out]. Input pixel (iy, ix) of channel ci in group g = ci / (C_in / groups) adds
 // input * weight[ci, co - g C_out / groups, ky, kx] to output channel co of the same group at
 // (iy stride_h - pad_h + ky dil_h, ix stride_w - pad_w + kx dil_w) when that lies inside the output.
-// H_out = (H - 1) stride_h - 2 pad_h + dil_h (kH - 1) + out_pad_h + 1, likewise W_out.
+// H_out = (H - 1) stride_h - 2 pad_h + dil_h (kH - 1) + out_pad_h + 1, likewise W_out (ConvGeometry's out_h,
+// out_w; its in_channels / out_channels are C_in / C_out).
 //
 // Two fast algorithms:
 //  - Direct: gathers over output phases (oy mod stride, ox mod stride) with the x taps as vectorisable
@@ -18,51 +19,38 @@
 
 #include <cstdint>
 
+#include "core/kernels/conv_geometry.h"
+
 namespace depthmot::core::kernels {
 
 enum class ConvTransposeAlgo { Auto, Direct, Gemm };
 
-struct ConvTranspose2dParams {
-  int64_t n = 0, c_in = 0, h = 0, w = 0;
-  int64_t c_out = 0, kh = 0, kw = 0;
-  int64_t stride_h = 1, stride_w = 1;
-  int64_t pad_h = 0, pad_w = 0;
-  int64_t dil_h = 1, dil_w = 1;
-  int64_t out_pad_h = 0, out_pad_w = 0;
-  int64_t groups = 1;
-  ConvTransposeAlgo algo = ConvTransposeAlgo::Auto;
-
-  int64_t h_out() const { return (h - 1) * stride_h - 2 * pad_h + dil_h * (kh - 1) + out_pad_h + 1; }
-  int64_t w_out() const { return (w - 1) * stride_w - 2 * pad_w + dil_w * (kw - 1) + out_pad_w + 1; }
-  int64_t c_in_per_group() const { return c_in / groups; }
-  int64_t c_out_per_group() const { return c_out / groups; }
-};
-
-/// The algorithm Auto resolves to for these parameters.
-ConvTransposeAlgo resolve_algo(const ConvTranspose2dParams& p);
+/// The algorithm `algo` resolves to for this geometry (Auto: Direct for small groups, else Gemm).
+ConvTransposeAlgo resolve_algo(const ConvGeometry& p, ConvTransposeAlgo algo = ConvTransposeAlgo::Auto);
 
 /// output = conv_transpose2d(input, weight) + bias (bias may be null). Output is overwritten.
 template <class T>
-void conv_transpose2d_forward(const ConvTranspose2dParams& p, const T* input, const T* weight, const T* bias,
-                              T* output);
+void conv_transpose2d_forward(const ConvGeometry& p, const T* input, const T* weight, const T* bias,
+                              T* output, ConvTransposeAlgo algo = ConvTransposeAlgo::Auto);
 /// grad_input [N, C_in, H, W] (overwritten) from grad_output [N, C_out, H_out, W_out]: a strided conv2d.
 template <class T>
-void conv_transpose2d_backward_input(const ConvTranspose2dParams& p, const T* grad_output, const T* weight,
-                                     T* grad_input);
+void conv_transpose2d_backward_input(const ConvGeometry& p, const T* grad_output, const T* weight,
+                                     T* grad_input, ConvTransposeAlgo algo = ConvTransposeAlgo::Auto);
 /// grad_weight [C_in, C_out / groups, kH, kW] and grad_bias [C_out] (either may be null), overwritten.
 template <class T>
-void conv_transpose2d_backward_weight(const ConvTranspose2dParams& p, const T* input, const T* grad_output,
-                                      T* grad_weight, T* grad_bias);
+void conv_transpose2d_backward_weight(const ConvGeometry& p, const T* input, const T* grad_output,
+                                      T* grad_weight, T* grad_bias,
+                                      ConvTransposeAlgo algo = ConvTransposeAlgo::Auto);
 
 /// Naive loops over every (input pixel, tap) with double accumulation; the oracle for the above.
 template <class T>
-void conv_transpose2d_forward_ref(const ConvTranspose2dParams& p, const T* input, const T* weight,
-                                  const T* bias, T* output);
+void conv_transpose2d_forward_ref(const ConvGeometry& p, const T* input, const T* weight, const T* bias,
+                                  T* output);
 template <class T>
-void conv_transpose2d_backward_input_ref(const ConvTranspose2dParams& p, const T* grad_output,
-                                         const T* weight, T* grad_input);
+void conv_transpose2d_backward_input_ref(const ConvGeometry& p, const T* grad_output, const T* weight,
+                                         T* grad_input);
 template <class T>
-void conv_transpose2d_backward_weight_ref(const ConvTranspose2dParams& p, const T* input,
-                                          const T* grad_output, T* grad_weight, T* grad_bias);
+void conv_transpose2d_backward_weight_ref(const ConvGeometry& p, const T* input, const T* grad_output,
+                                          T* grad_weight, T* grad_bias);
 
 }  // namespace depthmot::core::kernels

@@ -54,22 +54,22 @@ Corners<T> corners(T y, T x, int64_t h, int64_t w) {
 // gets weights 0 and index 0, whose 2 x 2 neighbourhood is all border.
 struct Padded {
   int64_t wp, plane;
-  explicit Padded(const DeformConv2dParams& p) : wp(p.w + 3), plane((p.h + 3) * (p.w + 3)) {}
+  explicit Padded(const ConvGeometry& p) : wp(p.in_w + 3), plane((p.in_h + 3) * (p.in_w + 3)) {}
 };
 
 template <class T>
-void pad_image(const DeformConv2dParams& p, const Padded& g, const T* src, T* dst) {
-  parallel_for(p.c_in, kParallelWork / std::max<int64_t>(1, g.plane), [&](int64_t begin, int64_t end) {
+void pad_image(const ConvGeometry& p, const Padded& g, const T* src, T* dst) {
+  parallel_for(p.in_channels, kParallelWork / std::max<int64_t>(1, g.plane), [&](int64_t begin, int64_t end) {
     for (int64_t c = begin; c < end; ++c) {
       T* d = dst + c * g.plane;
       std::fill(d, d + 2 * g.wp, T(0));
-      for (int64_t y = 0; y < p.h; ++y) {
+      for (int64_t y = 0; y < p.in_h; ++y) {
         T* row = d + (y + 2) * g.wp;
         row[0] = row[1] = T(0);
-        std::copy(src + (c * p.h + y) * p.w, src + (c * p.h + y + 1) * p.w, row + 2);
+        std::copy(src + (c * p.in_h + y) * p.in_w, src + (c * p.in_h + y + 1) * p.in_w, row + 2);
         row[g.wp - 1] = T(0);
       }
-      std::fill(d + (p.h + 2) * g.wp, d + g.plane, T(0));
+      std::fill(d + (p.in_h + 2) * g.wp, d + g.plane, T(0));
     }
   });
 }
@@ -87,10 +87,10 @@ T* scratch(size_t n, int slot) {
 // of the group), so that the channel loop of the sampling writes contiguously. The weights are permuted to
 // match: wp[co][k][ci] = weight[co][ci][k].
 template <class T>
-std::vector<T> permute_weight(const DeformConv2dParams& p, const T* weight) {
-  const int64_t cig = p.c_in_per_group(), kk = p.kh * p.kw;
-  std::vector<T> out(size_t(p.c_out * cig * kk));
-  for (int64_t co = 0; co < p.c_out; ++co)
+std::vector<T> permute_weight(const ConvGeometry& p, const T* weight) {
+  const int64_t cig = p.in_per_group(), kk = p.kernel_h * p.kernel_w;
+  std::vector<T> out(size_t(p.out_channels * cig * kk));
+  for (int64_t co = 0; co < p.out_channels; ++co)
     for (int64_t c = 0; c < cig; ++c)
       for (int64_t k = 0; k < kk; ++k) out[size_t((co * kk + k) * cig + c)] = weight[(co * cig + c) * kk + k];
   return out;
@@ -126,11 +126,11 @@ Tile<T> tile_buffers(int64_t kk, int64_t cap, bool backward) {
 // Fills the tile's sampling data for pixels [p0, p0 + size) of image n. With `masked` the mask is folded
 // into the weights (forward); otherwise lh, lw and m are kept too (backward).
 template <class T>
-void make_tile(const DeformConv2dParams& p, const Padded& g, int64_t n, const T* offset, const T* mask,
-               bool masked, Tile<T>& t) {
-  const int64_t wo = p.w_out(), np = p.h_out() * wo, kk = p.kh * p.kw, cap = t.cap;
+void make_tile(const ConvGeometry& p, const Padded& g, int64_t n, const T* offset, const T* mask, bool masked,
+               Tile<T>& t) {
+  const int64_t wo = p.out_w, np = p.out_h * wo, kk = p.kernel_h * p.kernel_w, cap = t.cap;
   for (int64_t k = 0; k < kk; ++k) {
-    const int64_t dy = (k / p.kw) * p.dil_h - p.pad_h, dx = (k % p.kw) * p.dil_w - p.pad_w;
+    const int64_t dy = (k / p.kernel_w) * p.dil_h - p.pad_h, dx = (k % p.kernel_w) * p.dil_w - p.pad_w;
     const T* oy = offset + (n * 2 * kk + 2 * k) * np + t.p0;
     const T* ox = oy + np;
     const T* mk = mask ? mask + (n * kk + k) * np + t.p0 : nullptr;
@@ -148,7 +148,7 @@ void make_tile(const DeformConv2dParams& p, const Padded& g, int64_t n, const T*
       // loop distribution at -O3 -march=native.
       T lh = 0, lw = 0, s = 0;
       int32_t at = 0;
-      if (y > T(-1) && x > T(-1) && y < T(p.h) && x < T(p.w)) {
+      if (y > T(-1) && x > T(-1) && y < T(p.in_h) && x < T(p.in_w)) {
         const T yf = std::floor(y), xf = std::floor(x);
         lh = y - yf;
         lw = x - xf;
@@ -173,8 +173,9 @@ void make_tile(const DeformConv2dParams& p, const Padded& g, int64_t n, const T*
 // weights and index stay in registers while the channels are walked (scalar loads beat AVX-512 gathers on
 // this machine).
 template <class T>
-void sample_tile(const DeformConv2dParams& p, const Padded& g, const T* xp, const Tile<T>& t, T* col) {
-  const int64_t kk = p.kh * p.kw, cig = p.c_in_per_group(), ldc = p.c_in * kk, cap = t.cap, wp = g.wp;
+void sample_tile(const ConvGeometry& p, const Padded& g, const T* xp, const Tile<T>& t, T* col) {
+  const int64_t kk = p.kernel_h * p.kernel_w, cig = p.in_per_group(), ldc = p.in_channels * kk, cap = t.cap,
+                wp = g.wp;
   for (int64_t k = 0; k < kk; ++k)
     for (int64_t l = 0; l < t.size; ++l) {
       const T* w = t.w + k * 4 * cap + l;
@@ -194,9 +195,10 @@ void sample_tile(const DeformConv2dParams& p, const Padded& g, const T* xp, cons
 // With S_q = sum over channels of gcol * (neighbour q), the mask gradient is sum_q w_q S_q and the offset
 // gradients are m ((1 - lw)(S_2 - S_0) + lw (S_3 - S_1)) and m ((1 - lh)(S_1 - S_0) + lh (S_3 - S_2)).
 template <class T>
-void sample_tile_backward(const DeformConv2dParams& p, const Padded& g, const T* xp, const Tile<T>& t,
+void sample_tile_backward(const ConvGeometry& p, const Padded& g, const T* xp, const Tile<T>& t,
                           const T* gcol, T* col, T* gin, T* acc) {
-  const int64_t kk = p.kh * p.kw, cig = p.c_in_per_group(), ldc = p.c_in * kk, cap = t.cap, wp = g.wp;
+  const int64_t kk = p.kernel_h * p.kernel_w, cig = p.in_per_group(), ldc = p.in_channels * kk, cap = t.cap,
+                wp = g.wp;
   for (int64_t l = 0; l < t.size; ++l)
     for (int64_t k = 0; k < kk; ++k) {
       const int64_t at = k * cap + l;
@@ -256,18 +258,18 @@ int team_size(int64_t tasks, int64_t work) {
 }  // namespace
 
 template <class T>
-void deform_conv2d_forward(const DeformConv2dParams& p, const T* input, const T* offset, const T* mask,
+void deform_conv2d_forward(const ConvGeometry& p, const T* input, const T* offset, const T* mask,
                            const T* weight, const T* bias, T* output) {
-  const int64_t np = p.h_out() * p.w_out(), kk = p.kh * p.kw, plane = p.h * p.w;
-  const int64_t cig = p.c_in_per_group(), cog = p.c_out_per_group(), kg = cig * kk, ldc = p.c_in * kk;
-  if (p.n == 0 || np == 0 || p.c_out == 0) return;
+  const int64_t np = p.out_h * p.out_w, kk = p.kernel_h * p.kernel_w, plane = p.in_h * p.in_w;
+  const int64_t cig = p.in_per_group(), cog = p.out_per_group(), kg = cig * kk, ldc = p.in_channels * kk;
+  if (p.batch == 0 || np == 0 || p.out_channels == 0) return;
   const Padded g(p);
   const std::vector<T> wperm = permute_weight(p, weight);
-  T* xp = scratch<T>(size_t(p.c_in * g.plane), 2);
+  T* xp = scratch<T>(size_t(p.in_channels * g.plane), 2);
   const int64_t tiles = (np + kTileForward - 1) / kTileForward;
-  const int nt = team_size(tiles, p.c_out * kg * kTileForward);
-  for (int64_t n = 0; n < p.n; ++n) {
-    pad_image(p, g, input + n * p.c_in * plane, xp);
+  const int nt = team_size(tiles, p.out_channels * kg * kTileForward);
+  for (int64_t n = 0; n < p.batch; ++n) {
+    pad_image(p, g, input + n * p.in_channels * plane, xp);
 #pragma omp parallel num_threads(nt) if (nt > 1)
     {
       T* col = scratch<T>(size_t(ldc * kTileForward), 0);
@@ -292,10 +294,10 @@ void deform_conv2d_forward(const DeformConv2dParams& p, const T* input, const T*
         gp.c_col_stride = 1;
         for (int64_t gr = 0; gr < p.groups; ++gr)
           gemm<T>(gp, wperm.data() + gr * cog * kg, col + gr * kg,
-                  output + (n * p.c_out + gr * cog) * np + tile.p0);
+                  output + (n * p.out_channels + gr * cog) * np + tile.p0);
         if (bias)
-          for (int64_t co = 0; co < p.c_out; ++co) {
-            T* o = output + (n * p.c_out + co) * np + tile.p0;
+          for (int64_t co = 0; co < p.out_channels; ++co) {
+            T* o = output + (n * p.out_channels + co) * np + tile.p0;
             for (int64_t l = 0; l < tile.size; ++l) o[l] += bias[co];
           }
       }
@@ -304,41 +306,43 @@ void deform_conv2d_forward(const DeformConv2dParams& p, const T* input, const T*
 }
 
 template <class T>
-void deform_conv2d_backward(const DeformConv2dParams& p, const T* input, const T* offset, const T* mask,
+void deform_conv2d_backward(const ConvGeometry& p, const T* input, const T* offset, const T* mask,
                             const T* weight, const T* grad_output, T* grad_input, T* grad_offset,
                             T* grad_mask, T* grad_weight, T* grad_bias) {
-  const int64_t np = p.h_out() * p.w_out(), kk = p.kh * p.kw, plane = p.h * p.w;
-  const int64_t cig = p.c_in_per_group(), cog = p.c_out_per_group(), kg = cig * kk, ldc = p.c_in * kk;
-  const int64_t wsize = p.c_out * kg;
+  const int64_t np = p.out_h * p.out_w, kk = p.kernel_h * p.kernel_w, plane = p.in_h * p.in_w;
+  const int64_t cig = p.in_per_group(), cog = p.out_per_group(), kg = cig * kk, ldc = p.in_channels * kk;
+  const int64_t wsize = p.out_channels * kg;
   if (grad_bias)
-    parallel_for(p.c_out, kParallelWork / std::max<int64_t>(1, p.n * np), [&](int64_t begin, int64_t end) {
-      for (int64_t co = begin; co < end; ++co) {
-        double acc = 0;
-        for (int64_t n = 0; n < p.n; ++n)
-          for (int64_t i = 0; i < np; ++i) acc += grad_output[(n * p.c_out + co) * np + i];
-        grad_bias[co] = T(acc);
-      }
-    });
+    parallel_for(p.out_channels, kParallelWork / std::max<int64_t>(1, p.batch * np),
+                 [&](int64_t begin, int64_t end) {
+                   for (int64_t co = begin; co < end; ++co) {
+                     double acc = 0;
+                     for (int64_t n = 0; n < p.batch; ++n)
+                       for (int64_t i = 0; i < np; ++i)
+                         acc += grad_output[(n * p.out_channels + co) * np + i];
+                     grad_bias[co] = T(acc);
+                   }
+                 });
   const bool need_gcol = grad_input || grad_offset || grad_mask;
   if (grad_weight) std::fill_n(grad_weight, wsize, T(0));
   if (!need_gcol && !grad_weight) return;
-  if (p.n == 0 || np == 0) {
-    if (grad_input) std::fill_n(grad_input, p.n * p.c_in * plane, T(0));
-    if (grad_offset) std::fill_n(grad_offset, p.n * 2 * kk * np, T(0));
-    if (grad_mask) std::fill_n(grad_mask, p.n * kk * np, T(0));
+  if (p.batch == 0 || np == 0) {
+    if (grad_input) std::fill_n(grad_input, p.batch * p.in_channels * plane, T(0));
+    if (grad_offset) std::fill_n(grad_offset, p.batch * 2 * kk * np, T(0));
+    if (grad_mask) std::fill_n(grad_mask, p.batch * kk * np, T(0));
     return;
   }
   const Padded g(p);
   const std::vector<T> wperm = permute_weight(p, weight);
-  T* xp = scratch<T>(size_t(p.c_in * g.plane), 2);
+  T* xp = scratch<T>(size_t(p.in_channels * g.plane), 2);
   const int64_t cap = kTileBackward, tiles = (np + cap - 1) / cap;
-  const int nt = team_size(tiles, p.c_out * kg * cap * (need_gcol && grad_weight ? 2 : 1));
+  const int nt = team_size(tiles, p.out_channels * kg * cap * (need_gcol && grad_weight ? 2 : 1));
   // Per-thread partial sums, reduced in thread order: grad_weight (permuted like wperm), and grad_input as
   // padded images.
   std::vector<std::vector<T>> gw_part(grad_weight ? size_t(nt) : 0, std::vector<T>(size_t(wsize)));
   std::vector<T*> gin_part(size_t(nt), nullptr);
-  for (int64_t n = 0; n < p.n; ++n) {
-    pad_image(p, g, input + n * p.c_in * plane, xp);
+  for (int64_t n = 0; n < p.batch; ++n) {
+    pad_image(p, g, input + n * p.in_channels * plane, xp);
 #pragma omp parallel num_threads(nt) if (nt > 1)
     {
       const int t = omp_get_thread_num(), team = omp_get_num_threads();
@@ -346,8 +350,8 @@ void deform_conv2d_backward(const DeformConv2dParams& p, const T* input, const T
       T* gcol = need_gcol ? scratch<T>(size_t(ldc * cap), 1) : nullptr;
       T* gin = nullptr;
       if (grad_input) {
-        gin = scratch<T>(size_t(p.c_in * g.plane), 3);
-        std::fill_n(gin, p.c_in * g.plane, T(0));
+        gin = scratch<T>(size_t(p.in_channels * g.plane), 3);
+        std::fill_n(gin, p.in_channels * g.plane, T(0));
         gin_part[size_t(t)] = gin;
       }
       Tile<T> tile = tile_buffers<T>(kk, cap, true);
@@ -355,7 +359,7 @@ void deform_conv2d_backward(const DeformConv2dParams& p, const T* input, const T
       for (int64_t ti = tiles * t / team; ti < tiles * (t + 1) / team; ++ti) {
         tile.p0 = ti * cap;
         tile.size = std::min(cap, np - tile.p0);
-        const T* gout = grad_output + n * p.c_out * np + tile.p0;
+        const T* gout = grad_output + n * p.out_channels * np + tile.p0;
         if (need_gcol) {
           GemmParams gp;  // gcol_g [tile, kg] = dY_g^T x wperm_g
           gp.m = tile.size;
@@ -400,21 +404,21 @@ void deform_conv2d_backward(const DeformConv2dParams& p, const T* input, const T
       }
 #pragma omp barrier
       if (grad_input) {  // crop the padded partial images and sum them in thread order
-        T* gin_n = grad_input + n * p.c_in * plane;
-        const int64_t rows = p.c_in * p.h;
+        T* gin_n = grad_input + n * p.in_channels * plane;
+        const int64_t rows = p.in_channels * p.in_h;
         for (int64_t r = rows * t / team; r < rows * (t + 1) / team; ++r) {
-          const int64_t at = (r / p.h) * g.plane + (r % p.h + 2) * g.wp + 2;
-          T* dst = gin_n + r * p.w;
-          std::copy(gin_part[0] + at, gin_part[0] + at + p.w, dst);
+          const int64_t at = (r / p.in_h) * g.plane + (r % p.in_h + 2) * g.wp + 2;
+          T* dst = gin_n + r * p.in_w;
+          std::copy(gin_part[0] + at, gin_part[0] + at + p.in_w, dst);
           for (int u = 1; u < team; ++u)
-            for (int64_t x = 0; x < p.w; ++x) dst[x] += gin_part[size_t(u)][at + x];
+            for (int64_t x = 0; x < p.in_w; ++x) dst[x] += gin_part[size_t(u)][at + x];
         }
       }
     }
   }
   if (grad_weight)
     for (const auto& part : gw_part)
-      for (int64_t co = 0; co < p.c_out; ++co)
+      for (int64_t co = 0; co < p.out_channels; ++co)
         for (int64_t k = 0; k < kk; ++k)
           for (int64_t c = 0; c < cig; ++c)
             grad_weight[(co * cig + c) * kk + k] += part[size_t((co * kk + k) * cig + c)];
@@ -446,53 +450,57 @@ RefSample ref_sample(const T* plane, double y, double x, int64_t h, int64_t w) {
 }  // namespace
 
 template <class T>
-void deform_conv2d_forward_ref(const DeformConv2dParams& p, const T* input, const T* offset, const T* mask,
+void deform_conv2d_forward_ref(const ConvGeometry& p, const T* input, const T* offset, const T* mask,
                                const T* weight, const T* bias, T* output) {
-  const int64_t ho = p.h_out(), wo = p.w_out(), np = ho * wo, kk = p.kh * p.kw;
-  const int64_t cig = p.c_in_per_group(), cog = p.c_out_per_group();
-  for (int64_t n = 0; n < p.n; ++n)
-    for (int64_t co = 0; co < p.c_out; ++co)
+  const int64_t ho = p.out_h, wo = p.out_w, np = ho * wo, kk = p.kernel_h * p.kernel_w;
+  const int64_t cig = p.in_per_group(), cog = p.out_per_group();
+  for (int64_t n = 0; n < p.batch; ++n)
+    for (int64_t co = 0; co < p.out_channels; ++co)
       for (int64_t oy = 0; oy < ho; ++oy)
         for (int64_t ox = 0; ox < wo; ++ox) {
           const int64_t pix = oy * wo + ox, g = co / cog;
           double acc = bias ? double(bias[co]) : 0.0;
           for (int64_t cl = 0; cl < cig; ++cl)
             for (int64_t k = 0; k < kk; ++k) {
-              const double y = double(oy * p.stride_h - p.pad_h + (k / p.kw) * p.dil_h) +
+              const double y = double(oy * p.stride_h - p.pad_h + (k / p.kernel_w) * p.dil_h) +
                                double(offset[(n * 2 * kk + 2 * k) * np + pix]);
-              const double x = double(ox * p.stride_w - p.pad_w + (k % p.kw) * p.dil_w) +
+              const double x = double(ox * p.stride_w - p.pad_w + (k % p.kernel_w) * p.dil_w) +
                                double(offset[(n * 2 * kk + 2 * k + 1) * np + pix]);
               const double m = mask ? double(mask[(n * kk + k) * np + pix]) : 1.0;
-              const T* plane = input + (n * p.c_in + g * cig + cl) * p.h * p.w;
-              acc += double(weight[(co * cig + cl) * kk + k]) * m * ref_sample(plane, y, x, p.h, p.w).val;
+              const T* plane = input + (n * p.in_channels + g * cig + cl) * p.in_h * p.in_w;
+              acc +=
+                  double(weight[(co * cig + cl) * kk + k]) * m * ref_sample(plane, y, x, p.in_h, p.in_w).val;
             }
-          output[(n * p.c_out + co) * np + pix] = T(acc);
+          output[(n * p.out_channels + co) * np + pix] = T(acc);
         }
 }
 
 template <class T>
-void deform_conv2d_backward_ref(const DeformConv2dParams& p, const T* input, const T* offset, const T* mask,
+void deform_conv2d_backward_ref(const ConvGeometry& p, const T* input, const T* offset, const T* mask,
                                 const T* weight, const T* grad_output, T* grad_input, T* grad_offset,
                                 T* grad_mask, T* grad_weight, T* grad_bias) {
-  const int64_t ho = p.h_out(), wo = p.w_out(), np = ho * wo, kk = p.kh * p.kw, plane = p.h * p.w;
-  const int64_t cig = p.c_in_per_group(), cog = p.c_out_per_group();
-  std::vector<double> gi(size_t(p.n * p.c_in * plane)), go(size_t(p.n * 2 * kk * np)),
-      gm(size_t(p.n * kk * np));
-  std::vector<double> gw(size_t(p.c_out * cig * kk)), gb(size_t(p.c_out));
-  for (int64_t n = 0; n < p.n; ++n)
-    for (int64_t co = 0; co < p.c_out; ++co)
+  const int64_t ho = p.out_h, wo = p.out_w, np = ho * wo, kk = p.kernel_h * p.kernel_w,
+                plane = p.in_h * p.in_w;
+  const int64_t cig = p.in_per_group(), cog = p.out_per_group();
+  std::vector<double> gi(size_t(p.batch * p.in_channels * plane)), go(size_t(p.batch * 2 * kk * np)),
+      gm(size_t(p.batch * kk * np));
+  std::vector<double> gw(size_t(p.out_channels * cig * kk)), gb(size_t(p.out_channels));
+  for (int64_t n = 0; n < p.batch; ++n)
+    for (int64_t co = 0; co < p.out_channels; ++co)
       for (int64_t pix = 0; pix < np; ++pix) {
         const int64_t oy = pix / wo, ox = pix % wo, g = co / cog;
-        const double gy = grad_output[(n * p.c_out + co) * np + pix];
+        const double gy = grad_output[(n * p.out_channels + co) * np + pix];
         gb[size_t(co)] += gy;
         for (int64_t cl = 0; cl < cig; ++cl)
           for (int64_t k = 0; k < kk; ++k) {
             const int64_t oyc = (n * 2 * kk + 2 * k) * np + pix, oxc = oyc + np, mc = (n * kk + k) * np + pix;
-            const double y = double(oy * p.stride_h - p.pad_h + (k / p.kw) * p.dil_h) + double(offset[oyc]);
-            const double x = double(ox * p.stride_w - p.pad_w + (k % p.kw) * p.dil_w) + double(offset[oxc]);
+            const double y =
+                double(oy * p.stride_h - p.pad_h + (k / p.kernel_w) * p.dil_h) + double(offset[oyc]);
+            const double x =
+                double(ox * p.stride_w - p.pad_w + (k % p.kernel_w) * p.dil_w) + double(offset[oxc]);
             const double m = mask ? double(mask[mc]) : 1.0;
             const int64_t ci = g * cig + cl;
-            const RefSample s = ref_sample(input + (n * p.c_in + ci) * plane, y, x, p.h, p.w);
+            const RefSample s = ref_sample(input + (n * p.in_channels + ci) * plane, y, x, p.in_h, p.in_w);
             const double wv = weight[(co * cig + cl) * kk + k];
             gw[size_t((co * cig + cl) * kk + k)] += gy * m * s.val;
             gm[size_t(mc)] += gy * wv * s.val;
@@ -500,7 +508,7 @@ void deform_conv2d_backward_ref(const DeformConv2dParams& p, const T* input, con
             go[size_t(oxc)] += gy * wv * m * s.dx;
             for (int q = 0; q < 4; ++q)
               if (s.c.valid[q] != 0)
-                gi[size_t((n * p.c_in + ci) * plane + s.c.idx[q])] += gy * wv * m * s.c.w[q];
+                gi[size_t((n * p.in_channels + ci) * plane + s.c.idx[q])] += gy * wv * m * s.c.w[q];
           }
       }
   auto store = [](const std::vector<double>& src, T* dst) {
@@ -514,15 +522,15 @@ void deform_conv2d_backward_ref(const DeformConv2dParams& p, const T* input, con
   store(gb, grad_bias);
 }
 
-#define DM_INSTANTIATE(T)                                                                                    \
-  template void deform_conv2d_forward<T>(const DeformConv2dParams&, const T*, const T*, const T*, const T*,  \
-                                         const T*, T*);                                                      \
-  template void deform_conv2d_backward<T>(const DeformConv2dParams&, const T*, const T*, const T*, const T*, \
-                                          const T*, T*, T*, T*, T*, T*);                                     \
-  template void deform_conv2d_forward_ref<T>(const DeformConv2dParams&, const T*, const T*, const T*,        \
-                                             const T*, const T*, T*);                                        \
-  template void deform_conv2d_backward_ref<T>(const DeformConv2dParams&, const T*, const T*, const T*,       \
-                                              const T*, const T*, T*, T*, T*, T*, T*);
+#define DM_INSTANTIATE(T)                                                                                  \
+  template void deform_conv2d_forward<T>(const ConvGeometry&, const T*, const T*, const T*, const T*,      \
+                                         const T*, T*);                                                    \
+  template void deform_conv2d_backward<T>(const ConvGeometry&, const T*, const T*, const T*, const T*,     \
+                                          const T*, T*, T*, T*, T*, T*);                                   \
+  template void deform_conv2d_forward_ref<T>(const ConvGeometry&, const T*, const T*, const T*, const T*,  \
+                                             const T*, T*);                                                \
+  template void deform_conv2d_backward_ref<T>(const ConvGeometry&, const T*, const T*, const T*, const T*, \
+                                              const T*, T*, T*, T*, T*, T*);
 DM_INSTANTIATE(float)
 DM_INSTANTIATE(double)
 #undef DM_INSTANTIATE

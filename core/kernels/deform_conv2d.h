@@ -22,41 +22,29 @@
 
 #include <cstdint>
 
+#include "core/kernels/conv_geometry.h"
+
 namespace depthmot::core::kernels {
-
-struct DeformConv2dParams {
-  int64_t n = 0, c_in = 0, h = 0, w = 0;
-  int64_t c_out = 0, kh = 0, kw = 0;
-  int64_t stride_h = 1, stride_w = 1;
-  int64_t pad_h = 0, pad_w = 0;
-  int64_t dil_h = 1, dil_w = 1;
-  int64_t groups = 1;
-
-  int64_t h_out() const { return (h + 2 * pad_h - dil_h * (kh - 1) - 1) / stride_h + 1; }
-  int64_t w_out() const { return (w + 2 * pad_w - dil_w * (kw - 1) - 1) / stride_w + 1; }
-  int64_t c_in_per_group() const { return c_in / groups; }
-  int64_t c_out_per_group() const { return c_out / groups; }
-};
 
 /// output (overwritten) = deform_conv2d(input, offset, mask, weight) + bias; mask and bias may be null.
 template <class T>
-void deform_conv2d_forward(const DeformConv2dParams& p, const T* input, const T* offset, const T* mask,
+void deform_conv2d_forward(const ConvGeometry& p, const T* input, const T* offset, const T* mask,
                            const T* weight, const T* bias, T* output);
 
 /// Gradients from grad_output [N, C_out, H_out, W_out], each overwritten and skipped when null: grad_input
 /// (like input), grad_offset (like offset), grad_mask (like mask; needs mask), grad_weight (like weight),
 /// grad_bias [C_out].
 template <class T>
-void deform_conv2d_backward(const DeformConv2dParams& p, const T* input, const T* offset, const T* mask,
+void deform_conv2d_backward(const ConvGeometry& p, const T* input, const T* offset, const T* mask,
                             const T* weight, const T* grad_output, T* grad_input, T* grad_offset,
                             T* grad_mask, T* grad_weight, T* grad_bias);
 
 /// Direct loops over every (output, channel, tap), bilinear sampling in double; the oracle for the above.
 template <class T>
-void deform_conv2d_forward_ref(const DeformConv2dParams& p, const T* input, const T* offset, const T* mask,
+void deform_conv2d_forward_ref(const ConvGeometry& p, const T* input, const T* offset, const T* mask,
                                const T* weight, const T* bias, T* output);
 template <class T>
-void deform_conv2d_backward_ref(const DeformConv2dParams& p, const T* input, const T* offset, const T* mask,
+void deform_conv2d_backward_ref(const ConvGeometry& p, const T* input, const T* offset, const T* mask,
                                 const T* weight, const T* grad_output, T* grad_input, T* grad_offset,
                                 T* grad_mask, T* grad_weight, T* grad_bias);
 
