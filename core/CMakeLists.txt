@@ -22,6 +22,7 @@ add_library(core STATIC
   ops/pool.cpp
   ops/resize.cpp
   kernels/sgemm.cpp
+  kernels/pack.cpp
   kernels/conv2d.cpp
   kernels/conv2d_ref.cpp
   kernels/conv2d_cv.cpp

@@ -19,6 +19,7 @@ add_executable(depthmot_tests
   fixtures.cpp
   test_safetensors.cpp
   test_gemm.cpp
+  test_pack.cpp
   test_conv2d.cpp
   test_conv_transpose2d.cpp
   test_deform_conv2d.cpp

@@ -17,6 +17,7 @@
 
 #include "core/kernels/conv2d_cv.h"
 #include "core/kernels/loops.h"
+#include "core/kernels/pack.h"
 #include "core/kernels/sgemm.h"
 
 namespace depthmot::core::kernels {
@@ -191,25 +192,6 @@ void pack_im2col(const Im2col& g, int64_t k0, int64_t k1, int64_t p0, int64_t le
   }
 }
 
-// Packs A (m x k, element (i, p) = at(i, p)) in the sgemm_pack_a layout, rows [i_begin, i_end) only.
-template <class At>
-void pack_a(int64_t m, int64_t k, int64_t kc, At&& at, float* dst, int64_t i_begin, int64_t i_end) {
-  const int64_t mp = ceil_div(m, MR) * MR;
-  for (int64_t k0 = 0; k0 < k; k0 += kc) {
-    const int64_t kb = std::min(kc, k - k0);
-    for (int64_t i0 = i_begin; i0 < i_end; i0 += MR) {
-      float* panel = dst + k0 * mp + i0 * kb;
-      const int64_t rows = std::min(MR, m - i0);
-      for (int64_t p = 0; p < kb; ++p) {
-        float* out = panel + p * MR;
-        int64_t i = 0;
-        for (; i < rows; ++i) out[i] = at(i0 + i, k0 + p);
-        for (; i < MR; ++i) out[i] = 0.0f;
-      }
-    }
-  }
-}
-
 // ---------------------------------------------------------------------------------------------------------
 // One implicit GEMM: C[i][(y, x)] = sum_k A[i][k] B[k][(y, x)] (+ bias[i]) with C element (i, y, x) at
 // out + i * out_cs + y * out_ys + x * out_xs. Columns are tiled NR at a time, either along the flattened
@@ -372,7 +354,7 @@ void run_tile(const ConvGemm& g, int64_t tile, TileScratch& ts) {
     }
     const TileMode mode = k0 > 0 ? TileMode::Accumulate : g.bias ? TileMode::Bias : TileMode::Overwrite;
     for (int64_t i0 = 0; i0 < g.m; i0 += MR) {
-      const float* a = sgemm_packed_a_panel(g.a, g.m, g.k, g.kc, k0, i0);
+      const float* a = packed_a_panel(g.a, g.m, g.k, g.kc, k0, i0);
       const int64_t rows = std::min(MR, g.m - i0);
       const float* bias = g.bias ? g.bias + i0 : nullptr;
       if (direct) {
@@ -440,7 +422,7 @@ void run_gemms(std::vector<ConvGemm>& gemms) {
 }
 
 // Packs several A matrices (one per group or phase) in parallel: pack(i, dst_i, kc_i, i_begin, i_end) packs
-// rows [i_begin, i_end) of entry i into dst_i (the sgemm_pack_a layout); entry i occupies offsets[i]... of
+// rows [i_begin, i_end) of entry i into dst_i (the pack.h layout); entry i occupies offsets[i]... of
 // dst. With a null dst only offsets and K blocks are computed.
 template <class Pack>
 void pack_many(const std::vector<int64_t>& ms, const std::vector<int64_t>& ks, int64_t kc_max, Pack&& pack,
@@ -451,7 +433,7 @@ void pack_many(const std::vector<int64_t>& ms, const std::vector<int64_t>& ks, i
   std::vector<int64_t> first_panel(count + 1, 0);
   for (size_t i = 0; i < count; ++i) {
     kcs[i] = sgemm_block_k(ks[i], kc_max);
-    offsets[i + 1] = offsets[i] + sgemm_packed_a_size(ms[i], ks[i]);
+    offsets[i + 1] = offsets[i] + packed_a_size(ms[i], ks[i]);
     first_panel[i + 1] = first_panel[i] + ceil_div(ms[i], MR);
   }
   if (!dst) return;
@@ -478,7 +460,7 @@ void forward_f32(const ConvGeometry& p, const float* input, const float* weight,
   std::vector<int64_t> ms(size_t(p.groups), cog), ks(size_t(p.groups), k), kcs;
   // A of group g: the weight rows [g * cog, (g + 1) * cog), row-major (transposing fast path).
   auto pack = [&](size_t g, float* dst, int64_t kc, int64_t i_begin, int64_t i_end) {
-    sgemm_pack_a(cog, k, kc, weight + int64_t(g) * cog * k, k, 1, 1.0f, dst, i_begin, i_end);
+    pack_a(cog, k, kc, weight + int64_t(g) * cog * k, k, 1, 1.0f, dst, i_begin, i_end);
   };
   std::vector<size_t> offsets;
   pack_many(ms, ks, kMaxKc, pack, nullptr, offsets, kcs);
@@ -565,7 +547,7 @@ void backward_input_f32(const ConvGeometry& p, const float* grad_out, const floa
   auto pack = [&](size_t e, float* dst, int64_t kc, int64_t i_begin, int64_t i_end) {
     const float* w = weight + int64_t(e / np) * cog * cig * taps;
     const std::vector<int64_t>& off = col_off[e % np];
-    pack_a(
+    pack_a_gather(
         cig, ks[e], kc, [&](int64_t ci, int64_t q) { return w[off[size_t(q)] + ci * taps]; }, dst, i_begin,
         i_end);
   };
@@ -627,7 +609,7 @@ void bias_grad_f32(const ConvGeometry& p, const float* grad_out, float* grad_bia
 
 // Many output channels: grad_weight = grad_out x im2col(input)^T as a packed GEMM on the broadcast
 // micro-kernel, reducing over pixel blocks of kGemmPixels: A = the grad_out block (channels x pixels, packed
-// by sgemm_pack_a), B = im2col^T (pixels x weight columns; im2col rows packed, then transposed by
+// by pack_a), B = im2col^T (pixels x weight columns; im2col rows packed, then transposed by
 // sgemm_pack_b); weight tiles accumulate over the blocks. Threads own disjoint panels of weight columns.
 void backward_weight_gemm_f32(const ConvGeometry& p, const float* input, const float* grad_out,
                               float* grad_weight) {
@@ -645,7 +627,7 @@ void backward_weight_gemm_f32(const ConvGeometry& p, const float* input, const f
   parallel_for(p.groups * parts, std::max<int64_t>(1, (int64_t(1) << 20) / std::max<int64_t>(work, 1)),
                [&](int64_t begin, int64_t end) {
                  static thread_local Scratch abuf, tbuf, bbuf;
-                 float* apack = abuf.get(sgemm_packed_a_size(cog, block));
+                 float* apack = abuf.get(packed_a_size(cog, block));
                  float* tmp = tbuf.get(size_t(NR * ld));
                  float* bpanel = bbuf.get(size_t(block * NR));
                  Im2col b = base;
@@ -658,7 +640,7 @@ void backward_weight_gemm_f32(const ConvGeometry& p, const float* input, const f
                      for (int64_t p0 = 0; p0 < out_plane; p0 += block) {
                        const int64_t len = std::min(block, out_plane - p0);
                        const TileMode mode = n == 0 && p0 == 0 ? TileMode::Overwrite : TileMode::Accumulate;
-                       sgemm_pack_a(cog, len, len, gy + p0, out_plane, 1, 1.0f, apack);
+                       pack_a(cog, len, len, gy + p0, out_plane, 1, 1.0f, apack);
                        for (int64_t q0 = qa; q0 < qb; q0 += NR) {
                          const int64_t nq = std::min(NR, qb - q0);
                          if (identity) {  // 1x1, stride 1, no padding: im2col is the input itself
@@ -668,7 +650,7 @@ void backward_weight_gemm_f32(const ConvGeometry& p, const float* input, const f
                            sgemm_pack_b(len, nq, tmp, 1, ld, bpanel);
                          }
                          for (int64_t o = 0; o < cog; o += MR)
-                           sgemm_ukernel(len, sgemm_packed_a_panel(apack, cog, len, len, 0, o), bpanel,
+                           sgemm_ukernel(len, packed_a_panel(apack, cog, len, len, 0, o), bpanel,
                                          gw + o * k + q0, k, std::min(MR, cog - o), nq, mode);
                        }
                      }

@@ -21,6 +21,7 @@
 
 #include "core/kernels/conv2d_cv.h"
 #include "core/kernels/loops.h"
+#include "core/kernels/pack.h"
 #include "core/kernels/sgemm.h"
 #include "core/kernels/simd.h"
 
@@ -143,33 +144,20 @@ void run_tile(int64_t ntaps, const float* const* srcs, const float* const* as, i
   }
 }
 
-// Transposes a 32 x ncols block (element (l, q) at src[l * rs + q]) into 32-float columns: column q goes
-// to dst(q)[0, 32).
-template <class Dst>
-void pack_block(const float* src, int64_t rs, int64_t ncols, Dst&& dst) {
-  for (int64_t h = 0; h < 2; ++h)
-    for (int64_t q0 = 0; q0 < ncols; q0 += 16) {
-      const __mmask16 keep = simd::lanes(ncols - q0);
-      __m512 r[16];
-      for (int64_t l = 0; l < 16; ++l) r[l] = _mm512_maskz_loadu_ps(keep, src + (16 * h + l) * rs + q0);
-      simd::transpose16(r);
-      for (int64_t k = 0; k < 16 && q0 + k < ncols; ++k) _mm512_store_ps(dst(q0 + k) + 16 * h, r[k]);
-    }
-}
-
-// Block b of w (rows o in [32 b, 32 b + 32)) as [tap][c][32].
+// Block b of w (rows o in [32 b, 32 b + 32)) as [tap][c][32]: one kCvBlock-row A panel (pack.h) whose
+// columns run over (tap, c) rather than the weight's (c, tap).
 void pack_weight_block(const CvConv& cv, int64_t b, float* dst) {
   const int64_t taps = int64_t(cv.oy.size() * cv.ox.size()), c = cv.channels, m = cv.m;
   if (!cv.flip) {
-    pack_block(cv.weight + b * kCvBlock * c * taps, c * taps, c * taps,
-               [&](int64_t q) { return dst + ((q % taps) * c + q / taps) * kCvBlock; });
+    pack_a_columns<kCvBlock>(cv.weight + b * kCvBlock * c * taps, c * taps, kCvBlock, c * taps, 1.0f,
+                             [&](int64_t q) { return dst + ((q % taps) * c + q / taps) * kCvBlock; });
   } else if (taps == 1) {  // 1x1: rows of the weight are the columns
     for (int64_t o = 0; o < c; ++o)
       std::copy_n(cv.weight + o * m + b * kCvBlock, kCvBlock, dst + o * kCvBlock);
   } else {
     for (int64_t o = 0; o < c; ++o)
-      pack_block(cv.weight + (o * m + b * kCvBlock) * taps, taps, taps,
-                 [&](int64_t q) { return dst + ((taps - 1 - q) * c + o) * kCvBlock; });
+      pack_a_columns<kCvBlock>(cv.weight + (o * m + b * kCvBlock) * taps, taps, kCvBlock, taps, 1.0f,
+                               [&](int64_t q) { return dst + ((taps - 1 - q) * c + o) * kCvBlock; });
   }
 }
 

@@ -18,6 +18,7 @@
 #pragma GCC diagnostic pop
 
 #include "core/kernels/loops.h"
+#include "core/kernels/pack.h"
 #include "core/kernels/simd.h"
 
 namespace depthmot::core::kernels {
@@ -504,7 +505,7 @@ void sdot_ukernel_rows(const SdotRows& s, int64_t rows, int64_t len, float* acc,
 #endif
 
 // ---------------------------------------------------------------------------------------------------------
-// Packing and the strided driver.
+// B packing and the strided driver.
 
 int64_t sgemm_block_k(int64_t k, int64_t max_kc) {
   if (k <= 0) return 1;
@@ -512,59 +513,9 @@ int64_t sgemm_block_k(int64_t k, int64_t max_kc) {
   return (k + blocks - 1) / blocks;
 }
 
-size_t sgemm_packed_a_size(int64_t m, int64_t k) {
-  const int64_t mp = (m + MR - 1) / MR * MR;
-  return size_t(mp * std::max<int64_t>(k, 1));
-}
-
 #if defined(__AVX512F__)
 using simd::transpose16;
 #endif
-
-void sgemm_pack_a(int64_t m, int64_t k, int64_t kc, const float* a, int64_t rs, int64_t cs, float alpha,
-                  float* dst, int64_t i_begin, int64_t i_end) {
-  if (i_end < 0) i_end = m;
-  const int64_t mp = (m + MR - 1) / MR * MR;
-#if defined(__AVX512F__)
-  if (cs == 1 && rs != 1) {
-    // Rows contiguous along k: transpose blocks of MR rows x 16 columns through registers.
-    static_assert(MR == 8, "one 256-bit store per packed column");
-    const __m512 scale = _mm512_set1_ps(alpha);
-    for (int64_t k0 = 0; k0 < k; k0 += kc) {
-      const int64_t kb = std::min(kc, k - k0);
-      for (int64_t i0 = i_begin; i0 < i_end; i0 += MR) {
-        float* panel = dst + k0 * mp + i0 * kb;
-        const int64_t rows = std::min(MR, m - i0);
-        for (int64_t p0 = 0; p0 < kb; p0 += 16) {
-          const __mmask16 mk = lanes(kb - p0);
-          __m512 r[16];
-          for (int64_t i = 0; i < 16; ++i)
-            r[i] = i < rows ? _mm512_mul_ps(scale, _mm512_maskz_loadu_ps(mk, a + (i0 + i) * rs + k0 + p0))
-                            : _mm512_setzero_ps();
-          transpose16(r);
-          for (int64_t q = 0; q < 16 && p0 + q < kb; ++q)
-            _mm256_storeu_ps(panel + (p0 + q) * MR, _mm512_castps512_ps256(r[q]));
-        }
-      }
-    }
-    return;
-  }
-#endif
-  for (int64_t k0 = 0; k0 < k; k0 += kc) {
-    const int64_t kb = std::min(kc, k - k0);
-    for (int64_t i0 = i_begin; i0 < i_end; i0 += MR) {
-      float* panel = dst + k0 * mp + i0 * kb;
-      const int64_t rows = std::min(MR, m - i0);
-      for (int64_t p = 0; p < kb; ++p) {
-        const float* src = a + i0 * rs + (k0 + p) * cs;
-        float* out = panel + p * MR;
-        int64_t i = 0;
-        for (; i < rows; ++i) out[i] = alpha * src[i * rs];
-        for (; i < MR; ++i) out[i] = 0.0f;
-      }
-    }
-  }
-}
 
 void sgemm_pack_b(int64_t kb, int64_t n, const float* b, int64_t rs, int64_t cs, float* dst) {
 #if defined(__AVX512F__)
@@ -605,7 +556,7 @@ void sgemm_rowmajor(int64_t m, int64_t n, int64_t k, float alpha, const float* a
                     const float* b, int64_t b_rs, int64_t b_cs, bool accumulate, float* c, int64_t ldc) {
   const int64_t kc = sgemm_block_k(k, kMaxKc);
   static thread_local Scratch packed_a_buf;
-  float* packed_a = packed_a_buf.get(sgemm_packed_a_size(m, k));
+  float* packed_a = packed_a_buf.get(packed_a_size(m, k));
   const int64_t m_panels = (m + MR - 1) / MR, n_tiles = (n + NR - 1) / NR;
   const int64_t work = m * n * k;
   const int nt = omp_in_parallel() || work < (int64_t(1) << 21) ? 1 : omp_get_max_threads();
@@ -614,7 +565,7 @@ void sgemm_rowmajor(int64_t m, int64_t n, int64_t k, float alpha, const float* a
   auto body = [&](int t, int nth, bool barrier) {
     {
       const int64_t p0 = m_panels * t / nth, p1 = m_panels * (t + 1) / nth;
-      sgemm_pack_a(m, k, kc, a, a_rs, a_cs, alpha, packed_a, p0 * MR, std::min(m, p1 * MR));
+      pack_a(m, k, kc, a, a_rs, a_cs, alpha, packed_a, p0 * MR, std::min(m, p1 * MR));
     }
     if (barrier) {
 #pragma omp barrier
@@ -637,7 +588,7 @@ void sgemm_rowmajor(int64_t m, int64_t n, int64_t k, float alpha, const float* a
         const TileMode mode = accumulate || k0 > 0 ? TileMode::Accumulate : TileMode::Overwrite;
         for (int64_t q = q0; q < q1; ++q) {
           const int64_t i0 = q * MR;
-          sgemm_ukernel(kb, sgemm_packed_a_panel(packed_a, m, k, kc, k0, i0), bp, c + i0 * ldc + j0, ldc,
+          sgemm_ukernel(kb, packed_a_panel(packed_a, m, k, kc, k0, i0), bp, c + i0 * ldc + j0, ldc,
                         std::min(MR, m - i0), nb, mode);
         }
       }

@@ -1,8 +1,9 @@
 #pragma once
 // Float GEMM building blocks: a register-blocked micro-kernel over packed panels (BLIS style) and its
-// variant that reads B rows in place through row pointers, panel packing (with in-register 16 x 16
-// transposes for operands stored the other way round), a strided SGEMM driver, and "dot" micro-kernels for
-// products whose reduction runs along contiguous rows of both operands. Raw pointers only, no autograd.
+// variant that reads B rows in place through row pointers, B panel packing (with in-register 16 x 16
+// transposes for operands stored the other way round; A panels are packed by pack.h), a strided SGEMM
+// driver, and "dot" micro-kernels for products whose reduction runs along contiguous rows of both operands.
+// Raw pointers only, no autograd.
 //
 // The micro-kernel computes an MR x NR tile of C from a packed A micro-panel (kc x MR, element (i, p) at
 // a[p * MR + i]) and a packed B micro-panel (kc x NR, element (p, j) at b[p * NR + j]). MR and NR depend on
@@ -96,22 +97,6 @@ void sdot_ukernel_rows_ref(const SdotRows& s, int64_t rows, int64_t len, float* 
 /// K blocking: the block length the drivers use for a reduction of length k (at most `max_kc`, blocks of
 /// nearly equal length). Returns at least 1.
 int64_t sgemm_block_k(int64_t k, int64_t max_kc);
-
-/// Size in floats of A (m x k) packed by sgemm_pack_a with K blocks of kc.
-size_t sgemm_packed_a_size(int64_t m, int64_t k);
-/// Packs alpha * A (element (i, p) at a[i * rs + p * cs]) for sgemm_ukernel: for each K block
-/// [k0, k0 + kb) (kb = min(kc, k - k0)) in order, for each panel of MR rows, a kb x MR micro-panel (rows
-/// past m are zero). sgemm_packed_a_panel locates a micro-panel. Rows [i_begin, i_end) only when given
-/// (panel-aligned i_begin), so that threads can pack disjoint parts.
-void sgemm_pack_a(int64_t m, int64_t k, int64_t kc, const float* a, int64_t rs, int64_t cs, float alpha,
-                  float* dst, int64_t i_begin = 0, int64_t i_end = -1);
-/// The micro-panel of rows [i0, i0 + MR) (i0 a multiple of MR) in the K block starting at k0.
-inline const float* sgemm_packed_a_panel(const float* packed, int64_t m, int64_t k, int64_t kc, int64_t k0,
-                                         int64_t i0) {
-  const int64_t mp = (m + kSgemmMR - 1) / kSgemmMR * kSgemmMR;
-  const int64_t kb = k - k0 < kc ? k - k0 : kc;
-  return packed + k0 * mp + i0 * kb;
-}
 
 /// Packs the kb x n block of B (element (p, j) at b[p * rs + j * cs]) into one kb x NR micro-panel,
 /// zero-filling columns n..NR-1 (n <= NR).
