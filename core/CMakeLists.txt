@@ -12,6 +12,7 @@ add_library(core STATIC
   kernels/gemm.cpp
   ops/linalg.cpp
   ops/softmax.cpp
+  ops/loss.cpp
   ops/shape_ops.cpp
   ops/index.cpp
   ops/conv_geometry.cpp

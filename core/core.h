@@ -11,6 +11,7 @@
 #include "core/ops/elementwise.h"
 #include "core/ops/index.h"
 #include "core/ops/linalg.h"
+#include "core/ops/loss.h"
 #include "core/ops/norm.h"
 #include "core/ops/pool.h"
 #include "core/ops/reduce.h"
