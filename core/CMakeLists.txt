@@ -24,6 +24,7 @@ add_library(core STATIC
   ops/resize.cpp
   kernels/sgemm.cpp
   kernels/pack.cpp
+  kernels/softmax.cpp
   kernels/conv2d.cpp
   kernels/conv2d_ref.cpp
   kernels/conv2d_cv.cpp

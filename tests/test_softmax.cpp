@@ -2,10 +2,12 @@
 
 #include <cmath>
 #include <functional>
+#include <limits>
 #include <stdexcept>
 #include <vector>
 
 #include "core/core.h"
+#include "core/kernels/softmax.h"
 #include "gradcheck.h"
 
 using namespace depthmot::core;
@@ -130,6 +132,94 @@ TEST_CASE("softmax: any dim and non-contiguous inputs match a naive reference", 
           REQUIRE(y.dtype() == dtype);
           require_close(y, naive_softmax(x, dim, log).to_vector<double>(), tol);
         }
+  }
+}
+
+namespace {
+
+// Element strides of a non-overlapping layout of `sizes`: the dims in memory order `order` (last
+// innermost), each with a gap (step 2) when gapped[d]. Returns the number of elements it spans.
+int64_t layout(const Shape& sizes, const std::vector<size_t>& order, const std::vector<bool>& gapped,
+               Shape& strides) {
+  strides.assign(sizes.size(), 0);
+  int64_t stride = 1;
+  for (size_t k = order.size(); k-- > 0;) {
+    const size_t d = order[k];
+    strides[d] = gapped[d] ? 2 * stride : stride;
+    stride = strides[d] * sizes[d];
+  }
+  return stride;
+}
+
+// A contiguous layout or, half the time, dims in a random order with random gaps.
+int64_t random_layout(const Shape& sizes, Generator& gen, Shape& strides) {
+  std::vector<size_t> order(sizes.size());
+  std::vector<bool> gapped(sizes.size(), false);
+  for (size_t d = 0; d < order.size(); ++d) order[d] = d;
+  if (gen.integer(0, 2) == 1) {
+    for (size_t d = order.size(); d > 1; --d)
+      std::swap(order[d - 1], order[size_t(gen.integer(0, int64_t(d)))]);
+    for (size_t d = 0; d < gapped.size(); ++d) gapped[d] = gen.integer(0, 3) == 0;
+  }
+  return layout(sizes, order, gapped, strides);
+}
+
+// |got - want| <= tol (1 + |want|) wherever want is finite; the same NaN / infinity elsewhere (the NaN
+// sentinels of unwritten elements included).
+template <class T>
+void require_kernel_close(const std::vector<T>& got, const std::vector<T>& want, double tol,
+                          const char* what) {
+  REQUIRE(got.size() == want.size());
+  size_t bad = 0, first = 0;
+  for (size_t i = 0; i < got.size(); ++i) {
+    const double g = double(got[i]), w = double(want[i]);
+    const bool ok = std::isnan(w)   ? std::isnan(g)
+                    : std::isinf(w) ? g == w
+                                    : std::abs(g - w) <= tol * (1 + std::abs(w));
+    if (!ok && bad++ == 0) first = i;
+  }
+  INFO(what << ": " << bad << " mismatches, first at " << first << ": " << double(got[first]) << " vs "
+            << double(want[first]));
+  REQUIRE(bad == 0);
+}
+
+// Forward and backward of p, fast against reference, each operand in its own random layout; logits in
+// (-scale, scale) with a few masked (-inf) entries.
+template <class T>
+void check_softmax_kernels(const kernels::SoftmaxParams& p, double scale, Generator& gen) {
+  Shape xs, ys, gs, gxs;
+  const int64_t nx = random_layout(p.sizes, gen, xs), ny = random_layout(p.sizes, gen, ys);
+  const int64_t ng = random_layout(p.sizes, gen, gs), ngx = random_layout(p.sizes, gen, gxs);
+  std::vector<T> x(static_cast<size_t>(nx)), g(static_cast<size_t>(ng));
+  for (T& v : x) v = gen.integer(0, 20) == 0 ? -INFINITY : T(scale * (2 * gen.uniform() - 1));
+  for (T& v : g) v = T(2 * gen.uniform() - 1);
+  const T nan = std::numeric_limits<T>::quiet_NaN();
+  std::vector<T> y(size_t(ny), nan), y_ref(y), gx(size_t(ngx), nan), gx_ref(gx);
+  kernels::softmax_forward<T>(p, x.data(), xs.data(), y.data(), ys.data());
+  kernels::softmax_forward_ref<T>(p, x.data(), xs.data(), y_ref.data(), ys.data());
+  const double tol = sizeof(T) == 4 ? 2e-5 : 1e-12;
+  require_kernel_close(y, y_ref, tol, "forward");
+  kernels::softmax_backward<T>(p, g.data(), gs.data(), y.data(), ys.data(), gx.data(), gxs.data());
+  kernels::softmax_backward_ref<T>(p, g.data(), gs.data(), y.data(), ys.data(), gx_ref.data(), gxs.data());
+  require_kernel_close(gx, gx_ref, tol, "backward");
+}
+
+}  // namespace
+
+TEST_CASE("softmax: kernels match their naive reference on random shapes, layouts and dims", "[softmax]") {
+  // Dense rows, side-by-side rows (more than the 32 lanes of a group at times), strided rows and 0-dim
+  // inputs, in both dtypes, with logits up to 1e4.
+  Generator gen(2025);
+  for (int iter = 0; iter < 300; ++iter) {
+    const int64_t nd = gen.integer(0, 5);
+    Shape sizes;
+    for (int64_t d = 0; d < nd; ++d)
+      sizes.push_back(gen.integer(0, 5) == 0 ? gen.integer(30, 70) : gen.integer(1, 6));
+    const kernels::SoftmaxParams p{sizes, nd ? gen.integer(0, nd) : 0, gen.integer(0, 2) == 1};
+    const double scale = gen.integer(0, 3) == 0 ? 1e4 : 4.0;
+    INFO("sizes " << shape_str(sizes) << " dim " << p.dim << " log " << p.log << " scale " << scale);
+    check_softmax_kernels<float>(p, scale, gen);
+    check_softmax_kernels<double>(p, scale, gen);
   }
 }
 

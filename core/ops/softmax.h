@@ -4,7 +4,7 @@
 //
 // They work along any dim of any strided input and return a new contiguous tensor of the same shape. They
 // subtract the row maximum first, so large logits (1e3 and beyond) do not overflow; sums accumulate in
-// double.
+// double (kernels: core/kernels/softmax.h).
 
 #include <cstdint>
 
