@@ -12,8 +12,10 @@ add_library(core STATIC
   kernels/gemm.cpp
   ops/linalg.cpp
   ops/softmax.cpp
+  ops/loss.cpp
   ops/shape_ops.cpp
   ops/index.cpp
+  ops/conv_geometry.cpp
   ops/conv.cpp
   ops/conv_transpose.cpp
   ops/deform_conv.cpp
@@ -21,6 +23,8 @@ add_library(core STATIC
   ops/pool.cpp
   ops/resize.cpp
   kernels/sgemm.cpp
+  kernels/pack.cpp
+  kernels/softmax.cpp
   kernels/conv2d.cpp
   kernels/conv2d_ref.cpp
   kernels/conv2d_cv.cpp

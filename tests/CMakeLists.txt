@@ -20,6 +20,7 @@ add_executable(depthmot_tests
   test_safetensors.cpp
   test_atomic_file.cpp
   test_gemm.cpp
+  test_pack.cpp
   test_conv2d.cpp
   test_conv_transpose2d.cpp
   test_deform_conv2d.cpp

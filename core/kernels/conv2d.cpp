@@ -17,6 +17,7 @@
 
 #include "core/kernels/conv2d_cv.h"
 #include "core/kernels/loops.h"
+#include "core/kernels/pack.h"
 #include "core/kernels/sgemm.h"
 
 namespace depthmot::core::kernels {
@@ -45,7 +46,7 @@ struct Im2col {
 };
 
 // The im2col of the forward pass over the output grid (src is set per image and group).
-Im2col forward_im2col(const Conv2dParams& p) {
+Im2col forward_im2col(const ConvGeometry& p) {
   Im2col g;
   g.h = p.in_h;
   g.w = p.in_w;
@@ -187,25 +188,6 @@ void pack_im2col(const Im2col& g, int64_t k0, int64_t k1, int64_t p0, int64_t le
     if (++t == taps) {
       t = 0;
       ++c;
-    }
-  }
-}
-
-// Packs A (m x k, element (i, p) = at(i, p)) in the sgemm_pack_a layout, rows [i_begin, i_end) only.
-template <class At>
-void pack_a(int64_t m, int64_t k, int64_t kc, At&& at, float* dst, int64_t i_begin, int64_t i_end) {
-  const int64_t mp = ceil_div(m, MR) * MR;
-  for (int64_t k0 = 0; k0 < k; k0 += kc) {
-    const int64_t kb = std::min(kc, k - k0);
-    for (int64_t i0 = i_begin; i0 < i_end; i0 += MR) {
-      float* panel = dst + k0 * mp + i0 * kb;
-      const int64_t rows = std::min(MR, m - i0);
-      for (int64_t p = 0; p < kb; ++p) {
-        float* out = panel + p * MR;
-        int64_t i = 0;
-        for (; i < rows; ++i) out[i] = at(i0 + i, k0 + p);
-        for (; i < MR; ++i) out[i] = 0.0f;
-      }
     }
   }
 }
@@ -372,7 +354,7 @@ void run_tile(const ConvGemm& g, int64_t tile, TileScratch& ts) {
     }
     const TileMode mode = k0 > 0 ? TileMode::Accumulate : g.bias ? TileMode::Bias : TileMode::Overwrite;
     for (int64_t i0 = 0; i0 < g.m; i0 += MR) {
-      const float* a = sgemm_packed_a_panel(g.a, g.m, g.k, g.kc, k0, i0);
+      const float* a = packed_a_panel(g.a, g.m, g.k, g.kc, k0, i0);
       const int64_t rows = std::min(MR, g.m - i0);
       const float* bias = g.bias ? g.bias + i0 : nullptr;
       if (direct) {
@@ -440,7 +422,7 @@ void run_gemms(std::vector<ConvGemm>& gemms) {
 }
 
 // Packs several A matrices (one per group or phase) in parallel: pack(i, dst_i, kc_i, i_begin, i_end) packs
-// rows [i_begin, i_end) of entry i into dst_i (the sgemm_pack_a layout); entry i occupies offsets[i]... of
+// rows [i_begin, i_end) of entry i into dst_i (the pack.h layout); entry i occupies offsets[i]... of
 // dst. With a null dst only offsets and K blocks are computed.
 template <class Pack>
 void pack_many(const std::vector<int64_t>& ms, const std::vector<int64_t>& ks, int64_t kc_max, Pack&& pack,
@@ -451,7 +433,7 @@ void pack_many(const std::vector<int64_t>& ms, const std::vector<int64_t>& ks, i
   std::vector<int64_t> first_panel(count + 1, 0);
   for (size_t i = 0; i < count; ++i) {
     kcs[i] = sgemm_block_k(ks[i], kc_max);
-    offsets[i + 1] = offsets[i] + sgemm_packed_a_size(ms[i], ks[i]);
+    offsets[i + 1] = offsets[i] + packed_a_size(ms[i], ks[i]);
     first_panel[i + 1] = first_panel[i] + ceil_div(ms[i], MR);
   }
   if (!dst) return;
@@ -471,14 +453,14 @@ void pack_many(const std::vector<int64_t>& ms, const std::vector<int64_t>& ks, i
 // ---------------------------------------------------------------------------------------------------------
 // The three passes in float.
 
-void forward_f32(const Conv2dParams& p, const float* input, const float* weight, const float* bias,
+void forward_f32(const ConvGeometry& p, const float* input, const float* weight, const float* bias,
                  float* out) {
   const int64_t cig = p.in_per_group(), cog = p.out_per_group(), taps = p.kernel_h * p.kernel_w;
   const int64_t k = cig * taps, in_plane = p.in_h * p.in_w, out_plane = p.out_h * p.out_w;
   std::vector<int64_t> ms(size_t(p.groups), cog), ks(size_t(p.groups), k), kcs;
   // A of group g: the weight rows [g * cog, (g + 1) * cog), row-major (transposing fast path).
   auto pack = [&](size_t g, float* dst, int64_t kc, int64_t i_begin, int64_t i_end) {
-    sgemm_pack_a(cog, k, kc, weight + int64_t(g) * cog * k, k, 1, 1.0f, dst, i_begin, i_end);
+    pack_a(cog, k, kc, weight + int64_t(g) * cog * k, k, 1, 1.0f, dst, i_begin, i_end);
   };
   std::vector<size_t> offsets;
   pack_many(ms, ks, kMaxKc, pack, nullptr, offsets, kcs);
@@ -517,7 +499,7 @@ struct Phase {
   int64_t grid_h = 0, grid_w = 0;
 };
 
-std::vector<Phase> make_phases(const Conv2dParams& p) {
+std::vector<Phase> make_phases(const ConvGeometry& p) {
   std::vector<Phase> phases;
   for (int64_t r = 0; r < std::min(p.stride_h, p.in_h); ++r)
     for (int64_t c = 0; c < std::min(p.stride_w, p.in_w); ++c) {
@@ -544,7 +526,7 @@ std::vector<Phase> make_phases(const Conv2dParams& p) {
   return phases;
 }
 
-void backward_input_f32(const Conv2dParams& p, const float* grad_out, const float* weight,
+void backward_input_f32(const ConvGeometry& p, const float* grad_out, const float* weight,
                         float* grad_input) {
   const int64_t cig = p.in_per_group(), cog = p.out_per_group(), taps = p.kernel_h * p.kernel_w;
   const int64_t in_plane = p.in_h * p.in_w, out_plane = p.out_h * p.out_w;
@@ -565,7 +547,7 @@ void backward_input_f32(const Conv2dParams& p, const float* grad_out, const floa
   auto pack = [&](size_t e, float* dst, int64_t kc, int64_t i_begin, int64_t i_end) {
     const float* w = weight + int64_t(e / np) * cog * cig * taps;
     const std::vector<int64_t>& off = col_off[e % np];
-    pack_a(
+    pack_a_gather(
         cig, ks[e], kc, [&](int64_t ci, int64_t q) { return w[off[size_t(q)] + ci * taps]; }, dst, i_begin,
         i_end);
   };
@@ -605,7 +587,7 @@ void backward_input_f32(const Conv2dParams& p, const float* grad_out, const floa
   run_gemms(gemms);
 }
 
-void bias_grad_f32(const Conv2dParams& p, const float* grad_out, float* grad_bias) {
+void bias_grad_f32(const ConvGeometry& p, const float* grad_out, float* grad_bias) {
   const int64_t plane = p.out_h * p.out_w;
   parallel_for(p.out_channels, std::max<int64_t>(1, 65536 / std::max<int64_t>(plane * p.batch, 1)),
                [&](int64_t begin, int64_t end) {
@@ -627,9 +609,9 @@ void bias_grad_f32(const Conv2dParams& p, const float* grad_out, float* grad_bia
 
 // Many output channels: grad_weight = grad_out x im2col(input)^T as a packed GEMM on the broadcast
 // micro-kernel, reducing over pixel blocks of kGemmPixels: A = the grad_out block (channels x pixels, packed
-// by sgemm_pack_a), B = im2col^T (pixels x weight columns; im2col rows packed, then transposed by
+// by pack_a), B = im2col^T (pixels x weight columns; im2col rows packed, then transposed by
 // sgemm_pack_b); weight tiles accumulate over the blocks. Threads own disjoint panels of weight columns.
-void backward_weight_gemm_f32(const Conv2dParams& p, const float* input, const float* grad_out,
+void backward_weight_gemm_f32(const ConvGeometry& p, const float* input, const float* grad_out,
                               float* grad_weight) {
   const int64_t cig = p.in_per_group(), cog = p.out_per_group(), taps = p.kernel_h * p.kernel_w;
   const int64_t k = cig * taps, in_plane = p.in_h * p.in_w, out_plane = p.out_h * p.out_w;
@@ -645,7 +627,7 @@ void backward_weight_gemm_f32(const Conv2dParams& p, const float* input, const f
   parallel_for(p.groups * parts, std::max<int64_t>(1, (int64_t(1) << 20) / std::max<int64_t>(work, 1)),
                [&](int64_t begin, int64_t end) {
                  static thread_local Scratch abuf, tbuf, bbuf;
-                 float* apack = abuf.get(sgemm_packed_a_size(cog, block));
+                 float* apack = abuf.get(packed_a_size(cog, block));
                  float* tmp = tbuf.get(size_t(NR * ld));
                  float* bpanel = bbuf.get(size_t(block * NR));
                  Im2col b = base;
@@ -658,7 +640,7 @@ void backward_weight_gemm_f32(const Conv2dParams& p, const float* input, const f
                      for (int64_t p0 = 0; p0 < out_plane; p0 += block) {
                        const int64_t len = std::min(block, out_plane - p0);
                        const TileMode mode = n == 0 && p0 == 0 ? TileMode::Overwrite : TileMode::Accumulate;
-                       sgemm_pack_a(cog, len, len, gy + p0, out_plane, 1, 1.0f, apack);
+                       pack_a(cog, len, len, gy + p0, out_plane, 1, 1.0f, apack);
                        for (int64_t q0 = qa; q0 < qb; q0 += NR) {
                          const int64_t nq = std::min(NR, qb - q0);
                          if (identity) {  // 1x1, stride 1, no padding: im2col is the input itself
@@ -668,7 +650,7 @@ void backward_weight_gemm_f32(const Conv2dParams& p, const float* input, const f
                            sgemm_pack_b(len, nq, tmp, 1, ld, bpanel);
                          }
                          for (int64_t o = 0; o < cog; o += MR)
-                           sgemm_ukernel(len, sgemm_packed_a_panel(apack, cog, len, len, 0, o), bpanel,
+                           sgemm_ukernel(len, packed_a_panel(apack, cog, len, len, 0, o), bpanel,
                                          gw + o * k + q0, k, std::min(MR, cog - o), nq, mode);
                        }
                      }
@@ -681,7 +663,7 @@ void backward_weight_gemm_f32(const Conv2dParams& p, const float* input, const f
 // dot micro-kernel, threads owning disjoint weight columns (c, t). With unit stride along x an im2col row is
 // a shifted input row, read in place (blocks of whole output rows); otherwise blocks of pixels are packed.
 // The 4 x 6 tiles carry unreduced partial sums across blocks when there are several.
-void backward_weight_f32(const Conv2dParams& p, const float* input, const float* grad_out,
+void backward_weight_f32(const ConvGeometry& p, const float* input, const float* grad_out,
                          float* grad_weight) {
   const int64_t cig = p.in_per_group(), cog = p.out_per_group(), taps = p.kernel_h * p.kernel_w;
   const int64_t k = cig * taps, in_plane = p.in_h * p.in_w, out_plane = p.out_h * p.out_w;
@@ -771,30 +753,30 @@ void backward_weight_f32(const Conv2dParams& p, const float* input, const float*
 }  // namespace
 
 template <>
-void conv2d_forward<float>(const Conv2dParams& p, const float* input, const float* weight, const float* bias,
-                           float* out) {
-  if (conv2d_cv_forward_applicable(p)) return conv2d_cv_forward(p, input, weight, bias, out);
+void conv2d_forward<float>(const ConvGeometry& p, const float* input, const float* weight, const float* bias,
+                           float* out, const WeightIdentity& weight_id) {
+  if (conv2d_cv_forward_applicable(p)) return conv2d_cv_forward(p, input, weight, bias, out, weight_id);
   forward_f32(p, input, weight, bias, out);
 }
 template <>
-void conv2d_forward<double>(const Conv2dParams& p, const double* input, const double* weight,
-                            const double* bias, double* out) {
+void conv2d_forward<double>(const ConvGeometry& p, const double* input, const double* weight,
+                            const double* bias, double* out, const WeightIdentity&) {
   conv2d_forward_ref(p, input, weight, bias, out);
 }
 template <>
-void conv2d_backward_input<float>(const Conv2dParams& p, const float* grad_out, const float* weight,
+void conv2d_backward_input<float>(const ConvGeometry& p, const float* grad_out, const float* weight,
                                   float* grad_input) {
   if (conv2d_cv_backward_input_applicable(p))
     return conv2d_cv_backward_input(p, grad_out, weight, grad_input);
   backward_input_f32(p, grad_out, weight, grad_input);
 }
 template <>
-void conv2d_backward_input<double>(const Conv2dParams& p, const double* grad_out, const double* weight,
+void conv2d_backward_input<double>(const ConvGeometry& p, const double* grad_out, const double* weight,
                                    double* grad_input) {
   conv2d_backward_input_ref(p, grad_out, weight, grad_input);
 }
 template <>
-void conv2d_backward_weight<float>(const Conv2dParams& p, const float* input, const float* grad_out,
+void conv2d_backward_weight<float>(const ConvGeometry& p, const float* input, const float* grad_out,
                                    float* grad_weight, float* grad_bias) {
   if (grad_weight) {
     // The GEMM form wins from 32 output channels per group on (measured); below, the in-place dot form.
@@ -809,7 +791,7 @@ void conv2d_backward_weight<float>(const Conv2dParams& p, const float* input, co
   if (grad_bias) bias_grad_f32(p, grad_out, grad_bias);
 }
 template <>
-void conv2d_backward_weight<double>(const Conv2dParams& p, const double* input, const double* grad_out,
+void conv2d_backward_weight<double>(const ConvGeometry& p, const double* input, const double* grad_out,
                                     double* grad_weight, double* grad_bias) {
   conv2d_backward_weight_ref(p, input, grad_out, grad_weight, grad_bias);
 }

@@ -21,6 +21,7 @@
 
 #include "core/kernels/conv2d_cv.h"
 #include "core/kernels/loops.h"
+#include "core/kernels/pack.h"
 #include "core/kernels/sgemm.h"
 #include "core/kernels/simd.h"
 
@@ -143,33 +144,20 @@ void run_tile(int64_t ntaps, const float* const* srcs, const float* const* as, i
   }
 }
 
-// Transposes a 32 x ncols block (element (l, q) at src[l * rs + q]) into 32-float columns: column q goes
-// to dst(q)[0, 32).
-template <class Dst>
-void pack_block(const float* src, int64_t rs, int64_t ncols, Dst&& dst) {
-  for (int64_t h = 0; h < 2; ++h)
-    for (int64_t q0 = 0; q0 < ncols; q0 += 16) {
-      const __mmask16 keep = simd::lanes(ncols - q0);
-      __m512 r[16];
-      for (int64_t l = 0; l < 16; ++l) r[l] = _mm512_maskz_loadu_ps(keep, src + (16 * h + l) * rs + q0);
-      simd::transpose16(r);
-      for (int64_t k = 0; k < 16 && q0 + k < ncols; ++k) _mm512_store_ps(dst(q0 + k) + 16 * h, r[k]);
-    }
-}
-
-// Block b of w (rows o in [32 b, 32 b + 32)) as [tap][c][32].
+// Block b of w (rows o in [32 b, 32 b + 32)) as [tap][c][32]: one kCvBlock-row A panel (pack.h) whose
+// columns run over (tap, c) rather than the weight's (c, tap).
 void pack_weight_block(const CvConv& cv, int64_t b, float* dst) {
   const int64_t taps = int64_t(cv.oy.size() * cv.ox.size()), c = cv.channels, m = cv.m;
   if (!cv.flip) {
-    pack_block(cv.weight + b * kCvBlock * c * taps, c * taps, c * taps,
-               [&](int64_t q) { return dst + ((q % taps) * c + q / taps) * kCvBlock; });
+    pack_a_columns<kCvBlock>(cv.weight + b * kCvBlock * c * taps, c * taps, kCvBlock, c * taps, 1.0f,
+                             [&](int64_t q) { return dst + ((q % taps) * c + q / taps) * kCvBlock; });
   } else if (taps == 1) {  // 1x1: rows of the weight are the columns
     for (int64_t o = 0; o < c; ++o)
       std::copy_n(cv.weight + o * m + b * kCvBlock, kCvBlock, dst + o * kCvBlock);
   } else {
     for (int64_t o = 0; o < c; ++o)
-      pack_block(cv.weight + (o * m + b * kCvBlock) * taps, taps, taps,
-                 [&](int64_t q) { return dst + ((taps - 1 - q) * c + o) * kCvBlock; });
+      pack_a_columns<kCvBlock>(cv.weight + (o * m + b * kCvBlock) * taps, taps, kCvBlock, taps, 1.0f,
+                               [&](int64_t q) { return dst + ((taps - 1 - q) * c + o) * kCvBlock; });
   }
 }
 
@@ -306,18 +294,16 @@ void run_convs(const std::vector<CvConv>& convs) {
 }
 
 // Packed forward weights kept across calls for weights that do not change (inference), keyed by the
-// caller's contents identity (Conv2dParams::weight_id / version / offset) and the geometry. Least recently
-// used entries go once the total passes kCacheBytes.
+// caller's contents identity (WeightIdentity) and the geometry. Least recently used entries go once the
+// total passes kCacheBytes.
 class PackedWeightCache {
  public:
   static constexpr size_t kCacheBytes = size_t(512) << 20;
 
   // The packed weights of p (all groups, [group][block][tap][c][32]), packing them on a miss.
-  const float* get(const Conv2dParams& p, const float* weight) {
-    const std::array<int64_t, 8> key{int64_t(p.weight_id), int64_t(p.weight_version),
-                                     p.weight_offset,      p.out_channels,
-                                     p.in_per_group(),     p.kernel_h,
-                                     p.kernel_w,           p.groups};
+  const float* get(const ConvGeometry& p, const WeightIdentity& id, const float* weight) {
+    const std::array<int64_t, 8> key{int64_t(id.id),   int64_t(id.version), id.offset,  p.out_channels,
+                                     p.in_per_group(), p.kernel_h,          p.kernel_w, p.groups};
     std::lock_guard<std::mutex> lock(mutex_);
     for (auto it = entries_.begin(); it != entries_.end(); ++it)
       if (it->key == key) {
@@ -370,7 +356,7 @@ PackedWeightCache& packed_weight_cache() {
 
 }  // namespace
 
-bool conv2d_cv_forward_applicable(const Conv2dParams& p) {
+bool conv2d_cv_forward_applicable(const ConvGeometry& p) {
   // A deep 1x1 conv over a large image is a plain GEMM streaming whole input rows, which the implicit-GEMM
   // kernel does faster (measured: 256 -> 128 at 152 x 272); small images and shallow 1x1 convs stay here.
   const bool deep_1x1 = p.kernel_h * p.kernel_w == 1 && p.stride_h == 1 && p.stride_w == 1 &&
@@ -378,10 +364,10 @@ bool conv2d_cv_forward_applicable(const Conv2dParams& p) {
   return !deep_1x1 && p.out_per_group() % kCvBlock == 0 && p.kernel_h <= 64 && p.out_h > 0 && p.out_w > 0;
 }
 
-void conv2d_cv_forward(const Conv2dParams& p, const float* input, const float* weight, const float* bias,
-                       float* out) {
+void conv2d_cv_forward(const ConvGeometry& p, const float* input, const float* weight, const float* bias,
+                       float* out, const WeightIdentity& weight_id) {
   const int64_t cig = p.in_per_group(), cog = p.out_per_group(), taps = p.kernel_h * p.kernel_w;
-  const float* packed = p.weight_id ? packed_weight_cache().get(p, weight) : nullptr;
+  const float* packed = weight_id.id ? packed_weight_cache().get(p, weight_id, weight) : nullptr;
   std::vector<CvConv> convs;
   for (int64_t n = 0; n < p.batch; ++n)
     for (int64_t g = 0; g < p.groups; ++g) {
@@ -407,12 +393,12 @@ void conv2d_cv_forward(const Conv2dParams& p, const float* input, const float* w
   run_convs(convs);
 }
 
-bool conv2d_cv_backward_input_applicable(const Conv2dParams& p) {
+bool conv2d_cv_backward_input_applicable(const ConvGeometry& p) {
   return p.stride_h == 1 && p.stride_w == 1 && p.in_per_group() % kCvBlock == 0 && p.kernel_h <= 64 &&
          p.out_h > 0 && p.out_w > 0;
 }
 
-void conv2d_cv_backward_input(const Conv2dParams& p, const float* grad_out, const float* weight,
+void conv2d_cv_backward_input(const ConvGeometry& p, const float* grad_out, const float* weight,
                               float* grad_input) {
   const int64_t cig = p.in_per_group(), cog = p.out_per_group(), kh = p.kernel_h, kw = p.kernel_w;
   const int64_t taps = kh * kw;
@@ -441,14 +427,15 @@ void conv2d_cv_backward_input(const Conv2dParams& p, const float* grad_out, cons
 
 #else  // no AVX-512: never applicable
 
-bool conv2d_cv_forward_applicable(const Conv2dParams&) {
+bool conv2d_cv_forward_applicable(const ConvGeometry&) {
   return false;
 }
-void conv2d_cv_forward(const Conv2dParams&, const float*, const float*, const float*, float*) {}
-bool conv2d_cv_backward_input_applicable(const Conv2dParams&) {
+void conv2d_cv_forward(const ConvGeometry&, const float*, const float*, const float*, float*,
+                       const WeightIdentity&) {}
+bool conv2d_cv_backward_input_applicable(const ConvGeometry&) {
   return false;
 }
-void conv2d_cv_backward_input(const Conv2dParams&, const float*, const float*, float*) {}
+void conv2d_cv_backward_input(const ConvGeometry&, const float*, const float*, float*) {}
 
 #endif
 
