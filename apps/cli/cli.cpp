@@ -14,6 +14,7 @@
 
 namespace depthmot::cli {
 
+using core::io::json_quote;
 using core::io::JsonValue;
 using detail::did_you_mean;
 using detail::in_quotes;
@@ -23,29 +24,6 @@ using detail::Kind;
 using detail::split_on;
 
 namespace {
-
-// The project's json_escape (apps/files.h) moves to core/io/json; until then this copy.
-std::string json_escape(const std::string& s) {
-  std::string out;
-  for (char c : s) {
-    if (c == '"' || c == '\\') {
-      out += '\\';
-      out += c;
-    } else if (static_cast<unsigned char>(c) < 0x20) {
-      constexpr char kHex[] = "0123456789abcdef";
-      out += "\\u00";
-      out += kHex[(c >> 4) & 0xF];
-      out += kHex[c & 0xF];
-    } else {
-      out += c;
-    }
-  }
-  return out;
-}
-
-std::string json_string(const std::string& s) {
-  return "\"" + json_escape(s) + "\"";
-}
 
 // A parsed JSON value written back as compact JSON, to quote it in messages.
 std::string json_text(const JsonValue& v) {
@@ -58,12 +36,12 @@ std::string json_text(const JsonValue& v) {
     case JsonValue::Kind::Number:
       return v.text;
     case JsonValue::Kind::String:
-      return json_string(v.text);
+      return json_quote(v.text);
     case JsonValue::Kind::Array:
       for (const JsonValue& item : v.items) parts.push_back(json_text(item));
       return "[" + join(parts, ", ") + "]";
     case JsonValue::Kind::Object:
-      for (const auto& [key, item] : v.members) parts.push_back(json_string(key) + ": " + json_text(item));
+      for (const auto& [key, item] : v.members) parts.push_back(json_quote(key) + ": " + json_text(item));
       return "{" + join(parts, ", ") + "}";
   }
   return "";
@@ -368,11 +346,11 @@ std::string Option::default_value() const {
 std::string Option::json() const {
   const std::optional<Items> items = value();
   if ((on_set_ && !given_) || !items) return "null";
-  if (binding_.list && items->empty() && !empty_word_.empty()) return json_string(empty_word_);
+  if (binding_.list && items->empty() && !empty_word_.empty()) return json_quote(empty_word_);
   const bool bare =
       binding_.kind == Kind::kFlag || binding_.kind == Kind::kInt || binding_.kind == Kind::kDouble;
   std::vector<std::string> values;
-  for (const std::string& item : *items) values.push_back(bare ? item : json_string(item));
+  for (const std::string& item : *items) values.push_back(bare ? item : json_quote(item));
   return binding_.list ? "[" + join(values, ", ") + "]" : values[0];
 }
 
@@ -587,7 +565,7 @@ Action Parser::parse(const std::vector<std::string>& args) {
 std::string Parser::to_json() const {
   std::string s = "{";
   for (size_t i = 0; i < options_.size(); ++i)
-    s += (i ? ",\n  " : "\n  ") + json_string(options_[i]->key()) + ": " + options_[i]->json();
+    s += (i ? ",\n  " : "\n  ") + json_quote(options_[i]->key()) + ": " + options_[i]->json();
   return s + (options_.empty() ? "}\n" : "\n}\n");
 }
 
