@@ -6,15 +6,11 @@
 // GFLOP/s = 2 x MACs / median time; forward+backward counts 3x the forward FLOPs (2x for the * rows, which
 // have no input gradient). tools/bench_torch.py runs the same rows under PyTorch and writes the same JSON.
 
-#include <fcntl.h>
 #include <omp.h>
-#include <unistd.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
 #include <functional>
 #include <stdexcept>
 #include <string>
@@ -25,17 +21,16 @@
 
 namespace depthmot::bench {
 
-using core::io::write_file_atomic;
 using core::median;
 using core::now_ms;
 using core::io::json_escape;
+using core::io::write_file_atomic;
 
 namespace {
 
 using namespace core;
 
 constexpr int kWarmup = 3;
-constexpr int kMinRuns = 7;
 
 enum class Kind { Conv, ConvTranspose, Dcn };
 
@@ -87,76 +82,11 @@ double layer_macs(const Layer& l) {
          double(l.k * l.k);
 }
 
-struct Options {
-  int threads = 0;
-  int runs = kMinRuns;
-  std::string json;
-  std::string filter;
-  bool list = false;
-};
-
 struct Result {
   const Layer* layer = nullptr;
   double fwd_ms = NAN, fwdbwd_ms = NAN;
   std::string error;
 };
-
-void layers_usage(FILE* out) {
-  std::fprintf(
-      out,
-      "usage: depthmot-bench layers [--threads N] [--json FILE] [--runs R] [--filter SUBSTR] [--list]\n\n"
-      "Times the forward (no graph) and forward+backward of the conv, transposed-conv and DCN layers of\n"
-      "DepthMOT at batch 1 in float32, as the median of R runs after %d warm-up runs.\n\n"
-      "  --threads N      OpenMP threads (default: all %d cores)\n"
-      "  --json FILE      also write {\"threads\": N, \"rows\": [{\"name\", \"fwd_ms\", \"fwdbwd_ms\"}, "
-      "...]}\n"
-      "                   atomically to FILE\n"
-      "  --runs R         timed runs per measurement, at least %d (default %d)\n"
-      "  --filter SUBSTR  only the rows whose name contains SUBSTR\n"
-      "  --list           print the row names and their GMAC, and exit\n",
-      kWarmup, omp_get_num_procs(), kMinRuns, kMinRuns);
-}
-
-bool parse_int(const char* s, int* out) {
-  char* end = nullptr;
-  long v = std::strtol(s, &end, 10);
-  if (end == s || *end != '\0' || v < 1 || v > 1 << 20) return false;
-  *out = int(v);
-  return true;
-}
-
-// 0 on success, 1 for --help, 2 on a usage error.
-int parse_options(int argc, char** argv, Options* o) {
-  for (int i = 1; i < argc; ++i) {
-    std::string a = argv[i];
-    auto value = [&]() -> const char* { return i + 1 < argc ? argv[++i] : nullptr; };
-    if (a == "--help" || a == "-h") return 1;
-    if (a == "--list") {
-      o->list = true;
-    } else if (a == "--threads" || a == "--runs") {
-      const char* v = value();
-      if (!v || !parse_int(v, a == "--threads" ? &o->threads : &o->runs)) {
-        std::fprintf(stderr, "depthmot-bench layers: %s expects a positive integer\n", a.c_str());
-        return 2;
-      }
-    } else if (a == "--json" || a == "--filter") {
-      const char* v = value();
-      if (!v) {
-        std::fprintf(stderr, "depthmot-bench layers: %s expects a value\n", a.c_str());
-        return 2;
-      }
-      (a == "--json" ? o->json : o->filter) = v;
-    } else {
-      std::fprintf(stderr, "depthmot-bench layers: unknown argument '%s'\n", a.c_str());
-      return 2;
-    }
-  }
-  if (o->runs < kMinRuns) {
-    std::fprintf(stderr, "depthmot-bench layers: --runs must be at least %d\n", kMinRuns);
-    return 2;
-  }
-  return 0;
-}
 
 // Kaiming-uniform-like weights (what PyTorch's init gives), so activations stay O(1).
 Tensor weight_like(const Shape& sizes, int64_t fan_in, Generator& gen) {
@@ -289,32 +219,43 @@ std::string fmt(const char* format, double v) {
 
 }  // namespace
 
-int bench_layers(int argc, char** argv) {
-  Options o;
-  o.threads = omp_get_num_procs();
-  int parsed = parse_options(argc, argv, &o);
-  if (parsed) {
-    layers_usage(parsed == 1 ? stdout : stderr);
-    return parsed == 1 ? 0 : 2;
-  }
+CommandHelp layers_help() {
+  return {"[options]",
+          "Times the forward (no graph) and forward+backward of the conv, transposed-conv and DCN layers of "
+          "DepthMOT at batch 1 in float32, as the median of R runs after " +
+              std::to_string(kWarmup) + " warm-up runs."};
+}
+
+void declare_layers_options(cli::Parser& p, LayersOptions& o) {
+  p.option("--threads", o.threads, "N", "OpenMP threads")
+      .range(1, 1024)
+      .default_text("all " + std::to_string(omp_get_num_procs()) + " cores");
+  p.option("--json", o.json, "FILE",
+           "also write {\"framework\", \"threads\", \"runs\", \"rows\": [{\"name\", \"gmac\", \"fwd_ms\", "
+           "\"fwdbwd_ms\"}, ...]} atomically to FILE");
+  p.option("--runs", o.runs, "R", "timed runs per measurement, at least " + std::to_string(kLayersMinRuns))
+      .range(kLayersMinRuns, 100000);
+  p.option("--filter", o.filter, "SUBSTR", "only the rows whose name contains SUBSTR");
+  p.flag("--list", o.list, "print the row names and their GMAC, and exit");
+}
+
+int run_layers(const LayersOptions& o) {
   std::vector<const Layer*> selected;
   for (const Layer& l : kLayers)
     if (std::string(l.name).find(o.filter) != std::string::npos) selected.push_back(&l);
-  if (selected.empty()) {
-    std::fprintf(stderr, "depthmot-bench layers: no row matches --filter '%s'\n", o.filter.c_str());
-    return 2;
-  }
+  if (selected.empty()) throw cli::UsageError("no row matches --filter '" + o.filter + "'");
   if (o.list) {
     for (const Layer* l : selected)
       std::printf("%-26s %8.3f GMAC%s\n", l->name, layer_macs(*l) / 1e9,
                   l->input_grad ? "" : "  (no input gradient)");
-    return 0;
+    return cli::kExitOk;
   }
-  omp_set_num_threads(o.threads);
+  const int threads = o.threads > 0 ? o.threads : omp_get_num_procs();
+  omp_set_num_threads(threads);
 
   std::printf(
       "depthmot-bench layers: %d threads, float32, batch 1, median of %d runs after %d warm-up runs\n",
-      o.threads, o.runs, kWarmup);
+      threads, o.runs, kWarmup);
   std::printf(
       "GFLOP/s = 2 x MACs / median time; fwd+bwd counts 3x the forward FLOPs (2x for the rows marked *, "
       "which "
@@ -358,11 +299,10 @@ int bench_layers(int argc, char** argv) {
   std::fprintf(stderr, "done in %.1f s\n", (now_ms() - start) / 1e3);
 
   if (!o.json.empty()) {
-    write_file_atomic(o.json, results_json(o.threads, o.runs, results));
+    write_file_atomic(o.json, results_json(threads, o.runs, results));
     std::fprintf(stderr, "wrote %s\n", o.json.c_str());
   }
-  return failed ? 1 : 0;
+  return failed ? cli::kExitData : cli::kExitOk;
 }
 
 }  // namespace depthmot::bench
-

@@ -13,7 +13,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <cstdlib>
 #include <filesystem>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -30,45 +29,13 @@
 
 namespace depthmot::bench {
 
-using core::io::write_file_atomic;
 using core::median;
 using core::now_ms;
+using core::io::write_file_atomic;
 
 namespace {
 
 namespace fs = std::filesystem;
-
-struct LoaderBenchOptions {
-  std::string data, layout = "visdrone";
-  int batch = 4, width = 1088, height = 608, workers = 2, batches = 20, prefetch = 2;
-  double consume_ms = 300;
-  bool spin = false, augment = false, letterbox = false;
-};
-
-int loader_usage(FILE* out) {
-  std::fprintf(
-      out,
-      "usage: depthmot-bench loader [--data DIR --layout visdrone|uavdt|mot] [--batch 4] [--size 1088x608]\n"
-      "                             [--workers 2] [--prefetch 2] [--batches 20] [--consume-ms 300] [--spin]\n"
-      "                             [--augment] [--letterbox]\n\n"
-      "Times the training batch loader: the time to build one batch of (t-1, t, t+1) triplets on one "
-      "thread,\n"
-      "then the wait of the consumer per batch while --workers threads prefetch and a simulated network "
-      "step\n"
-      "sleeps (or spins, --spin) --consume-ms. Without --data a look-alike VisDrone folder of 1904x1071 "
-      "JPEGs\n"
-      "is written to a temp dir first. --augment turns on HSV jitter and horizontal flip; --letterbox uses\n"
-      "FairMOT's letterbox instead of DepthMOT's plain resize.\n");
-  return out == stdout ? 0 : 2;
-}
-
-bool parse_positive(const std::string& s, int* out) {
-  char* end = nullptr;
-  const long v = std::strtol(s.c_str(), &end, 10);
-  if (end == s.c_str() || *end != '\0' || v < 0 || v > 1 << 20) return false;
-  *out = int(v);
-  return true;
-}
 
 // Writes `frames` frames of two sequences in the VisDrone layout under root.
 void write_lookalike(const fs::path& root, int frames) {
@@ -133,43 +100,35 @@ double max_of(const std::vector<double>& v) {
 
 }  // namespace
 
-int bench_loader(int argc, char** argv) {
-  LoaderBenchOptions o;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--help" || a == "-h") return loader_usage(stdout);
-    if (a == "--spin" || a == "--augment" || a == "--letterbox") {
-      (a == "--spin" ? o.spin : a == "--augment" ? o.augment : o.letterbox) = true;
-      continue;
-    }
-    if (i + 1 >= argc) return loader_usage(stderr);
-    const std::string v = argv[++i];
-    bool ok = true;
-    if (a == "--data") {
-      o.data = v;
-    } else if (a == "--layout") {
-      o.layout = v;
-    } else if (a == "--size") {
-      ok = std::sscanf(v.c_str(), "%dx%d", &o.width, &o.height) == 2 && o.width > 0 && o.height > 0;
-    } else if (a == "--consume-ms") {
-      char* end = nullptr;
-      o.consume_ms = std::strtod(v.c_str(), &end);
-      ok = end != v.c_str() && *end == '\0' && o.consume_ms >= 0;
-    } else if (a == "--batch" || a == "--workers" || a == "--batches" || a == "--prefetch") {
-      int* dst = a == "--batch"     ? &o.batch
-                 : a == "--workers" ? &o.workers
-                 : a == "--batches" ? &o.batches
-                                    : &o.prefetch;
-      ok = parse_positive(v, dst) && (a == "--workers" || *dst > 0);
-    } else {
-      ok = false;
-    }
-    if (!ok) {
-      std::fprintf(stderr, "depthmot-bench loader: bad argument %s %s\n", a.c_str(), v.c_str());
-      return loader_usage(stderr);
-    }
-  }
+CommandHelp loader_help() {
+  return {
+      "[--data DIR --layout visdrone|uavdt|mot] [options]",
+      "Times the training batch loader: the time to build one batch of (t-1, t, t+1) triplets on one "
+      "thread, then the wait of the consumer per batch while --workers threads prefetch and a simulated "
+      "network step sleeps (or spins, --spin) --consume-ms. Without --data a look-alike VisDrone folder of "
+      "1904x1071 JPEGs is written to a temp dir first. --augment turns on HSV jitter and horizontal flip; "
+      "--letterbox uses FairMOT's letterbox instead of DepthMOT's plain resize."};
+}
 
+void declare_loader_options(cli::Parser& p, LoaderOptions& o) {
+  p.option("--data", o.data, "DIR", "the dataset folder, in --layout")
+      .must_exist(cli::PathKind::kDirectory)
+      .default_text("a look-alike VisDrone folder in a temp dir");
+  p.choice("--layout", o.layout, {"visdrone", "uavdt", "mot"}, "the layout of --data");
+  p.option("--batch", o.batch, "B", "triplets per batch").range(1, 64);
+  p.size("--size", o.width, o.height, "WxH", "network input").range(32, 8192).multiple_of(32);
+  p.option("--workers", o.workers, "N", "threads building batches ahead; 0: next() builds them").range(0, 64);
+  p.option("--prefetch", o.prefetch, "N", "batches built or being built ahead of the consumer").range(1, 64);
+  p.option("--batches", o.batches, "N", "batches the consumer takes from the pipeline").range(1, 10000);
+  p.option("--consume-ms", o.consume_ms, "MS", "the simulated network step per batch, in ms").range(0, 60000);
+  p.flag("--spin", o.spin, "the simulated step spins instead of sleeping");
+  p.flag("--augment", o.augment, "HSV jitter and horizontal flip");
+  p.flag("--letterbox", o.letterbox, "FairMOT's letterbox instead of DepthMOT's plain resize");
+}
+
+int run_loader(const LoaderOptions& o) {
+  if (o.data.empty() && o.layout != "visdrone")
+    throw cli::UsageError("--layout " + o.layout + " needs --data DIR (the look-alike folder is VisDrone)");
   fs::path temp;
   std::string root = o.data;
   if (root.empty()) {
@@ -182,7 +141,6 @@ int bench_loader(int argc, char** argv) {
         "wrote a look-alike VisDrone folder: 2 sequences x %d frames of 1904x1071 JPEG (%.1f s) in %s\n",
         frames, (now_ms() - t0) / 1e3, temp.string().c_str());
     root = temp.string();
-    o.layout = "visdrone";
   }
   struct Cleanup {
     fs::path p;
@@ -288,7 +246,7 @@ int bench_loader(int argc, char** argv) {
       calls.size(), median(calls), max_of(calls));
   std::printf("    throughput: %.2f batches/s (%.2f if the step cost nothing: workers / build time)\n",
               double(builds.size()) / (total / 1e3), o.workers > 0 ? o.workers * 1e3 / median(builds) : 0.0);
-  return 0;
+  return cli::kExitOk;
 }
 
 }  // namespace depthmot::bench

@@ -5,50 +5,39 @@
 #include <sys/resource.h>
 
 #include <cstdio>
-#include <cstdlib>
+#include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "apps/bench/bench.h"
-#include "depth/models.h"
 #include "core/core.h"
 #include "depth/dla_depth.h"
+#include "depth/models.h"
 #include "nn/dla.h"
 #include "nn/seeded.h"
 
 namespace depthmot::bench {
 
-using core::io::write_file_atomic;
 using core::median;
 using core::now_ms;
-using depth::Model;
+using core::io::write_file_atomic;
 using depth::make_model;
+using depth::Model;
 namespace {
 
 using namespace core;
 
-// Multiply-adds at 1088x608, batch 1 (docs/benchmarks.md: counted with forward hooks in PyTorch); conv
-// cost scales with the pixel count. DepthMOT: heads, depth decoder and the pose network on one pair.
-double reference_gmac(const std::string& arch) {
-  return arch == "fairmot-dla34" ? 90.16 : 128.30;
-}
+// Multiply-adds at 1088x608, batch 1 (docs/benchmarks.md: counted with forward hooks in PyTorch), of the
+// architectures --arch offers; conv cost scales with the pixel count. DepthMOT: heads, depth decoder and the
+// pose network on one pair.
+const std::pair<const char*, double> kReferenceGmac[] = {{"fairmot-dla34", 90.16},
+                                                         {"depthmot-dla34", 128.30}};
 
-void model_usage(FILE* out) {
-  std::fprintf(
-      out,
-      "usage: depthmot-bench model [--arch A] [--input-size WxH] [--batch B] [--backward]\n"
-      "                            [--threads N] [--runs R] [--json FILE]\n\n"
-      "Times one network on random input with seeded random weights: the forward pass in eval mode\n"
-      "without a graph, or with --backward the forward pass in training mode (BatchNorm batch\n"
-      "statistics) plus the backward pass to every parameter, from fixed random cotangents on every\n"
-      "output. Median of R runs (default 7) after 2 warm-up runs; GFLOP/s = 2 x MACs / time (x3 for\n"
-      "forward+backward); peak memory = the process's maximum resident set (getrusage).\n"
-      "  --arch A          fairmot-dla34 (default) or depthmot-dla34 (heads + depth + pose pair)\n"
-      "  --input-size WxH  default 1088x608\n"
-      "  --batch B         default 1\n"
-      "  --threads N       OpenMP threads (default: all cores)\n"
-      "  --json FILE       write {\"arch\", \"input_size\", \"batch\", \"threads\", \"backward\", \"ms\",\n"
-      "                    \"gflops\", \"peak_rss_mb\"} atomically\n");
+double reference_gmac(const std::string& arch) {
+  for (const auto& [name, gmac] : kReferenceGmac)
+    if (arch == name) return gmac;
+  throw std::invalid_argument("no reference GMAC of '" + arch + "'");
 }
 
 // Every output of one pass (heads, and for DepthMOT the disparities and the pose of (x, x)).
@@ -69,44 +58,37 @@ std::vector<Tensor> run(Model& m, const Tensor& x) {
 
 }  // namespace
 
-int bench_model(int argc, char** argv) {
-  std::string arch = "fairmot-dla34", size = "1088x608", json;
-  int batch = 1, threads = omp_get_num_procs(), runs = 7;
-  bool backward = false;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    const bool has_value = i + 1 < argc;
-    if (a == "--help" || a == "-h") {
-      model_usage(stdout);
-      return 0;
-    } else if (a == "--arch" && has_value) {
-      arch = argv[++i];
-    } else if (a == "--input-size" && has_value) {
-      size = argv[++i];
-    } else if (a == "--batch" && has_value) {
-      batch = std::atoi(argv[++i]);
-    } else if (a == "--threads" && has_value) {
-      threads = std::atoi(argv[++i]);
-    } else if (a == "--runs" && has_value) {
-      runs = std::atoi(argv[++i]);
-    } else if (a == "--json" && has_value) {
-      json = argv[++i];
-    } else if (a == "--backward") {
-      backward = true;
-    } else {
-      std::fprintf(stderr, "depthmot-bench model: unexpected argument '%s'\n\n", a.c_str());
-      model_usage(stderr);
-      return 2;
-    }
-  }
-  int w = 0, h = 0;
-  if (std::sscanf(size.c_str(), "%dx%d", &w, &h) != 2 || w <= 0 || h <= 0 || w % 32 || h % 32 || batch < 1 ||
-      runs < 1 || threads < 1) {
-    std::fprintf(stderr,
-                 "depthmot-bench model: expected --input-size WxH (multiples of 32), --batch, --runs and "
-                 "--threads >= 1\n");
-    return 2;
-  }
+CommandHelp model_help() {
+  return {
+      "[options]",
+      "Times one network on random input with seeded random weights: the forward pass in eval mode without "
+      "a graph, or with --backward the forward pass in training mode (BatchNorm batch statistics) plus the "
+      "backward pass to every parameter, from fixed random cotangents on every output. Median of R runs "
+      "after 2 warm-up runs; GFLOP/s = 2 x MACs / time (x3 for forward+backward); peak memory = the "
+      "process's maximum resident set (getrusage)."};
+}
+
+void declare_model_options(cli::Parser& p, ModelOptions& o) {
+  std::vector<std::string> archs;
+  for (const auto& [name, gmac] : kReferenceGmac) archs.push_back(name);
+  p.choice("--arch", o.arch, archs, "the network; depthmot-dla34 = heads + depth + pose pair");
+  p.size("--input-size", o.width, o.height, "WxH", "network input").range(32, 8192).multiple_of(32);
+  p.option("--batch", o.batch, "B", "images per pass").range(1, 64);
+  p.flag("--backward", o.backward, "time forward+backward in training mode instead of the forward pass");
+  p.option("--threads", o.threads, "N", "OpenMP threads").range(1, 1024).default_text("all cores");
+  p.option("--runs", o.runs, "R", "timed runs after the 2 warm-up runs").range(1, 100000);
+  p.option("--json", o.json, "FILE",
+           "write {\"arch\", \"input_size\", \"batch\", \"threads\", \"backward\", \"ms\", \"gflops\", "
+           "\"peak_rss_mb\"} atomically");
+}
+
+int run_model(const ModelOptions& o) {
+  const std::string& arch = o.arch;
+  const std::string size = std::to_string(o.width) + "x" + std::to_string(o.height);
+  const int w = o.width, h = o.height, batch = o.batch, runs = o.runs;
+  const bool backward = o.backward;
+  const int threads = o.threads > 0 ? o.threads : omp_get_num_procs();
+  const double gmac_1088x608 = reference_gmac(arch);
   omp_set_num_threads(threads);
   Model m = make_model(arch);
   nn::fill_seeded(*m.module, 1);
@@ -116,7 +98,7 @@ int bench_model(int argc, char** argv) {
   std::vector<Tensor> cotangents;
   if (backward) {
     NoGradGuard no_grad;
-    for (const Tensor& o : run(m, x)) cotangents.push_back(randn(o.sizes(), DType::Float32, &gen));
+    for (const Tensor& out : run(m, x)) cotangents.push_back(randn(out.sizes(), DType::Float32, &gen));
   }
   std::vector<double> ms;
   for (int r = 0; r < runs + 2; ++r) {
@@ -139,7 +121,7 @@ int bench_model(int argc, char** argv) {
     std::fprintf(stderr, "run %d/%d: %.1f ms%s\n", r + 1, runs + 2, t1 - t0, r < 2 ? " (warm-up)" : "");
   }
   const double med = median(ms);
-  const double macs = reference_gmac(arch) * 1e9 * batch * (double(w) * h) / (1088.0 * 608.0);
+  const double macs = gmac_1088x608 * 1e9 * batch * (double(w) * h) / (1088.0 * 608.0);
   const double gflops = (backward ? 3.0 : 1.0) * 2.0 * macs / (med * 1e6);
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
@@ -148,16 +130,16 @@ int bench_model(int argc, char** argv) {
       "depthmot %s %s batch %d, %d thread(s), %s: %.1f ms (median of %d), %.1f GFLOP/s, peak RSS %.0f MB\n",
       arch.c_str(), size.c_str(), batch, threads, backward ? "forward+backward" : "forward", med, runs,
       gflops, peak_mb);
-  if (!json.empty()) {
+  if (!o.json.empty()) {
     char buf[512];
     std::snprintf(
         buf, sizeof buf,
         "{\"framework\": \"depthmot\", \"arch\": \"%s\", \"input_size\": \"%s\", \"batch\": %d, "
         "\"threads\": %d, \"backward\": %s, \"ms\": %.3f, \"gflops\": %.2f, \"peak_rss_mb\": %.1f}\n",
         arch.c_str(), size.c_str(), batch, threads, backward ? "true" : "false", med, gflops, peak_mb);
-    write_file_atomic(json, buf);
+    write_file_atomic(o.json, buf);
   }
-  return 0;
+  return cli::kExitOk;
 }
 
 }  // namespace depthmot::bench

@@ -1,6 +1,6 @@
-// `depthmot-bench ops [--threads N] [--json FILE] [--repeats R]`: times the elementwise, activation and
-// reduction kernels on a 1x64x152x272 float32 tensor (a DLA-34 stride-4 feature map, 2.6 M elements),
-// forward and forward+backward, and reports ms (median of R >= 7 runs after 3 warm-ups) and GB/s.
+// `depthmot-bench ops`: times the elementwise, activation and reduction kernels on a 1x64x152x272 float32
+// tensor (a DLA-34 stride-4 feature map, 2.6 M elements), forward and forward+backward, and reports ms
+// (median of R >= 7 runs after 3 warm-ups) and GB/s.
 //
 // GB/s counts the bytes an eager framework must move at least: every input read once and every output
 // written once (forward: inputs + output; backward: the incoming gradient, the saved tensors it reads and
@@ -11,10 +11,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <cstdlib>
-#include <cstring>
-#include <fstream>
 #include <functional>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -23,9 +21,9 @@
 
 namespace depthmot::bench {
 
-using core::io::write_file_atomic;
 using core::median;
 using core::now_ms;
+using core::io::write_file_atomic;
 namespace {
 
 using namespace core;
@@ -55,30 +53,33 @@ double median_ms(const std::function<void()>& fn, int repeats) {
   return ms[ms.size() / 2];
 }
 
-int usage() {
-  std::fprintf(stderr, "usage: depthmot-bench ops [--threads N] [--json FILE] [--repeats R]\n");
-  return 2;
-}
-
 }  // namespace
 
-int bench_ops(int argc, char** argv) {
-  int threads = omp_get_max_threads();
-  int repeats = 11;
-  std::string json;
-  for (int i = 1; i < argc; ++i) {
-    std::string a = argv[i];
-    if (a == "ops") continue;  // tolerate being handed the subcommand itself
-    if ((a == "--threads" || a == "--json" || a == "--repeats") && i + 1 < argc) {
-      std::string v = argv[++i];
-      if (a == "--threads") threads = std::atoi(v.c_str());
-      if (a == "--repeats") repeats = std::atoi(v.c_str());
-      if (a == "--json") json = v;
-    } else {
-      return usage();
-    }
-  }
-  if (threads < 1 || repeats < 7) return usage();
+CommandHelp ops_help() {
+  return {
+      "[options]",
+      "Times the elementwise, activation and reduction kernels on a 1x64x152x272 float32 tensor (a DLA-34 "
+      "stride-4 feature map, 2.6 M elements), forward and forward+backward, and reports ms (the median of R "
+      "runs after 3 warm-up runs) and GB/s. GB/s counts the bytes an eager framework must move at least: "
+      "every input read once and every output written once (forward: inputs + output; backward: the "
+      "incoming gradient, the saved tensors it reads and one gradient per input)."};
+}
+
+void declare_ops_options(cli::Parser& p, OpsOptions& o) {
+  p.option("--threads", o.threads, "N", "OpenMP threads")
+      .range(1, 1024)
+      .default_text("OMP_NUM_THREADS, else all cores");
+  p.option("--json", o.json, "FILE",
+           "also write {\"shape\", \"threads\", \"repeats\", \"ops\": [{\"op\", \"fwd_ms\", \"fwd_gbps\", "
+           "\"fwdbwd_ms\", \"fwdbwd_gbps\"}, ...]} atomically to FILE");
+  p.option("--repeats", o.repeats, "R",
+           "timed runs per measurement, at least " + std::to_string(kOpsMinRepeats))
+      .range(kOpsMinRepeats, 100000);
+}
+
+int run_ops(const OpsOptions& o) {
+  const int threads = o.threads > 0 ? o.threads : omp_get_max_threads();
+  const int repeats = o.repeats;
   omp_set_num_threads(threads);
 
   const Shape shape{1, 64, 152, 272};
@@ -162,12 +163,8 @@ int bench_ops(int argc, char** argv) {
                 c.fwd_bytes * 4 * n / (t.fwd_ms * 1e6), t.fwdbwd_ms,
                 c.fwdbwd_bytes * 4 * n / (t.fwdbwd_ms * 1e6));
   }
-  if (!json.empty()) {
-    std::ofstream f(json);
-    if (!f) {
-      std::fprintf(stderr, "cannot write %s\n", json.c_str());
-      return 1;
-    }
+  if (!o.json.empty()) {
+    std::ostringstream f;
     f << "{\"framework\": \"depthmot\", \"shape\": [1, 64, 152, 272], \"threads\": " << threads
       << ", \"repeats\": " << repeats << ", \"ops\": [\n";
     for (size_t i = 0; i < cases.size(); ++i) {
@@ -179,8 +176,9 @@ int bench_ops(int argc, char** argv) {
         << (i + 1 < cases.size() ? ",\n" : "\n");
     }
     f << "]}\n";
+    write_file_atomic(o.json, f.str());
   }
-  return 0;
+  return cli::kExitOk;
 }
 
 }  // namespace depthmot::bench

@@ -1,5 +1,4 @@
-// `depthmot-bench tracker [--objects 10,100,500] [--frames 300] [--runs 3] [--json FILE]
-//  [--write-detections DIR]`: time per frame of ByteTracker::update on synthetic detections.
+// `depthmot-bench tracker`: time per frame of ByteTracker::update on synthetic detections.
 //
 // For each object count N, a deterministic sequence (own xorshift-style RNG, so the same on every platform)
 // of N objects moving in a 1920x1080 frame: pedestrian-like boxes (w/h 0.35-0.5, heights shrinking with N so
@@ -16,8 +15,8 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
-#include <cstdlib>
 #include <filesystem>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -26,9 +25,9 @@
 
 namespace depthmot::bench {
 
-using core::io::write_file_atomic;
 using core::median;
 using core::now_ms;
+using core::io::write_file_atomic;
 namespace {
 
 using tracker::Box;
@@ -36,6 +35,7 @@ using tracker::ByteTracker;
 using tracker::Detection;
 
 constexpr double kW = 1920, kH = 1080;
+constexpr int kMaxObjects = 100000;  // per sequence (--objects)
 
 // splitmix64: tiny, fully specified, platform-independent.
 struct Rng {
@@ -165,67 +165,44 @@ Result time_sequence(int objects, const std::vector<std::vector<DetRow>>& seq, i
           sum / n};
 }
 
-int usage(FILE* out) {
-  std::fprintf(
-      out,
-      "usage: depthmot-bench tracker [--objects 10,100,500] [--frames 300] [--runs 3] [--json FILE]\n"
-      "                              [--write-detections DIR]\n"
-      "Times ByteTracker::update per frame on synthetic 1920x1080 sequences of N objects (default\n"
-      "ByteTrack parameters); per-frame time = minimum over the runs; prints median / p90 / mean\n"
-      "microseconds per frame and tracks per frame. --write-detections writes DIR/objects_<N>.det.txt\n"
-      "(MOT det rows, %%.17g) for tools/bench_tracker.py.\n");
-  return out == stdout ? 0 : 2;
-}
-
-bool parse_objects(const std::string& s, std::vector<int>& out) {
-  out.clear();
-  size_t pos = 0;
-  while (pos <= s.size()) {
-    const size_t comma = std::min(s.find(',', pos), s.size());
-    const std::string item = s.substr(pos, comma - pos);
-    char* end = nullptr;
-    const long v = std::strtol(item.c_str(), &end, 10);
-    if (item.empty() || *end != '\0' || v < 1 || v > 100000) return false;
-    out.push_back(int(v));
-    pos = comma + 1;
-  }
-  return !out.empty();
-}
-
 }  // namespace
 
-int bench_tracker(int argc, char** argv) {
-  std::vector<int> objects = {10, 100, 500};
-  int frames = 300, runs = 3;
-  std::string json, det_dir;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--help" || a == "-h") return usage(stdout);
-    if (i + 1 >= argc) return usage(stderr);
-    const std::string v = argv[++i];
-    if (a == "--objects") {
-      if (!parse_objects(v, objects)) return usage(stderr);
-    } else if (a == "--frames") {
-      frames = std::atoi(v.c_str());
-    } else if (a == "--runs") {
-      runs = std::atoi(v.c_str());
-    } else if (a == "--json") {
-      json = v;
-    } else if (a == "--write-detections") {
-      det_dir = v;
-    } else {
-      return usage(stderr);
-    }
-  }
-  if (frames < 1 || runs < 1) return usage(stderr);
+CommandHelp tracker_help() {
+  return {
+      "[options]",
+      "Times ByteTracker::update per frame on synthetic 1920x1080 sequences of N objects (default ByteTrack "
+      "parameters); per-frame time = minimum over the runs; prints median / p90 / mean microseconds per "
+      "frame and tracks per frame. --write-detections writes DIR/objects_<N>.det.txt (MOT det rows, %.17g) "
+      "for tools/bench_tracker.py."};
+}
+
+void declare_tracker_options(cli::Parser& p, TrackerOptions& o) {
+  p.option("--objects", o.objects, "LIST", "comma-separated object counts N, one sequence each")
+      .range(1, kMaxObjects)
+      .default_text("10,100,500")
+      .on_set([&o] {
+        if (o.objects.empty())
+          throw cli::UsageError("--objects: expected a comma-separated list of integers in [1, " +
+                                std::to_string(kMaxObjects) + "], got ''");
+      });
+  p.option("--frames", o.frames, "F", "frames per sequence").range(1, 100000);
+  p.option("--runs", o.runs, "R", "replays of each sequence on a fresh tracker").range(1, 1000);
+  p.option("--json", o.json, "FILE",
+           "write {\"tracker\", \"frames\", \"runs\", \"rows\": [{\"objects\", \"dets_per_frame\", "
+           "\"tracks_per_frame\", \"median_us\", \"p90_us\", \"mean_us\"}, ...]} atomically");
+  p.option("--write-detections", o.write_detections, "DIR",
+           "write the detections of each sequence to DIR/objects_<N>.det.txt");
+}
+
+int run_tracker(const TrackerOptions& o) {
+  const std::vector<int>& objects = o.objects;
+  const int frames = o.frames, runs = o.runs;
+  const std::string& json = o.json;
+  const std::string& det_dir = o.write_detections;
   if (!det_dir.empty()) {
     std::error_code ec;
     std::filesystem::create_directories(det_dir, ec);
-    if (ec) {
-      std::fprintf(stderr, "depthmot-bench tracker: cannot create %s: %s\n", det_dir.c_str(),
-                   ec.message().c_str());
-      return 1;
-    }
+    if (ec) throw std::runtime_error("cannot create " + det_dir + ": " + ec.message());
   }
 
   std::vector<Result> results;
@@ -264,7 +241,7 @@ int bench_tracker(int argc, char** argv) {
     text += "\n]}\n";
     write_file_atomic(json, text);
   }
-  return 0;
+  return cli::kExitOk;
 }
 
 }  // namespace depthmot::bench
