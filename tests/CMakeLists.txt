@@ -43,6 +43,7 @@ add_executable(depthmot_tests
   test_track_io.cpp
   test_decode.cpp
   test_track_app.cpp
+  test_bench_cli.cpp
   test_eval_metrics.cpp
   test_eval_io.cpp
   test_eval_protocol_golden.cpp
@@ -53,7 +54,7 @@ add_executable(depthmot_tests
   test_synth_dataset.cpp
   test_cli.cpp
 )
-target_link_libraries(depthmot_tests PRIVATE catch_main cli pipeline tracker_eval train tracker core nn depth Catch2::Catch2)
+target_link_libraries(depthmot_tests PRIVATE catch_main cli bench pipeline tracker_eval train tracker core nn depth Catch2::Catch2)
 target_compile_definitions(depthmot_tests PRIVATE DEPTHMOT_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures"
                                                  DEPTHMOT_BIN_DIR="${PROJECT_BINARY_DIR}/apps")
 # Some tests run the tools themselves (exit codes, --help, end-to-end golden cases).
