@@ -54,6 +54,11 @@ TEST_CASE("every tool: --help, --version and an unknown option", "[tools]") {
   for (const std::string& tool : kTools)
     if (tool != "depthmot-bench")
       require_usage_error(run_tool(tool, {"--no-such-option"}), tool, "unknown option '--no-such-option'");
+  const ToolRun bench = run_tool("depthmot-bench", {"--no-such-option"});
+  CHECK(bench.exit_code == 2);
+  CHECK_THAT(bench.err, StartsWith("depthmot-bench: unknown command '--no-such-option'"));
+  require_usage_error(run_tool("depthmot-bench", {"tracker", "--no-such-option"}), "depthmot-bench tracker",
+                      "unknown option '--no-such-option'");
 }
 
 TEST_CASE("every tool: a bad value is a usage error naming the option, the value and what was expected",
