@@ -8,11 +8,8 @@
 
 #include "apps/cli/cli.h"
 #include "apps/pipeline/preprocess.h"
-#include "core/autograd/grad_mode.h"
 #include "core/io/safetensors.h"
-#include "depth/dla_depth.h"
 #include "depth/models.h"
-#include "nn/dla.h"
 
 namespace {
 
@@ -48,45 +45,25 @@ void declare(depthmot::cli::Parser& p, Options& o) {
   p.option("--threads", o.threads, "N", "OpenMP threads").range(1, 1024).default_text("all cores");
 }
 
-int infer(const Options& opt) {
+int infer(const Options& o) {
   using namespace depthmot;
-  if (opt.threads > 0) omp_set_num_threads(opt.threads);
-  const std::string& arch = opt.arch;
-  const std::string& image = opt.image;
-  const std::string& prev_image = opt.prev_image;
-  const std::string& dump = opt.dump;
-  const int64_t width = opt.width, height = opt.height;
-  const bool letterbox = opt.letterbox;
-  {
-    depth::Model model = depth::make_model(arch, opt.num_classes);
-    std::fprintf(stderr, "%s\n", depth::load_weights(model, opt.weights, opt.strict).c_str());
-    model.module->eval();
-    core::NoGradGuard no_grad;
-    const core::Tensor x = pipeline::load_image(image, width, height, letterbox);
-    std::map<std::string, core::Tensor> out;
-    if (model.fairmot) {
-      out = model.fairmot->forward_heads(x);
-    } else {
-      depth::DLADepthOutputs o = model.depthmot->forward_all(x);
-      out = o.heads;
-      for (size_t s = 0; s < o.disps.size(); ++s) out["disp_" + std::to_string(s)] = o.disps[s];
-      if (!prev_image.empty()) {
-        const core::Tensor prev = pipeline::load_image(prev_image, width, height, letterbox);
-        depth::DLADepthPose pose = model.depthmot->forward_pose(prev, x, false);
-        out["axisangle"] = pose.axisangle;
-        out["translation"] = pose.translation;
-        out["transform"] = pose.transform;
-      }
-    }
-    core::io::save_safetensors(dump, out,
-                               {{"arch", arch},
-                                {"image", image},
-                                {"input_size", std::to_string(width) + "x" + std::to_string(height)}});
-    for (const auto& [name, t] : out)
-      std::fprintf(stderr, "%-12s %s\n", name.c_str(), core::shape_str(t.sizes()).c_str());
-    std::fprintf(stderr, "wrote %s\n", dump.c_str());
-    return 0;
-  }
+  if (o.threads > 0) omp_set_num_threads(o.threads);
+  depth::Model model = depth::make_model(o.arch, o.num_classes);
+  std::fprintf(stderr, "%s\n", depth::load_weights(model, o.weights, o.strict).c_str());
+  model.module->eval();
+  const core::Tensor x = pipeline::load_image(o.image, o.width, o.height, o.letterbox);
+  const core::Tensor prev = o.prev_image.empty() || !model.depthmot
+                                ? core::Tensor()
+                                : pipeline::load_image(o.prev_image, o.width, o.height, o.letterbox);
+  const std::map<std::string, core::Tensor> out = depth::raw_outputs(model, x, prev);
+  core::io::save_safetensors(o.dump, out,
+                             {{"arch", o.arch},
+                              {"image", o.image},
+                              {"input_size", std::to_string(o.width) + "x" + std::to_string(o.height)}});
+  for (const auto& [name, t] : out)
+    std::fprintf(stderr, "%-12s %s\n", name.c_str(), core::shape_str(t.sizes()).c_str());
+  std::fprintf(stderr, "wrote %s\n", o.dump.c_str());
+  return cli::kExitOk;
 }
 
 }  // namespace

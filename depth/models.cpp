@@ -3,7 +3,9 @@
 #include <cstdio>
 #include <stdexcept>
 
+#include "core/autograd/grad_mode.h"
 #include "core/io/pth.h"
+#include "core/shape.h"
 #include "depth/dla_depth.h"
 #include "nn/dla.h"
 
@@ -61,6 +63,54 @@ std::string load_weights(Model& model, const std::string& path, bool strict) {
   if (!info.skipped.empty())
     summary += "; " + std::to_string(info.skipped.size()) + " non-tensor entries ignored";
   return summary;
+}
+
+bool inspect_checkpoint(const std::string& path, const std::string& arch, int64_t num_classes,
+                        std::FILE* out) {
+  core::io::CheckpointInfo info;
+  const auto tensors = core::io::load_checkpoint(path, &info);
+  int64_t numel = 0;
+  for (const auto& [name, t] : tensors) numel += t.numel();
+  std::fprintf(out, "%s: %s, %zu tensors, %lld elements%s%s\n", path.c_str(), info.format.c_str(),
+               tensors.size(), static_cast<long long>(numel),
+               info.container.empty() ? "" : (", in '" + info.container + "'").c_str(),
+               info.had_module_prefix ? ", 'module.' prefix stripped" : "");
+  for (const auto& s : info.skipped) std::fprintf(out, "skipped non-tensor entry: %s\n", s.c_str());
+  for (const auto& [name, t] : tensors)
+    std::fprintf(out, "%-60s %-20s %s\n", name.c_str(), core::shape_str(t.sizes()).c_str(),
+                 core::dtype_name(t.dtype()));
+  if (arch.empty()) return true;
+
+  Model model = make_model(arch, num_classes);
+  const nn::LoadReport report = model.module->load_state_dict(tensors, false, unused_prefixes(arch));
+  std::fprintf(out, "\nagainst %s (%zu state_dict entries): %lld match\n", arch.c_str(),
+               model.module->state_dict().size(), static_cast<long long>(report.loaded));
+  for (const auto& [name, t] : tensors)
+    for (const auto& p : unused_prefixes(arch))
+      if (name.compare(0, p.size(), p) == 0)
+        std::fprintf(out, "unused by %s: %s\n", arch.c_str(), name.c_str());
+  if (report.ok()) {
+    std::fprintf(out, "a strict load succeeds\n");
+    return true;
+  }
+  std::fprintf(out, "%s", report.describe().c_str());
+  return false;
+}
+
+std::map<std::string, core::Tensor> raw_outputs(Model& model, const core::Tensor& x,
+                                                const core::Tensor& prev) {
+  core::NoGradGuard no_grad;
+  if (model.fairmot) return model.fairmot->forward_heads(x);
+  DLADepthOutputs o = model.depthmot->forward_all(x);
+  std::map<std::string, core::Tensor> out = o.heads;
+  for (size_t s = 0; s < o.disps.size(); ++s) out["disp_" + std::to_string(s)] = o.disps[s];
+  if (prev.defined()) {
+    DLADepthPose pose = model.depthmot->forward_pose(prev, x, false);
+    out["axisangle"] = pose.axisangle;
+    out["translation"] = pose.translation;
+    out["transform"] = pose.transform;
+  }
+  return out;
 }
 
 }  // namespace depthmot::depth

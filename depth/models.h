@@ -2,6 +2,8 @@
 // The architectures the command-line tools build by name, and checkpoint loading with FairMOT's
 // conventions (strict by default; unused ImageNet classifier weights accepted and reported).
 
+#include <cstdio>
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -39,5 +41,20 @@ std::vector<std::string> unused_prefixes(const std::string& arch);
 /// listing them. Non-strict (FairMOT's load_model): loads what matches and prints what was skipped to
 /// stderr. Returns a one-line summary ("loaded 404 tensors from X (zip, state_dict)").
 std::string load_weights(Model& model, const std::string& path, bool strict = true);
+
+/// Every raw output of the network for input x [1, 3, H, W] (RGB / 255) under no_grad, by name: hm (logits,
+/// before the sigmoid), wh, reg, id (when the network has it); DepthMOT also disp_0 .. disp_3 (sigmoid
+/// disparities, disp_0 at the input size) and, when `prev` (the previous frame, same layout) is defined,
+/// axisangle, translation ([1, 2, 1, 3], after the x 0.01 scale) and transform ([1, 4, 4], previous camera
+/// -> current camera, invert = false).
+std::map<std::string, core::Tensor> raw_outputs(Model& model, const core::Tensor& x,
+                                                const core::Tensor& prev = core::Tensor());
+
+/// depthmot-inspect's report on `out`: the checkpoint's format, its tensors (name, shape, dtype) and the
+/// non-tensor entries skipped, and with a non-empty `arch` how its keys fit that architecture (matches,
+/// unused classifier keys, missing / unexpected / wrong-shape keys). True when there is no arch or a strict
+/// load would succeed. Throws what load_checkpoint throws for an unreadable file.
+bool inspect_checkpoint(const std::string& path, const std::string& arch, int64_t num_classes,
+                        std::FILE* out);
 
 }  // namespace depthmot::depth

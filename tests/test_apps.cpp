@@ -16,6 +16,7 @@
 #include "depth/models.h"
 #include "nn/dla.h"
 #include "nn/seeded.h"
+#include "tests/fixtures.h"
 
 using namespace depthmot;
 using Catch::Matchers::Contains;
@@ -108,4 +109,48 @@ TEST_CASE("apps: a saved FairMOT checkpoint loads strictly and gives the same he
   CHECK_THROWS_WITH(depth::load_weights(c, path), Contains("hm.2.weight") && Contains("wh.2.bias"));
   CHECK_THAT(depth::load_weights(c, path, false), Contains("loaded 402 tensors"));
   std::remove(path.c_str());
+}
+
+TEST_CASE("depthmot-inspect and depthmot-infer on a saved DepthMOT checkpoint", "[apps][tools]") {
+  testing::TempDir d("infer");
+  depth::Model a = depth::make_model("depthmot-dla34");
+  nn::fill_seeded(*a.module, 5);
+  std::map<std::string, core::Tensor> tensors;
+  for (const auto& [name, t] : a.module->state_dict()) tensors[name] = t;
+  const std::string ckpt = d.file("dm.safetensors");
+  core::io::save_safetensors(ckpt, tensors);
+  cv::Mat img(48, 80, CV_8UC3), prev(48, 80, CV_8UC3);
+  cv::randu(img, 0, 255);
+  cv::randu(prev, 0, 255);
+  REQUIRE(cv::imwrite(d.file("cur.png"), img));
+  REQUIRE(cv::imwrite(d.file("prev.png"), prev));
+
+  const testing::ToolRun inspect = testing::run_tool("depthmot-inspect", {ckpt, "--arch", "depthmot-dla34"});
+  CHECK(inspect.exit_code == 0);
+  CHECK_THAT(inspect.out, Contains("a strict load succeeds"));
+  CHECK(testing::run_tool("depthmot-inspect", {ckpt, "--arch", "fairmot-dla34"}).exit_code == 1);
+
+  const std::string dump = d.file("out.safetensors");
+  const testing::ToolRun infer =
+      testing::run_tool("depthmot-infer", {"--arch", "depthmot-dla34", "--weights", ckpt, "--image", d.file("cur.png"),
+                                           "--prev-image", d.file("prev.png"), "--input-size", "128x96", "--dump", dump,
+                                           "--threads", "1"});
+  INFO(infer.err);
+  REQUIRE(infer.exit_code == 0);
+  std::map<std::string, std::string> meta;
+  const auto got = core::io::load_safetensors(dump, &meta);
+  CHECK(meta.at("input_size") == "128x96");
+  // The same outputs in process: raw_outputs on the same preprocessing.
+  a.module->eval();
+  const auto want = depth::raw_outputs(a, pipeline::load_image(d.file("cur.png"), 128, 96),
+                                       pipeline::load_image(d.file("prev.png"), 128, 96));
+  REQUIRE(got.size() == want.size());
+  for (const char* key : {"hm", "wh", "reg", "disp_0", "disp_3", "axisangle", "translation", "transform"})
+    REQUIRE(got.count(key) == 1);
+  CHECK(got.at("disp_0").sizes() == core::Shape{1, 1, 96, 128});
+  CHECK(got.at("transform").sizes() == core::Shape{1, 4, 4});
+  for (const auto& [name, t] : want) {
+    INFO(name);
+    testing::require_close(got.at(name), t, 1e-5, 1e-6);
+  }
 }

@@ -82,11 +82,9 @@ std::pair<EvalFile, EvalFile> read_concurrently(First first, Second second) {
   return {std::move(fa), std::move(b)};
 }
 
-PreparedSequence prepare_mot(const SequenceFiles& f, const ProtocolOptions& opt) {
-  const auto [gt, res] = read_concurrently(
-      [&] { return read_mot_gt(f.gt_path); },
-      [&] { return read_results(f.res_path, /*check_class=*/true, /*check_duplicates=*/true); });
-  PreparedSequence out;
+// The rows of one sequence by frame, over the length the files and options give (MOT and UAVDT rules).
+EvalSequence grouped_sequence(const SequenceFiles& f, const EvalFile& gt, const EvalFile& res,
+                              PreparedSequence& out) {
   EvalSequence s;
   s.name = f.name;
   s.gt_path = f.gt_path;
@@ -94,6 +92,15 @@ PreparedSequence prepare_mot(const SequenceFiles& f, const ProtocolOptions& opt)
   s.seq_length = resolve_seq_length(f.seq_length, f.seqinfo_path, gt, res, &out.length_source);
   s.gt = group_by_frame(gt, s.seq_length);
   s.res = group_by_frame(res, s.seq_length);
+  return s;
+}
+
+PreparedSequence prepare_mot(const SequenceFiles& f, const ProtocolOptions& opt) {
+  const auto [gt, res] = read_concurrently(
+      [&] { return read_mot_gt(f.gt_path); },
+      [&] { return read_results(f.res_path, /*check_class=*/true, /*check_duplicates=*/true); });
+  PreparedSequence out;
+  EvalSequence s = grouped_sequence(f, gt, res, out);
   if (opt.preproc) {
     for (size_t t = 0; t < s.res.size(); ++t) {
       const std::vector<size_t> drop = mot_distractor_matches(s.gt[t], s.res[t], opt.mot20, f.gt_path);
@@ -189,13 +196,7 @@ PreparedSequence prepare_uavdt(const SequenceFiles& f) {
       },
       [&] { return read_results(f.res_path, /*check_class=*/false, /*check_duplicates=*/true); });
   PreparedSequence out;
-  EvalSequence s;
-  s.name = f.name;
-  s.gt_path = f.gt_path;
-  s.res_path = f.res_path;
-  s.seq_length = resolve_seq_length(f.seq_length, f.seqinfo_path, gt, res, &out.length_source);
-  s.gt = group_by_frame(gt, s.seq_length);
-  s.res = group_by_frame(res, s.seq_length);
+  EvalSequence s = grouped_sequence(f, gt, res, out);
   if (!whole) filter_rows(s.gt, [](const EvalRow& r) { return r.col_int(7) != 0; });
   if (!f.ignore_path.empty()) {
     const EvalFile ign = read_eval_file(f.ignore_path, 6, "frame,id,x,y,w,h[,...]");
