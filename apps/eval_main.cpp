@@ -60,6 +60,7 @@ void declare(depthmot::cli::Parser& p, EvalOptions& o) {
       .no_default();
   p.option("--csv", o.csv, "FILE", "the same as CSV").no_default();
   p.flag("--quiet", o.quiet, "no table, no notes");
+  p.allow_config();
 }
 
 void check(const EvalOptions& o) {

@@ -5,7 +5,7 @@
   /usr/bin/python3 tools/bench_torch.py compare OURS.json THEIRS.json
   /usr/bin/python3 tools/bench_torch.py best RUN1.json RUN2.json ... [--json BEST.json]
 
-`layers` times the same rows as apps/bench_main.cpp (same shapes, FLOP counting, table and JSON format):
+`layers` times the same rows as apps/bench/layers.cpp (same shapes, FLOP counting, table and JSON format):
 forward under torch.no_grad() and forward+backward (y.backward(g) with a random cotangent; weight and bias
 gradients, plus the input gradient except for the rows marked *), each the median of R >= 7 runs after 3
 warm-up runs. GFLOP/s = 2 x MACs / median time; forward+backward counts 3x the forward FLOPs (2x for *).
@@ -33,7 +33,7 @@ TUNABLES = "glibc.malloc.mmap_max=0:glibc.malloc.trim_threshold=68719476736"
 WARMUP = 3
 MIN_RUNS = 7
 
-# name, kind, cin, cout, k, stride, pad, groups, bias, input_grad, h, w  (as kLayers in apps/bench_main.cpp)
+# name, kind, cin, cout, k, stride, pad, groups, bias, input_grad, h, w  (as kLayers in apps/bench/layers.cpp)
 LAYERS = [
     ("base 3->16 7x7 s1", "conv", 3, 16, 7, 1, 3, 1, False, False, 608, 1088),
     ("level0 16->16 3x3", "conv", 16, 16, 3, 1, 1, 1, False, True, 608, 1088),
