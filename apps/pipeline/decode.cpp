@@ -266,7 +266,7 @@ void map_to_image(std::vector<RawDetection>& dets, const InputMapping& mp) {
       }
       return;
     case InputMapping::kLetterbox: {
-      // The same doubles as apps::load_image's letterbox.
+      // The same doubles as pipeline::load_image's letterbox.
       const double r = std::min(double(mp.input_h) / mp.image_h, double(mp.input_w) / mp.image_w);
       const double nw = std::nearbyint(mp.image_w * r), nh = std::nearbyint(mp.image_h * r);
       const double dw = (double(mp.input_w) - nw) / 2, dh = (double(mp.input_h) - nh) / 2;

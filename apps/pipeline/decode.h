@@ -61,7 +61,7 @@ std::vector<RawDetection> mot_decode_heat(const core::Tensor& heat, const core::
 /// How the network input was made from the image, for map_to_image.
 struct InputMapping {
   enum Kind {
-    /// Exact inverse of FairMOT's letterbox (apps::load_image with letterbox): r = min(input_h / image_h,
+    /// Exact inverse of FairMOT's letterbox (pipeline::load_image with letterbox): r = min(input_h / image_h,
     /// input_w / image_w), new size nw = round(image_w r), nh = round(image_h r), left = round(dw - 0.1),
     /// top = round(dh - 0.1) with dw = (input_w - nw) / 2, dh = (input_h - nh) / 2 (Python rounding):
     /// x = (x_in - left) image_w / nw, y = (y_in - top) image_h / nh. The resized content spans exactly

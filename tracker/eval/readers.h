@@ -82,7 +82,7 @@ void check_unique_ids(const EvalFile& file);
 void check_frame_range(const EvalFile& file, int seq_length);
 
 /// The sequence length TrackEval would use: `explicit_length` when > 0, else seqLength of `seqinfo_path`
-/// when that is non-empty (apps::read_seqinfo; a file without seqLength throws "path: no seqLength"),
+/// when that is non-empty (read_seqinfo; a file without seqLength throws "path: no seqLength"),
 /// else the last frame present in `gt` or `res`. `source` (optional) receives "--seq-length",
 /// "seqinfo.ini" or "last frame".
 int resolve_seq_length(int explicit_length, const std::string& seqinfo_path, const EvalFile& gt,
