@@ -1,6 +1,9 @@
 #include "core/random.h"
 
 #include <cmath>
+#include <cstdlib>
+#include <sstream>
+#include <stdexcept>
 
 namespace depthmot::core {
 
@@ -24,6 +27,27 @@ int64_t Generator::integer(int64_t low, int64_t high) {
   do x = engine_();
   while (x >= limit);
   return low + int64_t(x % range);
+}
+
+std::string Generator::state() const {
+  std::ostringstream out;
+  out.precision(17);
+  out << engine_ << ' ' << int(has_spare_) << ' ' << std::hexfloat << spare_;
+  return out.str();
+}
+
+void Generator::set_state(const std::string& text) {
+  std::istringstream in(text);
+  std::mt19937_64 engine;
+  int spare_flag = -1;
+  std::string spare_text;
+  in >> engine >> spare_flag >> spare_text;
+  if (!in || (spare_flag != 0 && spare_flag != 1) || !(in >> std::ws).eof())
+    throw std::invalid_argument("[Generator::set_state] expected the text of Generator::state(), got " +
+                                std::to_string(text.size()) + " characters that are not");
+  engine_ = engine;
+  has_spare_ = spare_flag == 1;
+  spare_ = std::strtod(spare_text.c_str(), nullptr);
 }
 
 Generator& default_generator() {

@@ -3,6 +3,7 @@
 
 #include <cstdint>
 #include <random>
+#include <string>
 
 namespace depthmot::core {
 
@@ -17,6 +18,10 @@ class Generator {
   double normal();
   /// Uniform integer in [low, high).
   int64_t integer(int64_t low, int64_t high);
+  /// The whole state as text (engine and the cached normal), for checkpoints; set_state() restores it so
+  /// that the same numbers follow. set_state throws std::invalid_argument on text state() did not write.
+  std::string state() const;
+  void set_state(const std::string& text);
 
  private:
   std::mt19937_64 engine_;
