@@ -519,6 +519,32 @@ TEST_CASE("loader batches are identical for 0, 1 and 3 workers", "[dataset]") {
   CHECK(one[0].build_ms > 0);
 }
 
+TEST_CASE("loader started mid-epoch gives the batches an uninterrupted epoch gives next", "[dataset]") {
+  testing::TempDir dir("ds_loader_resume");
+  write_loader_data(dir);
+  const DatasetIndex index = load_visdrone(dir.path.string());
+  SampleOptions so = small_options();
+  so.hsv = so.flip = true;
+  so.seed = 5;
+  LoaderOptions lo;
+  lo.batch_size = 2;
+  lo.seed = 11;
+  lo.workers = 2;
+  const std::vector<Batch> whole = run_epoch(index, so, lo, 1);
+  REQUIRE(whole.size() == 4);
+  DataLoader loader(index, so, lo);
+  loader.start_epoch(1, 2);
+  Batch b;
+  for (size_t i = 2; i < whole.size(); ++i) {
+    REQUIRE(loader.next(&b));
+    CHECK(b.index == int64_t(i));
+    CHECK(b.sample_indices == whole[i].sample_indices);
+    CHECK(same_bytes(b.images[1], whole[i].images[1]));
+  }
+  CHECK_FALSE(loader.next(&b));
+  CHECK_THROWS_WITH(loader.start_epoch(0, 5), Catch::Contains("expected a first batch in [0, 4], got 5"));
+}
+
 TEST_CASE("loader shuffle by seed and epoch, drop_last, rank sharding", "[dataset]") {
   const DatasetIndex index = one_sequence("s", std::vector<std::string>(12, "unused.png"));  // 10 samples
   SampleOptions so = small_options();

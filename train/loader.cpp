@@ -110,14 +110,18 @@ Batch DataLoader::build(int64_t epoch, int64_t b, std::vector<int64_t> samples) 
   return batch;
 }
 
-void DataLoader::start_epoch(int64_t epoch) {
+void DataLoader::start_epoch(int64_t epoch, int64_t first_batch) {
+  if (first_batch < 0 || first_batch > batches_per_epoch())
+    throw std::invalid_argument("[DataLoader::start_epoch] expected a first batch in [0, " +
+                                std::to_string(batches_per_epoch()) + "], got " +
+                                std::to_string(first_batch));
   std::vector<int64_t> order = epoch_order(epoch);
   {
     std::lock_guard<std::mutex> lock(mutex_);
     ++generation_;
     epoch_ = epoch;
     order_ = std::move(order);
-    next_build_ = next_consume_ = 0;
+    next_build_ = next_consume_ = first_batch;
     ready_.clear();
     started_ = true;
   }

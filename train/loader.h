@@ -68,8 +68,9 @@ class DataLoader {
   DataLoader(const DataLoader&) = delete;
   DataLoader& operator=(const DataLoader&) = delete;
 
-  /// Starts (or restarts) an epoch; batches of a previous epoch not yet consumed are discarded.
-  void start_epoch(int64_t epoch);
+  /// Starts (or restarts) an epoch at batch `first_batch` (a resumed run continues mid-epoch with the batches
+  /// an uninterrupted run would have seen next); batches of a previous epoch not yet consumed are discarded.
+  void start_epoch(int64_t epoch, int64_t first_batch = 0);
   /// The next batch of the epoch in order; false after the last one. A worker's error (e.g. an unreadable
   /// image, named in the message) is re-thrown here as std::runtime_error "[DataLoader] batch N: ...";
   /// the following call continues with batch N + 1.
