@@ -4,6 +4,7 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <csignal>
 #include <cstdlib>
 #include <limits>
 #include <new>
@@ -13,6 +14,7 @@
 #include <vector>
 
 #include "apps/cli/cli.h"
+#include "apps/cli/signals.h"
 #include "tests/fixtures.h"
 
 namespace cli = depthmot::cli;
@@ -628,4 +630,25 @@ TEST_CASE("cli: the version names the project version, the commit and the build"
   INFO(v);
   CHECK(std::regex_match(v,
                          std::regex(R"(0\.1\.0 \(git ([0-9a-f]{7,}(-dirty)?|unknown), [^,]+, [^,]+, .*\))")));
+}
+
+TEST_CASE("StopOnSignals turns SIGINT / SIGTERM into a stop request and restores the handlers", "[cli]") {
+  struct sigaction before {};
+  sigaction(SIGINT, nullptr, &before);
+  {
+    cli::StopOnSignals guard;
+    CHECK(cli::stop_signal() == 0);
+    CHECK_THROWS_AS(cli::StopOnSignals(), std::logic_error);
+    std::raise(SIGTERM);
+    CHECK(cli::stop_signal() == SIGTERM);
+    std::raise(SIGINT);  // another kind of signal does not change the first
+    CHECK(cli::stop_signal() == SIGTERM);
+    CHECK(cli::exit_status_for_signal(SIGINT) == 130);
+    CHECK(cli::exit_status_for_signal(SIGTERM) == 143);
+  }
+  struct sigaction now {};
+  sigaction(SIGINT, nullptr, &now);
+  CHECK(now.sa_handler == before.sa_handler);
+  cli::StopOnSignals again;  // a new instance starts clear
+  CHECK(cli::stop_signal() == 0);
 }
