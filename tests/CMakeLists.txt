@@ -12,6 +12,7 @@ add_executable(depthmot_tests
   test_reduce.cpp
   test_views.cpp
   test_training.cpp
+  test_optim.cpp
   test_linalg.cpp
   test_softmax.cpp
   test_shape_ops.cpp
