@@ -35,6 +35,7 @@ add_executable(depthmot_tests
   test_apps.cpp
   test_det_losses.cpp
   test_depth_losses.cpp
+  test_objective.cpp
   test_tracker_blocks.cpp
   test_byte_tracker.cpp
   test_tracker_golden.cpp

@@ -1,5 +1,6 @@
 add_library(train STATIC
   losses.cpp
+  objective.cpp
   targets.cpp
   datasets.cpp
   jde_dataset.cpp
