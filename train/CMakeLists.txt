@@ -9,6 +9,7 @@ add_library(train STATIC
   synth/render.cpp
   synth/detector.cpp
   synth/io.cpp
+  run_log.cpp
 )
 target_include_directories(train PUBLIC ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
 # OpenCV decodes and warps the training images (datasets, samples); the synthetic world needs only Eigen.
