@@ -268,6 +268,14 @@ TEST_CASE("CsvLog: header once, rows flushed, resume appends, header mismatch is
     }
     CHECK(read_bytes(path) == before);
   }
+  SECTION("a header cut before its line end is written again") {
+    std::ofstream(path, std::ios::trunc) << "step,loss,lr";
+    {
+      CsvLog log(path, {"step", "loss", "lr"});
+      log.row({0, 1, 2});
+    }
+    CHECK(read_bytes(path) == "step,loss,lr\n0,1,2\n");
+  }
   SECTION("append = false starts over") {
     {
       CsvLogOptions fresh;

@@ -118,7 +118,7 @@ EventWriter::EventWriter(const std::string& dir, EventWriterOptions options) : o
   if (options_.flush_every < 1) throw std::invalid_argument("EventWriter: flush_every must be >= 1");
   std::error_code ec;
   fs::create_directories(dir, ec);
-  if (ec || !fs::is_directory(dir))
+  if (ec || !fs::is_directory(dir, ec))
     throw std::runtime_error(dir + ": cannot create the event file folder (" +
                              (ec ? ec.message() : std::string("not a folder")) + ")");
   const std::string base =
@@ -209,13 +209,14 @@ CsvLog::CsvLog(const std::string& path, std::vector<std::string> columns, CsvLog
     if (found != header)
       throw std::runtime_error(path_ + ": cannot append, its header '" + found + "' differs from '" + header +
                                "' (use another file, or append = false to overwrite)");
-    // A crash mid-row leaves a line without its '\n': cut it so the next row starts a line of its own.
-    const size_t keep = existing.rfind('\n') + 1;
-    if (keep < existing.size()) {
+    // A crash mid-row leaves a line without its '\n': cut it so the next row starts a line of its own. A
+    // header without its '\n' is written again.
+    const size_t keep = existing.rfind('\n') + 1;  // 0 when there is no complete line
+    if (keep > 0 && keep < existing.size()) {
       fs::resize_file(p, keep, ec);
       if (ec) throw std::runtime_error(path_ + ": cannot cut a partial last line (" + ec.message() + ")");
     }
-    resume = true;
+    resume = keep > 0;
   }
   file_.reset(std::fopen(path_.c_str(), resume ? "ab" : "wb"));
   if (!file_) throw std::runtime_error(system_error(path_, "cannot open", errno));
