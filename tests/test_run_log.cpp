@@ -37,14 +37,13 @@ uint32_t slow_masked(const std::string& bytes) {
   return ((c >> 15) | (c << 17)) + 0xa282ead8u;
 }
 
+/// An unsigned little-endian integer of sizeof(T) bytes at `at`.
 template <typename T>
 T load_le(const std::string& s, size_t at) {
-  T v{};
   REQUIRE(at + sizeof(T) <= s.size());
-  for (size_t i = 0; i < sizeof(T); ++i) {
-    using U = std::conditional_t<sizeof(T) == 8, uint64_t, uint32_t>;
-    reinterpret_cast<U&>(v) |= static_cast<U>(static_cast<unsigned char>(s[at + i])) << (8 * i);
-  }
+  T v = 0;
+  for (size_t i = 0; i < sizeof(T); ++i)
+    v |= static_cast<T>(static_cast<unsigned char>(s[at + i])) << (8 * i);
   return v;
 }
 
