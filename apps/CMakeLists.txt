@@ -23,3 +23,6 @@ target_link_libraries(depthmot-bench PRIVATE cli bench)
 
 add_executable(depthmot-synth synth_main.cpp)
 target_link_libraries(depthmot-synth PRIVATE cli train)
+
+add_executable(depthmot-train train_main.cpp)
+target_link_libraries(depthmot-train PRIVATE cli train)

@@ -13,6 +13,7 @@ add_library(train STATIC
   synth/io.cpp
   checkpoint.cpp
   run_log.cpp
+  trainer.cpp
 )
 target_include_directories(train PUBLIC ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
 # OpenCV decodes and warps the training images (datasets, samples); the synthetic world needs only Eigen.

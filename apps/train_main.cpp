@@ -1,0 +1,122 @@
+// depthmot-train: trains DepthMOT (DLA-34 + depth decoder + PoseNet) or FairMOT (DLA-34) (train/trainer.h).
+#include <omp.h>
+
+#include <cstdio>
+#include <string>
+
+#include "apps/cli/cli.h"
+#include "apps/cli/signals.h"
+#include "depth/models.h"
+#include "train/trainer.h"
+
+namespace {
+
+using depthmot::train::TrainOptions;
+
+void declare(depthmot::cli::Parser& p, TrainOptions& o, int& threads) {
+  using depthmot::cli::PathKind;
+  using depthmot::train::OptimizerKind;
+  p.group("data");
+  p.option("--data", o.data, "DIR", "dataset root (depthmot-synth's output is a VisDrone layout)")
+      .required()
+      .must_exist(PathKind::kDirectory);
+  p.choice("--layout", o.layout, {"visdrone", "uavdt", "mot"}, "the dataset's layout");
+  p.option("--sequences", o.sequences, "LIST", "training sequences").default_text("all");
+  p.option("--num-classes", o.num_classes, "C", "heatmap classes")
+      .range(1, 1000)
+      .default_text("2 for visdrone (pedestrian / vehicle), else 1");
+  p.size("--input-size", o.width, o.height, "WxH", "network input").range(32, 8192).multiple_of(32);
+  p.flag("--no-augment", o.augment, false, "no HSV jitter or flips");
+  p.option("--workers", o.workers, "N", "loader threads (0: batches built by the training thread)")
+      .range(0, 64);
+  p.group("model");
+  p.choice("--arch", o.arch, depthmot::depth::arch_names(), "the network");
+  p.flag("--no-depth", o.objective.depth, false,
+         "detection loss only (plain FairMOT; needed with fairmot-dla34)");
+  p.option("--init", o.init, "CKPT",
+           "start from these weights (FairMOT, DepthMOT, CenterNet or ours; what fits is "
+           "loaded, the rest reported)")
+      .must_exist(PathKind::kFile)
+      .no_default();
+  p.option("--freeze", o.freeze, "PREFIXES", "parameter-name prefixes kept fixed (e.g. base.)").no_default();
+  p.option("--hm-weight", o.objective.det.hm, "W", "heatmap loss weight").min(0);
+  p.option("--wh-weight", o.objective.det.wh, "W", "box-size loss weight").min(0);
+  p.option("--off-weight", o.objective.det.off, "W", "centre-offset loss weight").min(0);
+  p.group("optimisation");
+  p.option("--epochs", o.epochs, "N", "epochs").range(1, 100000);
+  p.option("--batch-size", o.batch_size, "B", "triplets per step").range(1, 256);
+  p.option("--lr", o.lr, "LR", "learning rate (FairMOT: 1e-4 for batch 12; scale it)")
+      .greater_than(0)
+      .max(10);
+  p.option("--lr-step", o.lr_step, "LIST", "epochs after which the lr is multiplied by 0.1");
+  p.option("--warmup-steps", o.warmup_steps, "N", "linear warm-up from 0.1 x lr").range(0, 10000000);
+  p.choice("--optimizer", o.optimizer,
+           {{"adam", OptimizerKind::kAdam}, {"adamw", OptimizerKind::kAdamW}, {"sgd", OptimizerKind::kSgd}},
+           "the optimiser");
+  p.option("--weight-decay", o.weight_decay, "WD", "L2 (adam, sgd) or decoupled (adamw) weight decay")
+      .range(0, 1);
+  p.option("--momentum", o.momentum, "M", "sgd momentum").range(0, 1);
+  p.option("--clip-grad", o.clip_grad, "NORM", "clip the global gradient norm (0: no clipping)").min(0);
+  p.group("run");
+  p.option("--out", o.out, "DIR", "run folder: config, logs, TensorBoard, curves, checkpoints").required();
+  p.option("--resume", o.resume, "DIR", "continue the run in DIR from its last checkpoint")
+      .must_exist(PathKind::kDirectory)
+      .no_default();
+  p.option("--seed", o.seed, "S",
+           "seed of the initial weights, the sample order, augmentation and the loss noise");
+  p.option("--max-minutes", o.max_minutes, "M", "stop cleanly (checkpoint written) after M minutes")
+      .min(0)
+      .default_text("no limit");
+  p.option("--max-steps", o.max_steps, "N", "stop cleanly after N optimiser steps in total")
+      .min(0)
+      .default_text("no limit");
+  p.option("--checkpoint-every", o.checkpoint_every, "N",
+           "write checkpoints/last every N steps (and each epoch)")
+      .range(1, 100000000);
+  p.option("--threads", threads, "N", "OpenMP threads").range(1, 1024).default_text("all cores");
+  p.flag("--quiet", o.quiet, "no progress bar");
+  p.allow_config();
+}
+
+const char* end_text(depthmot::train::TrainEnd e) {
+  switch (e) {
+    case depthmot::train::TrainEnd::kFinished:
+      return "finished";
+    case depthmot::train::TrainEnd::kTimeBudget:
+      return "time budget reached";
+    case depthmot::train::TrainEnd::kStepBudget:
+      return "step budget reached";
+    case depthmot::train::TrainEnd::kSignal:
+      return "stopped by a signal";
+  }
+  return "";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  TrainOptions o;
+  int threads = 0;
+  depthmot::cli::Parser p(
+      "depthmot-train", "--data DIR --out DIR [options]",
+      "Trains DepthMOT (DLA-34 + depth decoder + PoseNet, the detection loss and the "
+      "self-supervised depth and pose loss under the learned uncertainty weighting) or, with "
+      "--arch fairmot-dla34 --no-depth, FairMOT, on (t-1, t, t+1) triplets of a VisDrone, "
+      "UAVDT or MOTChallenge dataset. SIGINT / SIGTERM write a checkpoint and exit 130 / 143.");
+  declare(p, o, threads);
+  return depthmot::cli::run(argc, argv, p, [&] {
+    o.config_json = p.to_json();
+    try {
+      depthmot::train::check_train_options(o);
+    } catch (const std::invalid_argument& e) {
+      throw depthmot::cli::UsageError(e.what());
+    }
+    if (threads > 0) omp_set_num_threads(threads);
+    depthmot::cli::StopOnSignals signals;
+    const depthmot::train::TrainResult r = depthmot::train::run_training(o, &depthmot::cli::stop_signal());
+    std::fprintf(stderr, "depthmot-train: %s after %lld steps (%.1f min); weights %s\n", end_text(r.end),
+                 static_cast<long long>(r.steps), r.minutes, r.checkpoint.c_str());
+    return r.end == depthmot::train::TrainEnd::kSignal ? depthmot::cli::exit_status_for_signal(r.signal)
+                                                       : depthmot::cli::kExitOk;
+  });
+}

@@ -1,0 +1,107 @@
+// depthmot-train's loop on a tiny synthetic dataset: losses go through the whole DepthMOT objective, the run
+// folder holds what the header promises, and a resumed run continues exactly.
+#include <catch2/catch.hpp>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "core/io/safetensors.h"
+#include "depth/models.h"
+#include "tests/fixtures.h"
+#include "train/checkpoint.h"
+#include "train/synth/io.h"
+#include "train/trainer.h"
+
+using namespace depthmot;
+namespace fs = std::filesystem;
+using Catch::Matchers::Contains;
+
+namespace {
+
+std::string tiny_dataset(const testing::TempDir& d) {
+  train::synth::SynthOptions s;
+  s.out = d.file("synth");
+  s.seed = 3;
+  s.sequences = 1;
+  s.frames = 4;  // 2 triplets (the ends are skipped): 2 steps an epoch at batch 1
+  s.width = 256;
+  s.height = 192;
+  s.objects = 12;
+  train::synth::write_synth_dataset(s);
+  return s.out;
+}
+
+train::TrainOptions tiny_run(const std::string& data, const std::string& out) {
+  train::TrainOptions o;
+  o.data = data;
+  o.out = out;
+  o.width = 128;
+  o.height = 96;
+  o.batch_size = 1;
+  o.workers = 0;
+  o.epochs = 2;
+  o.lr = 1e-4;
+  o.seed = 9;
+  o.quiet = true;
+  o.checkpoint_every = 1000;
+  o.config_json = "{\"test\": true}";
+  return o;
+}
+
+int lines_of(const std::string& path) {
+  std::ifstream f(path);
+  int n = 0;
+  for (std::string l; std::getline(f, l);) ++n;
+  return n;
+}
+
+}  // namespace
+
+TEST_CASE("depthmot-train's loop: DepthMOT steps, run folder, exact resume", "[trainer]") {
+  testing::TempDir d("trainer");
+  const std::string data = tiny_dataset(d);
+
+  train::TrainOptions a = tiny_run(data, d.file("a"));
+  a.max_steps = 3;  // into the second epoch
+  const train::TrainResult ra = train::run_training(a);
+  REQUIRE(ra.end == train::TrainEnd::kStepBudget);
+  REQUIRE(ra.losses.size() == 3);
+  for (double l : ra.losses) CHECK(std::isfinite(l));
+  CHECK(lines_of(d.file("a/log.csv")) == 4);  // header + 3 steps
+  CHECK(fs::exists(d.file("a/config.json")));
+  CHECK(fs::exists(d.file("a/loss_curves.png")));
+  bool events = false;
+  for (const auto& e : fs::directory_iterator(d.file("a/tensorboard")))
+    events |= e.path().filename().string().rfind("events.out.tfevents.", 0) == 0;
+  CHECK(events);
+  // The weights load strictly where users load them.
+  depth::Model m = depth::make_model("depthmot-dla34", 2);
+  CHECK_THAT(depth::load_weights(m, train::weights_path(d.file("a/checkpoints"), "last")),
+             Contains("loaded"));
+
+  // One step, stop mid-epoch, resume to three: the same losses step for step.
+  train::TrainOptions b = tiny_run(data, d.file("b"));
+  b.max_steps = 1;
+  const train::TrainResult rb1 = train::run_training(b);
+  REQUIRE(rb1.losses.size() == 1);
+  b.resume = d.file("b");
+  b.max_steps = 3;
+  const train::TrainResult rb2 = train::run_training(b);
+  REQUIRE(rb2.losses.size() == 2);
+  CHECK(rb2.steps == 3);
+  CHECK(rb1.losses[0] == ra.losses[0]);
+  for (size_t i = 0; i < 2; ++i) CHECK(rb2.losses[i] == ra.losses[i + 1]);
+  CHECK(lines_of(d.file("b/log.csv")) == 4);  // appended on resume, one header
+
+  // A stop request writes a checkpoint and says why.
+  std::atomic<int> stop{15};
+  train::TrainOptions c = tiny_run(data, d.file("c"));
+  const train::TrainResult rc = train::run_training(c, &stop);
+  CHECK(rc.end == train::TrainEnd::kSignal);
+  CHECK(rc.signal == 15);
+  CHECK(fs::exists(train::weights_path(d.file("c/checkpoints"), "last")));
+
+  c.lr_step = "x";
+  CHECK_THROWS_AS(train::check_train_options(c), std::invalid_argument);
+}

@@ -1,0 +1,268 @@
+#include "train/trainer.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <stdexcept>
+
+#include "core/autograd/grad_mode.h"
+#include "core/io/atomic_file.h"
+#include "core/progress.h"
+#include "core/random.h"
+#include "depth/models.h"
+#include "train/checkpoint.h"
+#include "train/datasets.h"
+#include "train/loader.h"
+#include "train/optim.h"
+#include "train/run_log.h"
+#include "train/samples.h"
+
+namespace depthmot::train {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+[[noreturn]] void bad(const std::string& what) {
+  throw std::invalid_argument("[run_training] " + what);
+}
+
+bool frozen(const std::string& name, const std::vector<std::string>& prefixes) {
+  for (const std::string& p : prefixes)
+    if (name.compare(0, p.size(), p) == 0) return true;
+  return false;
+}
+
+std::unique_ptr<Optimizer> make_optimizer(const TrainOptions& o, std::vector<ParamGroup> groups) {
+  switch (o.optimizer) {
+    case OptimizerKind::kAdam:
+      return std::make_unique<Adam>(std::move(groups));
+    case OptimizerKind::kAdamW:
+      return std::make_unique<AdamW>(std::move(groups));
+    case OptimizerKind::kSgd:
+      return std::make_unique<SGD>(std::move(groups), SgdOptions{.momentum = o.momentum});
+  }
+  bad("unknown optimizer");
+}
+
+double value_or_nan(const core::Tensor& t) {
+  return t.defined() ? t.item() : NAN;
+}
+
+std::string describe_terms(const ObjectiveTerms& t) {
+  char buf[256];
+  std::snprintf(buf, sizeof buf,
+                "total %g, hm %g, wh %g, reg %g, photometric %g, smoothness %g, s_det %g, s_depth %g",
+                value_or_nan(t.total), value_or_nan(t.hm), value_or_nan(t.wh), value_or_nan(t.reg),
+                value_or_nan(t.photometric), value_or_nan(t.smoothness), t.s_det, t.s_depth);
+  return buf;
+}
+
+}  // namespace
+
+void check_train_options(const TrainOptions& o) {
+  if (o.arch != "depthmot-dla34" && o.arch != "fairmot-dla34")
+    bad("expected an arch of depthmot-dla34 or fairmot-dla34, got '" + o.arch + "'");
+  if (o.data.empty()) bad("expected a dataset root (--data), got none");
+  if (o.out.empty()) bad("expected a run folder (--out), got none");
+  if (o.arch == "fairmot-dla34" && o.objective.depth)
+    bad("expected --no-depth with fairmot-dla34 (it has no depth decoder)");
+  if (o.epochs < 1 || o.batch_size < 1 || o.width % 32 || o.height % 32)
+    bad("expected epochs, batch size >= 1 and an input size in multiples of 32");
+  LrSchedule::parse_lr_step(o.lr_step);  // throws on a malformed list
+}
+
+TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop) {
+  check_train_options(o);
+  const double start_ms = core::now_ms();
+  const std::string ckpt_dir = (fs::path(o.out) / "checkpoints").string();
+
+  // Data: triplets of the training sequences.
+  DatasetOptions dopt;
+  dopt.sequences = o.sequences;
+  DatasetIndex index = load_dataset(o.layout, o.data, dopt);
+  SampleOptions so;
+  so.width = o.width;
+  so.height = o.height;
+  const bool depthmot = o.arch == "depthmot-dla34";
+  so.resize = depthmot ? ResizeMode::Plain : ResizeMode::Letterbox;
+  so.hsv = so.flip = o.augment;
+  so.for_depth = o.objective.depth;
+  so.seed = o.seed;
+  if (o.layout == "visdrone") {
+    so.class_map = depthmot_visdrone_class_map();
+    so.num_classes = 2;
+  }
+  if (o.num_classes > 0) so.num_classes = o.num_classes;
+  LoaderOptions lo;
+  lo.batch_size = o.batch_size;
+  lo.seed = o.seed;
+  lo.workers = o.workers;
+  DataLoader loader(std::move(index), so, lo);
+  if (loader.batches_per_epoch() < 1)
+    bad("expected at least one batch of " + std::to_string(o.batch_size) + " triplets, got " +
+        std::to_string(loader.refs().size()) + " triplets");
+
+  // Model, uncertainty weights, optimiser. The seed also fixes the initial weights (PyTorch's manual_seed).
+  core::manual_seed(o.seed);
+  depth::Model model = depth::make_model(o.arch, so.num_classes);
+  core::Generator gen(o.seed);
+  if (!o.init.empty())
+    std::fprintf(stderr, "depthmot-train: %s\n", depth::load_weights(model, o.init, false).c_str());
+  core::Tensor s_det = core::full({1}, depth::kUncertaintyInitDet).set_requires_grad();
+  core::Tensor s_depth = core::full({1}, depth::kUncertaintyInitDepth).set_requires_grad();
+  std::vector<ParamGroup> groups(2);
+  groups[0].name = "model";
+  groups[1].name = "uncertainty";
+  for (ParamGroup& g : groups) g.lr = o.lr, g.weight_decay = o.weight_decay;
+  for (auto& [name, p] : model.module->named_parameters()) {
+    if (frozen(name, o.freeze)) {
+      p.set_requires_grad(false);
+      continue;
+    }
+    groups[0].params.push_back(p);
+  }
+  groups[1].params = {s_det};
+  if (o.objective.depth) groups[1].params.push_back(s_depth);
+  std::vector<core::Tensor> all_params = groups[0].params;
+  for (const core::Tensor& p : groups[1].params) all_params.push_back(p);
+  std::unique_ptr<Optimizer> opt = make_optimizer(o, std::move(groups));
+  const LrSchedule schedule = LrSchedule::parse_lr_step(o.lr_step).with_warmup(o.warmup_steps, 0.1);
+
+  TrainState state;
+  state.config = o.config_json;
+  if (!o.resume.empty()) {
+    state = load_train_checkpoint((fs::path(o.resume) / "checkpoints").string(), "last", *model.module);
+    opt->load_state_dict(state.optimizer);
+    core::NoGradGuard g;
+    if (state.extra.count("s_det")) s_det.copy_(state.extra.at("s_det"));
+    if (state.extra.count("s_depth")) s_depth.copy_(state.extra.at("s_depth"));
+    gen.set_state(state.rng);
+    state.config = o.config_json;
+  }
+  ObjectiveOptions objective = o.objective;
+  objective.depth_loss.gen = &gen;
+
+  fs::create_directories(o.out);
+  if (!o.config_json.empty())
+    core::io::write_file_atomic((fs::path(o.out) / "config.json").string(), o.config_json + "\n");
+  CsvLog csv((fs::path(o.out) / "log.csv").string(), trainer_log_columns(), {.append = !o.resume.empty()});
+  EventWriter events((fs::path(o.out) / "tensorboard").string());
+  std::vector<Series> curves = {{"total", {}, {}, 0}, {"hm", {}, {}, 1},          {"wh", {}, {}, 1},
+                                {"reg", {}, {}, 1},   {"photometric", {}, {}, 2}, {"smoothness", {}, {}, 2},
+                                {"lr", {}, {}, 3}};
+  auto save = [&](int64_t epoch, int64_t batch) {
+    state.epoch = epoch;
+    state.batch_in_epoch = batch;
+    state.optimizer = opt->state_dict();
+    state.extra = {{"s_det", s_det.detach()}, {"s_depth", s_depth.detach()}};
+    state.rng = gen.state();
+    save_train_checkpoint(ckpt_dir, "last", *model.module, o.arch, state);
+  };
+  auto plot = [&] {
+    if (!curves[0].x.empty())
+      plot_curves((fs::path(o.out) / "loss_curves.png").string(), curves, {.title = o.arch + " training"});
+  };
+
+  TrainResult result;
+  result.checkpoint = weights_path(ckpt_dir, "last");
+  const int64_t per_epoch = loader.batches_per_epoch();
+  core::ProgressBar bar("train", o.quiet ? 0 : (o.epochs - state.epoch) * per_epoch - state.batch_in_epoch,
+                        false);
+  int64_t done_here = 0;
+  bool ended = false;
+  for (int64_t epoch = state.epoch; epoch < o.epochs && !ended; ++epoch) {
+    loader.start_epoch(epoch, epoch == state.epoch ? state.batch_in_epoch : 0);
+    Batch batch;
+    for (int64_t b = epoch == state.epoch ? state.batch_in_epoch : 0;; ++b) {
+      const double minutes = (core::now_ms() - start_ms) / 60000.0;
+      TrainEnd why = TrainEnd::kFinished;
+      if (stop && stop->load() != 0)
+        why = TrainEnd::kSignal, result.signal = stop->load();
+      else if (o.max_minutes > 0 && minutes >= o.max_minutes)
+        why = TrainEnd::kTimeBudget;
+      else if (o.max_steps > 0 && state.step >= o.max_steps)
+        why = TrainEnd::kStepBudget;
+      if (why != TrainEnd::kFinished) {
+        save(epoch, b);
+        result.end = why;
+        ended = true;
+        break;
+      }
+      if (!loader.next(&batch)) break;
+      const double t0 = core::now_ms();
+      model.module->train();
+      const ObjectiveTerms t =
+          depthmot ? depthmot_objective(*model.depthmot, s_det, s_depth, batch, objective)
+                   : fairmot_objective(*model.fairmot, s_det, core::Tensor(), batch, objective);
+      opt->zero_grad();
+      const double total = t.total.item();
+      if (!std::isfinite(total))
+        throw std::runtime_error("depthmot-train: non-finite loss at step " + std::to_string(state.step + 1) +
+                                 " (" + describe_terms(t) + "); the last checkpoint, " + result.checkpoint +
+                                 ", is intact");
+      t.total.backward();
+      const double norm = clip_grad_norm(all_params, o.clip_grad > 0 ? o.clip_grad : INFINITY);
+      if (!std::isfinite(norm))
+        throw std::runtime_error("depthmot-train: non-finite gradient norm at step " +
+                                 std::to_string(state.step + 1) + " (" + describe_terms(t) +
+                                 "); the last checkpoint, " + result.checkpoint + ", is intact");
+      const double factor = schedule.factor(state.step, epoch);
+      opt->set_lr_factor(factor);
+      opt->step();
+      ++state.step;
+      ++done_here;
+      result.losses.push_back(total);
+      const double step_ms = core::now_ms() - t0;
+      const double lr = o.lr * factor;
+      const std::vector<double> row = {double(state.step),
+                                       double(epoch),
+                                       total,
+                                       value_or_nan(t.hm),
+                                       value_or_nan(t.wh),
+                                       value_or_nan(t.reg),
+                                       value_or_nan(t.id),
+                                       value_or_nan(t.photometric),
+                                       value_or_nan(t.smoothness),
+                                       t.s_det,
+                                       t.s_depth,
+                                       lr,
+                                       norm,
+                                       1000.0 * o.batch_size / (step_ms + batch.wait_ms),
+                                       batch.wait_ms};
+      csv.row(row);
+      std::vector<std::pair<std::string, double>> scalars;
+      const std::vector<std::string> cols = trainer_log_columns();
+      for (size_t k = 2; k < cols.size(); ++k)
+        if (std::isfinite(row[k])) scalars.emplace_back("train/" + cols[k], row[k]);
+      events.add_scalars(state.step, scalars);
+      for (Series& s : curves) {
+        const double v =
+            s.name == "lr" ? lr : row[size_t(std::find(cols.begin(), cols.end(), s.name) - cols.begin())];
+        s.x.push_back(double(state.step));
+        s.y.push_back(v);
+      }
+      char suffix[96];
+      std::snprintf(suffix, sizeof suffix, "epoch %lld  loss %.4f", static_cast<long long>(epoch + 1), total);
+      if (!o.quiet) bar.update(done_here, suffix);
+      if (o.checkpoint_every > 0 && state.step % o.checkpoint_every == 0) save(epoch, b + 1);
+    }
+    if (!ended) {
+      save(epoch + 1, 0);
+      plot();
+    }
+  }
+  if (!o.quiet) bar.finish();
+  if (!ended) result.end = TrainEnd::kFinished;
+  plot();
+  events.flush();
+  csv.flush();
+  result.steps = state.step;
+  result.epoch = state.epoch;
+  result.minutes = (core::now_ms() - start_ms) / 60000.0;
+  return result;
+}
+
+}  // namespace depthmot::train

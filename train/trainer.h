@@ -1,0 +1,81 @@
+#pragma once
+// One training run of DepthMOT (DLA-34 + depth decoder + PoseNet) or FairMOT (DLA-34), the loop behind
+// depthmot-train: batches of (t-1, t, t+1) triplets from the DataLoader, the objective of train/objective.h,
+// backward, gradient clipping, the optimiser step under a learning-rate schedule; the step log (CSV and
+// TensorBoard), loss curves, checkpoints (train/checkpoint.h) and exact resumption.
+//
+// Run folder OUT:
+//   OUT/config.json                  the resolved options (depthmot-train --config reads it back)
+//   OUT/log.csv                      one row per step (run_log.h trainer_log_columns())
+//   OUT/tensorboard/events.out.tfevents.*   the same scalars for `tensorboard --logdir OUT/tensorboard`
+//   OUT/loss_curves.png              redrawn at the end of every epoch and of the run
+//   OUT/checkpoints/last.safetensors (+ last.train.safetensors)   every checkpoint_every steps, each epoch
+//                                                                 and at a stop
+#include <atomic>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "train/objective.h"
+
+namespace depthmot::train {
+
+enum class OptimizerKind { kAdam, kAdamW, kSgd };
+
+struct TrainOptions {
+  std::string arch = "depthmot-dla34";  // or "fairmot-dla34"
+  // Data.
+  std::string layout = "visdrone";     // visdrone (also depthmot-synth's output) | uavdt | mot
+  std::string data;                    // dataset root
+  std::vector<std::string> sequences;  // training sequences (all when empty)
+  int num_classes = 0;                 // 0: 2 for visdrone (DepthMOT's pedestrian / vehicle), else 1
+  int width = 576, height = 320;       // network input
+  bool augment = true;                 // HSV jitter and horizontal flips
+  int workers = 2;
+  // Optimisation.
+  int epochs = 30;
+  int batch_size = 4;
+  double lr = 1e-4;
+  std::string lr_step = "20,27";  // epochs after which lr x 0.1 (FairMOT's --lr-step)
+  int warmup_steps = 0;
+  OptimizerKind optimizer = OptimizerKind::kAdam;
+  double weight_decay = 0;
+  double momentum = 0.9;            // SGD only
+  double clip_grad = 0;             // max global gradient norm; 0 = no clipping (the norm is still logged)
+  std::vector<std::string> freeze;  // parameter-name prefixes kept fixed
+  ObjectiveOptions objective;       // loss weights, depth on / off
+  // Run.
+  std::string init;        // checkpoint to start from (non-strict: what fits is loaded)
+  std::string resume;      // run folder to continue (its checkpoints/last)
+  std::string out;         // run folder
+  uint64_t seed = 0;       // initial weights (core::manual_seed), sample order, augmentation, loss noise
+  double max_minutes = 0;  // stop cleanly after this much training time; 0 = no limit
+  int64_t max_steps = 0;   // stop cleanly after this many optimiser steps in total; 0 = no limit
+  int64_t checkpoint_every = 500;  // steps
+  bool quiet = false;              // no progress bar
+  std::string config_json;         // the resolved options, saved in OUT/config.json and the checkpoints
+};
+
+/// Why a run ended.
+enum class TrainEnd { kFinished, kTimeBudget, kStepBudget, kSignal };
+
+struct TrainResult {
+  TrainEnd end = TrainEnd::kFinished;
+  int signal = 0;              // with kSignal
+  int64_t steps = 0;           // optimiser steps in total (resumed runs count the earlier ones)
+  int64_t epoch = 0;           // epoch reached
+  double minutes = 0;          // training time of this process
+  std::vector<double> losses;  // the total loss of every step of this process
+  std::string checkpoint;      // weights written last (OUT/checkpoints/last.safetensors)
+};
+
+/// Checks the options (std::invalid_argument naming the option) without touching any file.
+void check_train_options(const TrainOptions& options);
+
+/// Trains. `stop` (may be null) is polled before every step: non-zero (a signal number) writes a checkpoint
+/// and returns kSignal. A non-finite loss or gradient norm throws std::runtime_error naming the step, the
+/// loss terms and the last checkpoint written (which stays intact). Data errors propagate as the readers
+/// and the loader throw them (naming the file).
+TrainResult run_training(const TrainOptions& options, const std::atomic<int>* stop = nullptr);
+
+}  // namespace depthmot::train
