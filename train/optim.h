@@ -191,7 +191,9 @@ class LrSchedule {
 /// torch.nn.utils.clip_grad_norm_: the total norm of the gradients of `params` (those without one are
 /// ignored) is the `norm_type`-norm of the per-tensor norms (norm_type may be INFINITY: the largest
 /// |g|); when clip_coef = max_norm / (total_norm + 1e-6) < 1 every gradient is multiplied by it (in its
-/// dtype). Norms are accumulated in double. Returns the total norm (0 when no parameter has a gradient).
+/// dtype). Norms are accumulated in double; for float32 gradients clip_coef is then rounded as PyTorch
+/// computes it on its float32 norm, (1 / (float(total_norm) + 1e-6)) * max_norm in float32. Returns the
+/// total norm (0 when no parameter has a gradient).
 /// A non-finite total norm is returned as it is and the gradients are left unchanged (the caller is
 /// expected to stop; PyTorch would multiply them by NaN or 0). Throws std::invalid_argument for
 /// max_norm < 0 or norm_type <= 0.
