@@ -231,6 +231,67 @@ TEST_CASE("objective: DepthMOT training objective and every gradient match PyTor
   objective_step(DType::Float64, 1e-10, 1e-8, 0.0, 1e-12);
 }
 
+TEST_CASE("objective: --no-depth and FairMOT's MotLoss weighting", "[objective]") {
+  const testing::Fixture fx = testing::load_fixture("train_step");
+  train::Batch batch;
+  batch.images = {Tensor(), testing::fixture_tensor(fx, "batch.cur"), Tensor()};
+  batch.det.hm = testing::fixture_tensor(fx, "batch.hm");
+  batch.det.ind = testing::fixture_tensor(fx, "batch.ind");
+  batch.det.reg_mask = testing::fixture_tensor(fx, "batch.reg_mask");
+  batch.det.wh = testing::fixture_tensor(fx, "batch.wh");
+  batch.det.reg = testing::fixture_tensor(fx, "batch.reg");
+  batch.det.ids =
+      core::from_vector(std::vector<int64_t>{0, 1, 2, 0, 0, 0, 0, 0, 3, -1, 0, 0, 0, 0, 0, 0}, {2, 8});
+  const Tensor s_det = core::from_vector(std::vector<float>{-1.85f}, {1}).set_requires_grad();
+  const Tensor s_id = core::from_vector(std::vector<float>{-1.05f}, {1}).set_requires_grad();
+  const double e_det = std::exp(1.85), e_id = std::exp(1.05);
+
+  // DLADepth without depth: the heads only (no neighbour frames, no K needed), det from the fixture.
+  auto depthmot = seeded_depthmot();
+  depthmot->train();
+  train::ObjectiveOptions no_depth;
+  no_depth.depth = false;
+  train::ObjectiveTerms t = train::depthmot_objective(*depthmot, s_det, Tensor(), batch, no_depth);
+  CHECK(!t.depth.defined());
+  CHECK(t.det.item() == Approx(testing::fixture_tensor(fx, "loss.det").item()).epsilon(3e-5));
+  CHECK(t.total.item() == Approx(0.5 * (e_det * t.det.item() - 1.85)).epsilon(1e-6));
+  no_depth.multi_loss = train::MultiLoss::Fix;
+  t = train::depthmot_objective(*depthmot, Tensor(), Tensor(), batch, no_depth);
+  CHECK(t.total.item() == Approx(t.det.item()).epsilon(1e-6));
+
+  // FairMOT DLASeg with an ID head and classifier: MotLoss's uncertainty and fix combinations.
+  core::Generator gen(7);
+  nn::DLASegOptions seg_options;
+  seg_options.heads = {{"hm", 5}, {"wh", 4}, {"id", 16}, {"reg", 2}};
+  seg_options.gen = &gen;
+  nn::DLASeg seg(seg_options);
+  seg.train();
+  nn::Linear classifier(16, 4, true, &gen);
+  train::ObjectiveOptions reid;
+  reid.reid = true;
+  t = train::fairmot_objective(seg, s_det, s_id, batch, reid, &classifier);
+  REQUIRE(t.id.defined());
+  CHECK(t.id.item() > 0.0);
+  CHECK(t.total.item() ==
+        Approx(0.5 * (e_det * t.det.item() + e_id * t.id.item() - 1.85 - 1.05)).epsilon(1e-5));
+  CHECK(t.s_id == Approx(-1.05).epsilon(1e-6));
+  t.total.backward();
+  REQUIRE(s_id.grad().defined());
+  CHECK(s_id.grad().item() == Approx(0.5 * (1.0 - e_id * t.id.item())).epsilon(1e-5));
+  REQUIRE(classifier.weight.grad().defined());
+  reid.multi_loss = train::MultiLoss::Fix;
+  t = train::fairmot_objective(seg, Tensor(), Tensor(), batch, reid, &classifier);
+  CHECK(t.total.item() == Approx(t.det.item() + 0.1 * t.id.item()).epsilon(1e-5));
+  reid.reid = false;
+  t = train::fairmot_objective(seg, Tensor(), Tensor(), batch, reid, &classifier);
+  CHECK(!t.id.defined());
+  CHECK(t.total.item() == Approx(t.det.item()).epsilon(1e-6));
+  // Missing pieces are errors.
+  CHECK_THROWS_AS(train::fairmot_objective(seg, Tensor(), Tensor(), batch, {}, nullptr),
+                  std::invalid_argument);
+  CHECK_THROWS_AS(train::depthmot_objective(*depthmot, s_det, s_id, batch, {}), std::invalid_argument);
+}
+
 TEST_CASE("objective: options and errors", "[objective]") {
   const Tensor K = core::from_vector(std::vector<double>{50, 0, 48, 0, 120, 32, 0, 0, 1}, {1, 3, 3});
   const depth::Intrinsics cam = train::intrinsics_from_batch(K, DType::Float64);
