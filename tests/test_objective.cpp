@@ -10,6 +10,9 @@
 // relative L2 error ||e|| / ||g_ref|| (unbiased in its square; 4 samples give it within a factor ~2 with
 // high probability, so a limit of `tol` catches errors of a few x tol). Small parameters (numel <= 4096:
 // biases, BatchNorm weights, the heads' last layers, s_det, s_depth) are compared in full.
+//
+// The float64 run is the tight check (everything within 1e-8, observed 1e-12) but takes ~20 s, so it is
+// hidden: run it with `depthmot_tests "[objective-f64]"`. The float32 run (~6 s) is in the default suite.
 
 #include <algorithm>
 #include <catch2/catch.hpp>
@@ -221,8 +224,12 @@ void objective_step(DType dtype, double term_tol, double grad_tol, double f32, d
 
 TEST_CASE("objective: DepthMOT training objective and every gradient match PyTorch (float32)",
           "[objective]") {
-  // PyTorch float32 is itself up to ~4e-2 away from float64 on the backbone gradients (training-mode
-  // BatchNorm over 12 values per channel at level5), so the gradient limit is max(1e-4, 3x that error).
+  // Float32 is far from the 1e-4 one would like, on both sides: PyTorch float32 is itself up to 4e-2
+  // (relative L2) away from float64 on the backbone gradients (training-mode BatchNorm over 12 values per
+  // channel at level5), and our float32 gradients of the depth decoder are ~1.5e-3 away where PyTorch's
+  // are 1e-5 .. 4e-4 (our float32 reductions over the 12288 full-resolution pixels accumulate less
+  // accurately; the float64 test below agrees to 1e-12, so this is rounding, not a different formula).
+  // Limits: terms max(3e-5, 3 x PyTorch's error), gradients max(5e-3, 3 x PyTorch's error).
   objective_step(DType::Float32, 3e-5, 5e-3, 3.0, 1e-8);
 }
 

@@ -110,6 +110,11 @@ ObjectiveTerms depthmot_objective(depth::DLADepth& model, const Tensor& s_det, c
                                   const Batch& batch, const ObjectiveOptions& options) {
   const char* who = "depthmot_objective";
   check_batch(batch, options.depth, who);
+  if (options.multi_loss == MultiLoss::Uncertainty &&
+      (!s_det.defined() || (options.depth && !s_depth.defined())))
+    throw std::invalid_argument("[depthmot_objective] expected s_det" +
+                                std::string(options.depth ? " and s_depth" : "") +
+                                " for --multi_loss uncertainty");
   const Tensor& prev = batch.images[0];
   const Tensor& cur = batch.images[1];
   const Tensor& next = batch.images[2];
@@ -141,9 +146,6 @@ ObjectiveTerms depthmot_objective(depth::DLADepth& model, const Tensor& s_det, c
       depth::depth_loss(out.disps, cur, prev, next, T_prev, T_next, cam.K, cam.inv_K, options.depth_loss);
 
   if (options.multi_loss == MultiLoss::Uncertainty) {
-    if (!s_det.defined() || !s_depth.defined())
-      throw std::invalid_argument(
-          "[depthmot_objective] expected s_det and s_depth for --multi_loss uncertainty");
     t.total = scalar(depth::uncertainty_loss(parts.det, d.loss, s_det, s_depth, options.gamma));
     t.s_depth = scalar_value(s_depth);
   } else {
@@ -174,6 +176,8 @@ ObjectiveTerms fairmot_objective(nn::DLASeg& model, const Tensor& s_det, const T
                                  nn::Linear* classifier) {
   const char* who = "fairmot_objective";
   check_batch(batch, false, who);
+  if (options.multi_loss == MultiLoss::Uncertainty && !s_det.defined())
+    throw std::invalid_argument("[fairmot_objective] expected s_det for --multi_loss uncertainty");
   const nn::HeadOutputs heads = model.forward_heads(batch.images[1]);
   DetOutputs det_out;
   det_out.hm = head(heads, "hm", who);

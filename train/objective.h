@@ -65,10 +65,11 @@ struct ObjectiveOptions {
 /// depth_scales without the depth loss.
 struct ObjectiveTerms {
   core::Tensor total;
-  core::Tensor det;                               // weighted detection loss (MotLoss's det_loss)
-  core::Tensor hm, wh, reg;                       // unweighted focal / RegL1 terms
-  core::Tensor id;                                // ID cross-entropy
-  core::Tensor depth;                             // the scale mean of depth_loss, before the x gamma
+  core::Tensor det;          // weighted detection loss (MotLoss's det_loss)
+  core::Tensor hm, wh, reg;  // unweighted focal / RegL1 terms
+  core::Tensor id;           // ID cross-entropy
+  /// The scale mean of depth_loss before the x gamma (what MotDepthLoss logs as depth_loss).
+  core::Tensor depth;
   core::Tensor photometric, smoothness;           // depth = photometric + smoothness (both scale means;
                                                   // smoothness already weighted by smooth_weight / 2^s)
   std::vector<core::Tensor> depth_scales;         // per scale: reprojection mean + weighted smoothness
