@@ -10,6 +10,9 @@
 // relative L2 error ||e|| / ||g_ref|| (unbiased in its square; 4 samples give it within a factor ~2 with
 // high probability, so a limit of `tol` catches errors of a few x tol). Small parameters (numel <= 4096:
 // biases, BatchNorm weights, the heads' last layers, s_det, s_depth) are compared in full.
+//
+// The float64 run is the tight check (everything within 1e-8, observed 1e-12) but takes ~20 s, so it is
+// hidden: run it with `depthmot_tests "[objective-f64]"`. The float32 run (~6 s) is in the default suite.
 
 #include <algorithm>
 #include <catch2/catch.hpp>
@@ -221,14 +224,79 @@ void objective_step(DType dtype, double term_tol, double grad_tol, double f32, d
 
 TEST_CASE("objective: DepthMOT training objective and every gradient match PyTorch (float32)",
           "[objective]") {
-  // PyTorch float32 is itself up to ~4e-2 away from float64 on the backbone gradients (training-mode
-  // BatchNorm over 12 values per channel at level5), so the gradient limit is max(1e-4, 3x that error).
+  // Float32 is far from the 1e-4 one would like, on both sides: PyTorch float32 is itself up to 4e-2
+  // (relative L2) away from float64 on the backbone gradients (training-mode BatchNorm over 12 values per
+  // channel at level5), and our float32 gradients of the depth decoder are ~1.5e-3 away where PyTorch's
+  // are 1e-5 .. 4e-4 (our float32 reductions over the 12288 full-resolution pixels accumulate less
+  // accurately; the float64 test below agrees to 1e-12, so this is rounding, not a different formula).
+  // Limits: terms max(3e-5, 3 x PyTorch's error), gradients max(5e-3, 3 x PyTorch's error).
   objective_step(DType::Float32, 3e-5, 5e-3, 3.0, 1e-8);
 }
 
 TEST_CASE("objective: DepthMOT training objective and every gradient match PyTorch (float64)",
           "[.][objective][objective-f64]") {
   objective_step(DType::Float64, 1e-10, 1e-8, 0.0, 1e-12);
+}
+
+TEST_CASE("objective: --no-depth and FairMOT's MotLoss weighting", "[objective]") {
+  const testing::Fixture fx = testing::load_fixture("train_step");
+  train::Batch batch;
+  batch.images = {Tensor(), testing::fixture_tensor(fx, "batch.cur"), Tensor()};
+  batch.det.hm = testing::fixture_tensor(fx, "batch.hm");
+  batch.det.ind = testing::fixture_tensor(fx, "batch.ind");
+  batch.det.reg_mask = testing::fixture_tensor(fx, "batch.reg_mask");
+  batch.det.wh = testing::fixture_tensor(fx, "batch.wh");
+  batch.det.reg = testing::fixture_tensor(fx, "batch.reg");
+  batch.det.ids =
+      core::from_vector(std::vector<int64_t>{0, 1, 2, 0, 0, 0, 0, 0, 3, -1, 0, 0, 0, 0, 0, 0}, {2, 8});
+  const Tensor s_det = core::from_vector(std::vector<float>{-1.85f}, {1}).set_requires_grad();
+  const Tensor s_id = core::from_vector(std::vector<float>{-1.05f}, {1}).set_requires_grad();
+  const double e_det = std::exp(1.85), e_id = std::exp(1.05);
+
+  // DLADepth without depth: the heads only (no neighbour frames, no K needed), det from the fixture.
+  auto depthmot = seeded_depthmot();
+  depthmot->train();
+  train::ObjectiveOptions no_depth;
+  no_depth.depth = false;
+  train::ObjectiveTerms t = train::depthmot_objective(*depthmot, s_det, Tensor(), batch, no_depth);
+  CHECK(!t.depth.defined());
+  CHECK(t.det.item() == Approx(testing::fixture_tensor(fx, "loss.det").item()).epsilon(3e-5));
+  CHECK(t.total.item() == Approx(0.5 * (e_det * t.det.item() - 1.85)).epsilon(1e-6));
+  no_depth.multi_loss = train::MultiLoss::Fix;
+  t = train::depthmot_objective(*depthmot, Tensor(), Tensor(), batch, no_depth);
+  CHECK(t.total.item() == Approx(t.det.item()).epsilon(1e-6));
+
+  // FairMOT DLASeg with an ID head and classifier: MotLoss's uncertainty and fix combinations.
+  core::Generator gen(7);
+  nn::DLASegOptions seg_options;
+  seg_options.heads = {{"hm", 5}, {"wh", 4}, {"id", 16}, {"reg", 2}};
+  seg_options.gen = &gen;
+  nn::DLASeg seg(seg_options);
+  seg.train();
+  nn::Linear classifier(16, 4, true, &gen);
+  train::ObjectiveOptions reid;
+  reid.reid = true;
+  t = train::fairmot_objective(seg, s_det, s_id, batch, reid, &classifier);
+  REQUIRE(t.id.defined());
+  CHECK(t.id.item() > 0.0);
+  CHECK(t.total.item() ==
+        Approx(0.5 * (e_det * t.det.item() + e_id * t.id.item() - 1.85 - 1.05)).epsilon(1e-5));
+  CHECK(t.s_id == Approx(-1.05).epsilon(1e-6));
+  t.total.backward();
+  REQUIRE(s_id.grad().defined());
+  CHECK(s_id.grad().item() == Approx(0.5 * (1.0 - e_id * t.id.item())).epsilon(1e-5));
+  REQUIRE(classifier.weight.grad().defined());
+  reid.multi_loss = train::MultiLoss::Fix;
+  t = train::fairmot_objective(seg, Tensor(), Tensor(), batch, reid, &classifier);
+  CHECK(t.total.item() == Approx(t.det.item() + 0.1 * t.id.item()).epsilon(1e-5));
+  reid.reid = false;
+  t = train::fairmot_objective(seg, Tensor(), Tensor(), batch, reid, &classifier);
+  CHECK(!t.id.defined());
+  CHECK(t.total.item() == Approx(t.det.item()).epsilon(1e-6));
+  // Missing pieces are errors.
+  CHECK_THROWS_AS(train::fairmot_objective(seg, Tensor(), Tensor(), batch, {}, nullptr),
+                  std::invalid_argument);
+  CHECK_THROWS_AS(train::depthmot_objective(*depthmot, s_det, s_id, batch, {}), std::invalid_argument);
 }
 
 TEST_CASE("objective: options and errors", "[objective]") {
