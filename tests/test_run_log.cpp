@@ -289,6 +289,29 @@ TEST_CASE("CsvLog: header once, rows flushed, resume appends, header mismatch is
   }
 }
 
+TEST_CASE("read_csv_series: a CsvLog read back as series", "[train-log]") {
+  depthmot::testing::TempDir tmp("run_log_csv_series");
+  const std::string path = tmp.file("steps.csv");
+  {
+    CsvLog log(path, {"step", "total", "lr"});
+    log.row({0, 1.0 / 3.0, 1e-4});
+    log.row({5, NAN, 2.5e-5});
+    log.row({10, 0.125, 1e-5});
+  }
+  const auto s = read_csv_series(path, "step", {"lr", "total"});
+  REQUIRE(s.size() == 2);
+  CHECK(s[0].name == "lr");
+  CHECK(s[0].x == std::vector<double>{0, 5, 10});
+  CHECK(s[0].y == std::vector<double>{1e-4, 2.5e-5, 1e-5});
+  CHECK(s[1].y[0] == Approx(1.0 / 3.0).epsilon(1e-8));
+  CHECK(std::isnan(s[1].y[1]));
+  CHECK(s[1].y[2] == 0.125);
+  CHECK_THROWS_WITH(read_csv_series(path, "step", {"hm"}), Catch::Contains("no column 'hm'"));
+  std::ofstream(path, std::ios::app) << "15,oops,1\n";
+  CHECK_THROWS_WITH(read_csv_series(path, "step", {"total"}), Catch::Contains(path + ":5: 'oops'"));
+  CHECK_THROWS_AS(read_csv_series(tmp.file("missing.csv"), "step", {}), std::runtime_error);
+}
+
 TEST_CASE("CsvLog: a failed write throws naming the file", "[train-log]") {
   if (!fs::exists("/dev/full")) return;
   try {

@@ -7,6 +7,7 @@
 #include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <ctime>
 #include <filesystem>
@@ -251,6 +252,51 @@ void CsvLog::row(const std::vector<double>& values) {
 void CsvLog::flush() {
   flush_file(file_.get(), path_);
   unflushed_ = 0;
+}
+
+std::vector<Series> read_csv_series(const std::string& csv_path, const std::string& x_column,
+                                    const std::vector<std::string>& y_columns) {
+  std::ifstream in(csv_path);
+  if (!in) throw std::runtime_error(system_error(csv_path, "cannot open", errno));
+  auto split = [](const std::string& line) {
+    std::vector<std::string> cells;
+    size_t start = 0;
+    for (size_t comma; (comma = line.find(',', start)) != std::string::npos; start = comma + 1)
+      cells.push_back(line.substr(start, comma - start));
+    cells.push_back(line.substr(start));
+    return cells;
+  };
+  std::string line;
+  if (!std::getline(in, line)) throw std::runtime_error(csv_path + ": empty file, no header");
+  const std::vector<std::string> header = split(line);
+  auto column = [&](const std::string& name) {
+    const auto it = std::find(header.begin(), header.end(), name);
+    if (it == header.end())
+      throw std::runtime_error(csv_path + ": no column '" + name + "' in '" + line + "'");
+    return static_cast<size_t>(it - header.begin());
+  };
+  const size_t xc = column(x_column);
+  std::vector<size_t> ycs;
+  std::vector<Series> series;
+  for (const std::string& name : y_columns)
+    ycs.push_back(column(name)), series.push_back(Series{name, {}, {}});
+
+  for (int line_no = 2; std::getline(in, line); ++line_no) {
+    if (line.empty()) continue;
+    const std::vector<std::string> cells = split(line);
+    auto number = [&](size_t c) {
+      if (c >= cells.size() || cells[c].empty()) return std::numeric_limits<double>::quiet_NaN();
+      char* end = nullptr;
+      const double v = std::strtod(cells[c].c_str(), &end);
+      if (end == cells[c].c_str() || *end != '\0')
+        throw std::runtime_error(csv_path + ":" + std::to_string(line_no) + ": '" + cells[c] +
+                                 "' in column '" + header[c] + "' is not a number");
+      return v;
+    };
+    const double x = number(xc);
+    for (size_t k = 0; k < ycs.size(); ++k) series[k].x.push_back(x), series[k].y.push_back(number(ycs[k]));
+  }
+  return series;
 }
 
 // ---------------------------------------------------------------------------------------------------------

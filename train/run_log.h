@@ -134,6 +134,12 @@ struct PlotOptions {
 /// panel, cycling through ten): its smoothed line has exactly this colour, the raw points a lighter tint.
 void curve_color(int index, uint8_t bgr[3]);
 
+/// Reads `y_columns` of a CsvLog file as series over `x_column` (for instance to redraw the curves of a
+/// resumed run from its whole log). Empty cells and "nan" are NaN. Throws std::runtime_error naming the file
+/// (and the line) when it cannot be read, a column is missing or a cell is not a number.
+std::vector<Series> read_csv_series(const std::string& csv_path, const std::string& x_column,
+                                    const std::vector<std::string>& y_columns);
+
 /// Draws the series into panels (white background, axes with tick labels, grid, raw points as a thin light
 /// line and the EMA-smoothed line over them, a legend with each series' last smoothed value) and writes a
 /// PNG atomically (core::io::write_file_atomic). Throws std::invalid_argument on bad options or a series
