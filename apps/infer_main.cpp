@@ -34,7 +34,7 @@ void declare(depthmot::cli::Parser& p, Options& o) {
   p.option("--dump", o.dump, "OUT.safetensors", "where the outputs go").required();
   p.option("--num-classes", o.num_classes, "C", "heatmap classes")
       .range(1, 1000)
-      .default_text("1 for fairmot-dla34, 5 for depthmot-dla34");
+      .default_text("the checkpoint's");
   p.option("--prev-image", o.prev_image, "IMG",
            "the previous frame, for DepthMOT's pose network (input cat[prev, cur])")
       .must_exist(PathKind::kFile)
@@ -48,8 +48,9 @@ void declare(depthmot::cli::Parser& p, Options& o) {
 int infer(const Options& o) {
   using namespace depthmot;
   if (o.threads > 0) omp_set_num_threads(o.threads);
-  depth::Model model = depth::make_model(o.arch, o.num_classes);
-  std::fprintf(stderr, "%s\n", depth::load_weights(model, o.weights, o.strict).c_str());
+  std::string summary;
+  depth::Model model = depth::load_model(o.arch, o.weights, o.num_classes, o.strict, &summary);
+  std::fprintf(stderr, "%s\n", summary.c_str());
   model.module->eval();
   const core::Tensor x = pipeline::load_image(o.image, o.width, o.height, o.letterbox);
   const core::Tensor prev = o.prev_image.empty() || !model.depthmot

@@ -18,7 +18,7 @@ int main(int argc, char** argv) {
   p.choice("--arch", arch, depthmot::depth::arch_names(), "compare with this architecture").no_default();
   p.option("--num-classes", num_classes, "C", "heatmap classes of the architecture")
       .range(1, 1000)
-      .default_text("1 FairMOT, 5 DepthMOT");
+      .default_text("the checkpoint's");
   return depthmot::cli::run(argc, argv, p, [&] {
     return depthmot::depth::inspect_checkpoint(path, arch, num_classes, stdout) ? depthmot::cli::kExitOk
                                                                                 : depthmot::cli::kExitData;

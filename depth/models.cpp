@@ -44,9 +44,16 @@ std::vector<std::string> unused_prefixes(const std::string& arch) {
   return {"base.fc."};
 }
 
-std::string load_weights(Model& model, const std::string& path, bool strict) {
-  core::io::CheckpointInfo info;
-  const auto tensors = core::io::load_checkpoint(path, &info);
+namespace {
+
+// The heatmap classes of a checkpoint: the rows of its last hm convolution, 0 without one.
+int64_t classes_of(const std::map<std::string, core::Tensor>& tensors) {
+  const auto it = tensors.find("hm.2.weight");
+  return it == tensors.end() || it->second.dim() != 4 ? 0 : it->second.size(0);
+}
+
+std::string load_tensors(Model& model, const std::map<std::string, core::Tensor>& tensors,
+                         const core::io::CheckpointInfo& info, const std::string& path, bool strict) {
   const nn::LoadReport report = model.module->load_state_dict(tensors, strict, unused_prefixes(model.arch));
   int64_t unused = 0;
   for (const auto& [key, t] : tensors)
@@ -65,6 +72,23 @@ std::string load_weights(Model& model, const std::string& path, bool strict) {
   return summary;
 }
 
+}  // namespace
+
+std::string load_weights(Model& model, const std::string& path, bool strict) {
+  core::io::CheckpointInfo info;
+  return load_tensors(model, core::io::load_checkpoint(path, &info), info, path, strict);
+}
+
+Model load_model(const std::string& arch, const std::string& path, int64_t num_classes, bool strict,
+                 std::string* summary) {
+  core::io::CheckpointInfo info;
+  const auto tensors = core::io::load_checkpoint(path, &info);
+  Model model = make_model(arch, num_classes > 0 ? num_classes : classes_of(tensors));
+  const std::string text = load_tensors(model, tensors, info, path, strict);
+  if (summary) *summary = text;
+  return model;
+}
+
 bool inspect_checkpoint(const std::string& path, const std::string& arch, int64_t num_classes,
                         std::FILE* out) {
   core::io::CheckpointInfo info;
@@ -81,7 +105,7 @@ bool inspect_checkpoint(const std::string& path, const std::string& arch, int64_
                  core::dtype_name(t.dtype()));
   if (arch.empty()) return true;
 
-  Model model = make_model(arch, num_classes);
+  Model model = make_model(arch, num_classes > 0 ? num_classes : classes_of(tensors));
   const nn::LoadReport report = model.module->load_state_dict(tensors, false, unused_prefixes(arch));
   std::fprintf(out, "\nagainst %s (%zu state_dict entries): %lld match\n", arch.c_str(),
                model.module->state_dict().size(), static_cast<long long>(report.loaded));

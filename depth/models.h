@@ -42,6 +42,13 @@ std::vector<std::string> unused_prefixes(const std::string& arch);
 /// stderr. Returns a one-line summary ("loaded 404 tensors from X (zip, state_dict)").
 std::string load_weights(Model& model, const std::string& path, bool strict = true);
 
+/// make_model + load_weights in one read of the checkpoint; num_classes <= 0 takes the heatmap classes
+/// from the checkpoint (the rows of hm.2.weight; the architecture's default without one), so a model
+/// trained with any number of classes loads with only its arch. `summary` (optional) receives
+/// load_weights' summary line.
+Model load_model(const std::string& arch, const std::string& path, int64_t num_classes = 0,
+                 bool strict = true, std::string* summary = nullptr);
+
 /// Every raw output of the network for input x [1, 3, H, W] (RGB / 255) under no_grad, by name: hm (logits,
 /// before the sigmoid), wh, reg, id (when the network has it); DepthMOT also disp_0 .. disp_3 (sigmoid
 /// disparities, disp_0 at the input size) and, when `prev` (the previous frame, same layout) is defined,
@@ -52,8 +59,9 @@ std::map<std::string, core::Tensor> raw_outputs(Model& model, const core::Tensor
 
 /// depthmot-inspect's report on `out`: the checkpoint's format, its tensors (name, shape, dtype) and the
 /// non-tensor entries skipped, and with a non-empty `arch` how its keys fit that architecture (matches,
-/// unused classifier keys, missing / unexpected / wrong-shape keys). True when there is no arch or a strict
-/// load would succeed. Throws what load_checkpoint throws for an unreadable file.
+/// unused classifier keys, missing / unexpected / wrong-shape keys; num_classes <= 0 takes the checkpoint's).
+/// True when there is no arch or a strict load would succeed. Throws what load_checkpoint throws for an
+/// unreadable file.
 bool inspect_checkpoint(const std::string& path, const std::string& arch, int64_t num_classes,
                         std::FILE* out);
 

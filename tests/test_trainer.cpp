@@ -105,3 +105,29 @@ TEST_CASE("depthmot-train's loop: DepthMOT steps, run folder, exact resume", "[t
   c.lr_step = "x";
   CHECK_THROWS_AS(train::check_train_options(c), std::invalid_argument);
 }
+
+TEST_CASE("a trained checkpoint runs in depthmot-track, -infer and -inspect with only --arch",
+          "[trainer][tools]") {
+  testing::TempDir d("trainer_tools");
+  const std::string data = tiny_dataset(d);
+  train::TrainOptions o = tiny_run(data, d.file("run"));
+  o.max_steps = 1;
+  train::run_training(o);
+  const std::string ckpt = train::weights_path(d.file("run/checkpoints"), "last");
+  const testing::ToolRun inspect = testing::run_tool("depthmot-inspect", {ckpt, "--arch", "depthmot-dla34"});
+  CHECK(inspect.exit_code == 0);
+  CHECK_THAT(inspect.out, Contains("a strict load succeeds"));
+  const std::string seq = data + "/sequences/synth_0000";
+  const testing::ToolRun track =
+      testing::run_tool("depthmot-track", {seq, "--weights", ckpt, "--arch", "depthmot-dla34", "--input-size",
+                                           "128x96", "--out", d.file("res.txt"), "--quiet"});
+  INFO(track.err);
+  CHECK(track.exit_code == 0);
+  CHECK(fs::exists(d.file("res.txt")));
+  const testing::ToolRun infer = testing::run_tool(
+      "depthmot-infer", {"--arch", "depthmot-dla34", "--weights", ckpt, "--image", seq + "/0000001.jpg",
+                         "--input-size", "128x96", "--dump", d.file("out.safetensors")});
+  INFO(infer.err);
+  CHECK(infer.exit_code == 0);
+  CHECK(core::io::load_safetensors(d.file("out.safetensors")).at("hm").size(1) == 2);
+}

@@ -34,7 +34,7 @@ void declare_track_options(cli::Parser& p, TrackOptions& o) {
   p.choice("--arch", o.arch, depth::arch_names(), "the network's architecture");
   p.option("--num-classes", o.num_classes, "C", "heatmap classes")
       .range(1, 1000)
-      .default_text("the architecture's");
+      .default_text("the checkpoint's");
   p.size("--input-size", o.input_w, o.input_h, "WxH", "network input").range(32, 8192).multiple_of(32);
   p.flag("--letterbox", o.letterbox, 1, "letterbox preprocessing (default: FairMOT)");
   p.flag("--plain-resize", o.letterbox, 0, "plain resize (default: DepthMOT)");

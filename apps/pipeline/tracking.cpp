@@ -31,8 +31,6 @@ namespace depthmot::pipeline {
 
 using core::now_ms;
 using core::ProgressBar;
-using depth::load_weights;
-using depth::make_model;
 using depth::Model;
 using tracker::Detection;
 using tracker::TrackOutput;
@@ -97,8 +95,9 @@ AnyTracker make_tracker(const TrackOptions& o, double frame_rate) {
 // The network side: detections, per-box depth, depth map and relative pose of each frame.
 class Network {
  public:
-  Network(const TrackOptions& o) : o_(o), model_(make_model(o.arch, o.num_classes)) {
-    const std::string summary = load_weights(model_, o.weights, true);
+  Network(const TrackOptions& o) : o_(o) {
+    std::string summary;
+    model_ = depth::load_model(o.arch, o.weights, o.num_classes, true, &summary);
     if (!o.quiet) std::fprintf(stderr, "depthmot-track: %s\n", summary.c_str());
     model_.module->eval();
     letterbox_ = o.letterbox >= 0 ? o.letterbox == 1 : model_.fairmot != nullptr;
