@@ -197,4 +197,16 @@ ToolRun run_tool(const std::string& tool, const std::vector<std::string>& args) 
   return r;
 }
 
+void module_to_float64(nn::Module& m) {
+  for (const auto& [name, t] : m.state_dict()) {
+    if (t.dtype() != core::DType::Float32) continue;
+    const core::Tensor c = t.detach().to(core::DType::Float64).contiguous();
+    core::TensorImpl* impl = t.impl();
+    impl->storage = c.storage();
+    impl->strides = c.strides();
+    impl->offset = c.offset();
+    impl->dtype = core::DType::Float64;
+  }
+}
+
 }  // namespace depthmot::testing

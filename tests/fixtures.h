@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "core/tensor.h"
+#include "nn/module.h"
 
 namespace depthmot::testing {
 
@@ -46,6 +47,10 @@ struct TempDir {
   /// Writes `text` to path / name (creating parent folders) and returns that path.
   std::string write(const std::string& name, const std::string& text) const;
 };
+
+/// Converts every floating parameter and buffer of `m` to float64 in place: the layers keep handles to the
+/// same TensorImpl, so swapping its storage retypes them too (nn::Module has no to(dtype) yet).
+void module_to_float64(nn::Module& m);
 
 /// What a tool run printed and returned.
 struct ToolRun {

@@ -56,20 +56,6 @@ void condition(nn::Module& m) {
   }
 }
 
-/// Converts every floating parameter and buffer to float64 in place. The layers keep handles to the same
-/// TensorImpl, so swapping its storage retypes them too (nn::Module has no to(dtype) yet).
-void to_float64(nn::Module& m) {
-  for (const auto& [name, t] : m.state_dict()) {
-    if (t.dtype() != DType::Float32) continue;
-    const Tensor c = t.detach().to(DType::Float64).contiguous();
-    core::TensorImpl* impl = t.impl();
-    impl->storage = c.storage();
-    impl->strides = c.strides();
-    impl->offset = c.offset();
-    impl->dtype = DType::Float64;
-  }
-}
-
 double rel_l2(const Tensor& a, const Tensor& b) {
   REQUIRE(a.sizes() == b.sizes());
   const std::vector<double> x = a.to_vector<double>(), y = b.to_vector<double>();
@@ -121,7 +107,7 @@ std::shared_ptr<M> seeded(uint64_t seed, size_t entries, DType dtype) {
     REQUIRE(c.model->state_dict().size() == entries);
     nn::fill_seeded(*c.model, seed);
     condition(*c.model);
-    if (dtype == DType::Float64) to_float64(*c.model);
+    if (dtype == DType::Float64) testing::module_to_float64(*c.model);
     for (const auto& [name, t] : c.model->state_dict()) c.snapshot.push_back(t.clone());
   }
   const nn::NamedTensors sd = c.model->state_dict();

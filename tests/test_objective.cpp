@@ -73,20 +73,6 @@ double limit(const testing::Fixture& fx, const std::string& err_key, double tol,
   return std::max(tol, f32 * scalar(fx, err_key));
 }
 
-/// Converts every floating parameter and buffer to float64 in place (as tests/test_models.cpp: the layers
-/// keep handles to the same TensorImpl, so swapping its storage retypes them too).
-void to_float64(nn::Module& m) {
-  for (const auto& [name, t] : m.state_dict()) {
-    if (t.dtype() != DType::Float32) continue;
-    const Tensor c = t.detach().to(DType::Float64).contiguous();
-    core::TensorImpl* impl = t.impl();
-    impl->storage = c.storage();
-    impl->strides = c.strides();
-    impl->offset = c.offset();
-    impl->dtype = DType::Float64;
-  }
-}
-
 /// One objective + backward in `dtype` against the float64 fixture. Limits: terms max(term_tol, f32 x PyTorch
 /// float32's error), gradients max(grad_tol, f32 x PyTorch float32's error) (f32 = 0 in float64). Gradients
 /// that are zero up to rounding in the reference (the conv biases in front of a training-mode BatchNorm:
@@ -94,7 +80,7 @@ void to_float64(nn::Module& m) {
 void objective_step(DType dtype, double term_tol, double grad_tol, double f32, double zero_tol) {
   const testing::Fixture fx = testing::load_fixture("train_step");
   auto model = seeded_depthmot();
-  if (dtype == DType::Float64) to_float64(*model);
+  if (dtype == DType::Float64) testing::module_to_float64(*model);
   model->train();
 
   auto in = [&](const std::string& key) { return testing::fixture_tensor(fx, key).to(dtype); };
