@@ -131,3 +131,32 @@ TEST_CASE("a trained checkpoint runs in depthmot-track, -infer and -inspect with
   CHECK(infer.exit_code == 0);
   CHECK(core::io::load_safetensors(d.file("out.safetensors")).at("hm").size(1) == 2);
 }
+
+TEST_CASE("depthmot-train stops on a non-finite loss, naming the step, the terms and the checkpoint",
+          "[trainer]") {
+  testing::TempDir d("trainer_nan");
+  const std::string data = tiny_dataset(d);
+  train::TrainOptions o = tiny_run(data, d.file("run"));
+  o.max_steps = 1;
+  train::run_training(o);  // a good checkpoint first
+  // The uncertainty weight s_det of the saved training state turns NaN: the resumed run's next loss is NaN.
+  const std::string dir = d.file("run/checkpoints");
+  const std::string state_path = train::train_state_path(dir, "last");
+  std::map<std::string, std::string> meta;
+  auto state = core::io::load_safetensors(state_path, &meta);
+  state.at("extra.s_det") = core::full({1}, NAN);
+  core::io::save_safetensors(state_path, state, meta);
+  const auto weights_before = core::io::load_safetensors(train::weights_path(dir, "last"));
+  o.resume = d.file("run");
+  o.max_steps = 3;
+  CHECK_THROWS_WITH(train::run_training(o),
+                    Contains("non-finite loss at step 2 (total nan") &&
+                        Contains("the last checkpoint, " + train::weights_path(dir, "last") + ", is intact"));
+  const auto weights_after = core::io::load_safetensors(train::weights_path(dir, "last"));
+  CHECK(weights_after.at("hm.2.bias").to_vector<float>() ==
+        weights_before.at("hm.2.bias").to_vector<float>());
+
+  // A fresh run into a folder that holds a run is refused: its logs and checkpoints stay.
+  train::TrainOptions fresh = tiny_run(data, d.file("run"));
+  CHECK_THROWS_WITH(train::run_training(fresh), Contains("already holds a run") && Contains("--resume"));
+}

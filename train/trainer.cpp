@@ -78,6 +78,10 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop) {
   check_train_options(o);
   const double start_ms = core::now_ms();
   const std::string ckpt_dir = (fs::path(o.out) / "checkpoints").string();
+  if (o.resume.empty() && fs::exists(weights_path(ckpt_dir, "last")))
+    bad("expected a new run folder, got '" + o.out +
+        "', which already holds a run (checkpoints/last); use --resume " + o.out +
+        " to continue it or another --out");
 
   // Data: triplets of the training sequences.
   DatasetOptions dopt;
@@ -199,16 +203,17 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop) {
                    : fairmot_objective(*model.fairmot, s_det, core::Tensor(), batch, objective);
       opt->zero_grad();
       const double total = t.total.item();
-      if (!std::isfinite(total))
-        throw std::runtime_error("depthmot-train: non-finite loss at step " + std::to_string(state.step + 1) +
-                                 " (" + describe_terms(t) + "); the last checkpoint, " + result.checkpoint +
-                                 ", is intact");
+      auto non_finite = [&](const std::string& what) {
+        const std::string last = fs::exists(result.checkpoint)
+                                     ? "the last checkpoint, " + result.checkpoint + ", is intact"
+                                     : "no checkpoint was written yet";
+        return std::runtime_error("depthmot-train: non-finite " + what + " at step " +
+                                  std::to_string(state.step + 1) + " (" + describe_terms(t) + "); " + last);
+      };
+      if (!std::isfinite(total)) throw non_finite("loss");
       t.total.backward();
       const double norm = clip_grad_norm(all_params, o.clip_grad > 0 ? o.clip_grad : INFINITY);
-      if (!std::isfinite(norm))
-        throw std::runtime_error("depthmot-train: non-finite gradient norm at step " +
-                                 std::to_string(state.step + 1) + " (" + describe_terms(t) +
-                                 "); the last checkpoint, " + result.checkpoint + ", is intact");
+      if (!std::isfinite(norm)) throw non_finite("gradient norm");
       const double factor = schedule.factor(state.step, epoch);
       opt->set_lr_factor(factor);
       opt->step();

@@ -72,10 +72,11 @@ struct TrainResult {
 /// Checks the options (std::invalid_argument naming the option) without touching any file.
 void check_train_options(const TrainOptions& options);
 
-/// Trains. `stop` (may be null) is polled before every step: non-zero (a signal number) writes a checkpoint
-/// and returns kSignal. A non-finite loss or gradient norm throws std::runtime_error naming the step, the
-/// loss terms and the last checkpoint written (which stays intact). Data errors propagate as the readers
-/// and the loader throw them (naming the file).
+/// Trains into options.out, which must not hold a run already unless options.resume names it (nothing of
+/// an earlier run is overwritten). `stop` (may be null) is polled before every step: non-zero (a signal
+/// number) writes a checkpoint and returns kSignal. A non-finite loss or gradient norm throws
+/// std::runtime_error naming the step, the loss terms and the last checkpoint written (which stays intact).
+/// Data errors propagate as the readers and the loader throw them (naming the file).
 TrainResult run_training(const TrainOptions& options, const std::atomic<int>* stop = nullptr);
 
 }  // namespace depthmot::train
