@@ -130,9 +130,8 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop) {
   }
   groups[1].params = {s_det};
   if (o.objective.depth) groups[1].params.push_back(s_depth);
-  std::vector<core::Tensor> all_params = groups[0].params;
-  for (const core::Tensor& p : groups[1].params) all_params.push_back(p);
   std::unique_ptr<Optimizer> opt = make_optimizer(o, std::move(groups));
+  const std::vector<core::Tensor> params = all_params(opt->param_groups());
   const LrSchedule schedule = LrSchedule::parse_lr_step(o.lr_step).with_warmup(o.warmup_steps, 0.1);
 
   TrainState state;
@@ -152,11 +151,23 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop) {
   fs::create_directories(o.out);
   if (!o.config_json.empty())
     core::io::write_file_atomic((fs::path(o.out) / "config.json").string(), o.config_json + "\n");
-  CsvLog csv((fs::path(o.out) / "log.csv").string(), trainer_log_columns(), {.append = !o.resume.empty()});
+  const std::string csv_path = (fs::path(o.out) / "log.csv").string();
+  const std::vector<std::string> cols = trainer_log_columns();
+  CsvLog csv(csv_path, cols, {.append = !o.resume.empty()});
   EventWriter events((fs::path(o.out) / "tensorboard").string());
-  std::vector<Series> curves = {{"total", {}, {}, 0}, {"hm", {}, {}, 1},          {"wh", {}, {}, 1},
-                                {"reg", {}, {}, 1},   {"photometric", {}, {}, 2}, {"smoothness", {}, {}, 2},
-                                {"lr", {}, {}, 3}};
+  // The curves: columns of the step log by panel; a resumed run redraws its whole history.
+  const std::vector<std::pair<std::string, int>> curve_panels = {
+      {"total", 0}, {"hm", 1}, {"wh", 1}, {"reg", 1}, {"photometric", 2}, {"smoothness", 2}, {"lr", 3}};
+  std::vector<std::string> curve_names;
+  std::vector<size_t> curve_cols;
+  for (const auto& [name, panel] : curve_panels) {
+    curve_names.push_back(name);
+    curve_cols.push_back(size_t(std::find(cols.begin(), cols.end(), name) - cols.begin()));
+  }
+  std::vector<Series> curves(curve_panels.size());
+  if (!o.resume.empty()) curves = read_csv_series(csv_path, "step", curve_names);
+  for (size_t k = 0; k < curves.size(); ++k)
+    curves[k].name = curve_names[k], curves[k].panel = curve_panels[k].second;
   auto save = [&](int64_t epoch, int64_t batch) {
     state.epoch = epoch;
     state.batch_in_epoch = batch;
@@ -212,7 +223,7 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop) {
       };
       if (!std::isfinite(total)) throw non_finite("loss");
       t.total.backward();
-      const double norm = clip_grad_norm(all_params, o.clip_grad > 0 ? o.clip_grad : INFINITY);
+      const double norm = clip_grad_norm(params, o.clip_grad > 0 ? o.clip_grad : INFINITY);
       if (!std::isfinite(norm)) throw non_finite("gradient norm");
       const double factor = schedule.factor(state.step, epoch);
       opt->set_lr_factor(factor);
@@ -239,15 +250,12 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop) {
                                        batch.wait_ms};
       csv.row(row);
       std::vector<std::pair<std::string, double>> scalars;
-      const std::vector<std::string> cols = trainer_log_columns();
       for (size_t k = 2; k < cols.size(); ++k)
         if (std::isfinite(row[k])) scalars.emplace_back("train/" + cols[k], row[k]);
       events.add_scalars(state.step, scalars);
-      for (Series& s : curves) {
-        const double v =
-            s.name == "lr" ? lr : row[size_t(std::find(cols.begin(), cols.end(), s.name) - cols.begin())];
-        s.x.push_back(double(state.step));
-        s.y.push_back(v);
+      for (size_t k = 0; k < curves.size(); ++k) {
+        curves[k].x.push_back(double(state.step));
+        curves[k].y.push_back(row[curve_cols[k]]);
       }
       char suffix[96];
       std::snprintf(suffix, sizeof suffix, "epoch %lld  loss %.4f", static_cast<long long>(epoch + 1), total);
@@ -260,8 +268,7 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop) {
     }
   }
   if (!o.quiet) bar.finish();
-  if (!ended) result.end = TrainEnd::kFinished;
-  plot();
+  if (ended) plot();  // a finished run drew them at its last epoch's end
   events.flush();
   csv.flush();
   result.steps = state.step;
