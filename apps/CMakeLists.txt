@@ -25,4 +25,4 @@ add_executable(depthmot-synth synth_main.cpp)
 target_link_libraries(depthmot-synth PRIVATE cli train)
 
 add_executable(depthmot-train train_main.cpp)
-target_link_libraries(depthmot-train PRIVATE cli train)
+target_link_libraries(depthmot-train PRIVATE cli pipeline train)

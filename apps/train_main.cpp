@@ -1,19 +1,33 @@
 // depthmot-train: trains DepthMOT (DLA-34 + depth decoder + PoseNet) or FairMOT (DLA-34) (train/trainer.h).
 #include <omp.h>
 
+#include <algorithm>
 #include <cstdio>
+#include <filesystem>
+#include <optional>
 #include <string>
 
 #include "apps/cli/cli.h"
 #include "apps/cli/signals.h"
+#include "apps/pipeline/validate.h"
 #include "depth/models.h"
 #include "train/trainer.h"
 
 namespace {
 
+using depthmot::pipeline::CmcMode;
+using depthmot::pipeline::ValidationSetup;
 using depthmot::train::TrainOptions;
 
-void declare(depthmot::cli::Parser& p, TrainOptions& o, int& threads) {
+// Validation options beside the trainer's: where the held-out sequences are and how they are tracked.
+struct ValOptions {
+  std::string data;  // "" = --data
+  std::vector<std::string> sequences;
+  CmcMode cmc = CmcMode::kNone;
+  int depth_stride = 5;
+};
+
+void declare(depthmot::cli::Parser& p, TrainOptions& o, ValOptions& v, int& threads) {
   using depthmot::cli::PathKind;
   using depthmot::train::OptimizerKind;
   p.group("data");
@@ -33,6 +47,10 @@ void declare(depthmot::cli::Parser& p, TrainOptions& o, int& threads) {
   p.choice("--arch", o.arch, depthmot::depth::arch_names(), "the network");
   p.flag("--no-depth", o.objective.depth, false,
          "detection loss only (plain FairMOT; needed with fairmot-dla34)");
+  p.flag("--reid", o.objective.reid,
+         "train an ID head (FairMOT's embedding + classifier + cross-entropy with its own uncertainty "
+         "weight); off by default, as DepthMOT trains");
+  p.option("--reid-dim", o.reid_dim, "D", "embedding size of the ID head").range(1, 4096);
   p.option("--init", o.init, "CKPT",
            "start from these weights (FairMOT, DepthMOT, CenterNet or ours; what fits is "
            "loaded, the rest reported)")
@@ -48,6 +66,11 @@ void declare(depthmot::cli::Parser& p, TrainOptions& o, int& threads) {
   p.option("--lr", o.lr, "LR", "learning rate (FairMOT: 1e-4 for batch 12; scale it)")
       .greater_than(0)
       .max(10);
+  p.option("--depth-lr", o.depth_lr, "LR",
+           "learning rate of the depth decoder and the pose network (monodepth2 trains them at 1e-4)")
+      .greater_than(0)
+      .max(10)
+      .default_text("--lr");
   p.option("--lr-step", o.lr_step, "LIST", "epochs after which the lr is multiplied by 0.1");
   p.option("--warmup-steps", o.warmup_steps, "N", "linear warm-up from 0.1 x lr").range(0, 10000000);
   p.choice("--optimizer", o.optimizer,
@@ -73,9 +96,62 @@ void declare(depthmot::cli::Parser& p, TrainOptions& o, int& threads) {
   p.option("--checkpoint-every", o.checkpoint_every, "N",
            "write checkpoints/last every N steps (and each epoch)")
       .range(1, 100000000);
+  p.group("validation");
+  p.option("--val-every", o.val_every, "N",
+           "track the validation sequences and score them at the end of every N-th epoch (0: never; the "
+           "run's last weights are always scored when there are validation sequences)")
+      .range(0, 100000);
+  p.option("--val-every-steps", o.val_every_steps, "N", "also every N optimiser steps (0: never)")
+      .range(0, 100000000);
+  p.option("--val-data", v.data, "DIR", "dataset root of the validation sequences (same layout as --data)")
+      .must_exist(PathKind::kDirectory)
+      .default_text("--data");
+  p.option("--val-sequences", v.sequences, "LIST",
+           "validation sequences; they must not be training sequences of the same root")
+      .default_text("all of --val-data; none without --val-data");
+  p.choice("--val-cmc", v.cmc, {{"none", CmcMode::kNone}, {"gmc", CmcMode::kGmc}, {"pose", CmcMode::kPose}},
+           "camera-motion compensation when tracking them (pose: the network's own depth and pose)");
+  p.option("--val-depth-stride", v.depth_stride, "K", "score the depth of every K-th frame (synthetic data)")
+      .range(1, 100000);
   p.option("--threads", threads, "N", "OpenMP threads").range(1, 1024).default_text("all cores");
   p.flag("--quiet", o.quiet, "no progress bar");
   p.allow_config();
+}
+
+// The validation setup, or none without validation sequences; refuses validation sequences that are also
+// training sequences of the same root, and options that need validation sequences without them.
+std::optional<ValidationSetup> validation_setup(const TrainOptions& o, const ValOptions& v) {
+  const bool wanted = o.val_every > 0 || o.val_every_steps > 0;
+  if (v.data.empty() && v.sequences.empty()) {
+    if (wanted)
+      throw std::invalid_argument("--val-every needs validation sequences (--val-data or --val-sequences)");
+    return std::nullopt;
+  }
+  if (o.layout == "uavdt")
+    throw std::invalid_argument("validation supports the visdrone and mot layouts, got uavdt");
+  ValidationSetup s;
+  s.root = v.data.empty() ? o.data : v.data;
+  s.layout = o.layout;
+  s.sequences = v.sequences;
+  s.arch = o.arch;
+  s.input_w = o.width;
+  s.input_h = o.height;
+  s.cmc = v.cmc;
+  s.depth_stride = v.depth_stride;
+  s.results_dir = (std::filesystem::path(o.out) / "val" / "results").string();
+  s.depth_images_dir = (std::filesystem::path(o.out) / "val" / "depth").string();
+  if (s.cmc == CmcMode::kPose && o.arch != "depthmot-dla34")
+    throw std::invalid_argument("--val-cmc pose needs --arch depthmot-dla34");
+  std::error_code ec;
+  if (std::filesystem::equivalent(s.root, o.data, ec)) {
+    if (o.sequences.empty())
+      throw std::invalid_argument(
+          "--val-sequences of the training root need --sequences for training (else they are trained on)");
+    for (const std::string& seq : v.sequences)
+      if (std::find(o.sequences.begin(), o.sequences.end(), seq) != o.sequences.end())
+        throw std::invalid_argument("validation sequence '" + seq + "' is also a training sequence");
+  }
+  return s;
 }
 
 const char* end_text(depthmot::train::TrainEnd e) {
@@ -103,19 +179,30 @@ int main(int argc, char** argv) {
       "self-supervised depth and pose loss under the learned uncertainty weighting) or, with "
       "--arch fairmot-dla34 --no-depth, FairMOT, on (t-1, t, t+1) triplets of a VisDrone, "
       "UAVDT or MOTChallenge dataset. SIGINT / SIGTERM write a checkpoint and exit 130 / 143.");
-  declare(p, o, threads);
+  ValOptions v;
+  declare(p, o, v, threads);
   return depthmot::cli::run(argc, argv, p, [&] {
     o.config_json = p.to_json();
+    std::optional<ValidationSetup> val;
     try {
       depthmot::train::check_train_options(o);
+      val = validation_setup(o, v);
     } catch (const std::invalid_argument& e) {
       throw depthmot::cli::UsageError(e.what());
     }
     if (threads > 0) omp_set_num_threads(threads);
+    depthmot::train::Validator validate;
+    if (val)
+      validate = [&](const std::string& weights) {
+        return depthmot::pipeline::validate_checkpoint(weights, *val).named();
+      };
     depthmot::cli::StopOnSignals signals;
-    const depthmot::train::TrainResult r = depthmot::train::run_training(o, &depthmot::cli::stop_signal());
-    std::fprintf(stderr, "depthmot-train: %s after %lld steps (%.1f min); weights %s\n", end_text(r.end),
-                 static_cast<long long>(r.steps), r.minutes, r.checkpoint.c_str());
+    const depthmot::train::TrainResult r =
+        depthmot::train::run_training(o, &depthmot::cli::stop_signal(), validate);
+    std::fprintf(stderr, "depthmot-train: %s after %lld steps (%.1f min of training); weights %s\n",
+                 end_text(r.end), static_cast<long long>(r.steps), r.minutes, r.checkpoint.c_str());
+    if (!r.best.empty())
+      std::fprintf(stderr, "depthmot-train: best validation HOTA %.4f: %s\n", r.best_score, r.best.c_str());
     return r.end == depthmot::train::TrainEnd::kSignal ? depthmot::cli::exit_status_for_signal(r.signal)
                                                        : depthmot::cli::kExitOk;
   });

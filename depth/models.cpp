@@ -15,18 +15,23 @@ std::vector<std::string> arch_names() {
   return {"fairmot-dla34", "depthmot-dla34"};
 }
 
-Model make_model(const std::string& arch, int64_t num_classes) {
+Model make_model(const std::string& arch, int64_t num_classes, int64_t reid_dim) {
   Model m;
   m.arch = arch;
+  if (reid_dim < 0)
+    throw std::invalid_argument("[make_model] expected an embedding dimension >= 0, got " +
+                                std::to_string(reid_dim));
   if (arch == "fairmot-dla34") {
     nn::DLASegOptions o;
     if (num_classes > 0) o.heads[0].second = num_classes;
+    if (reid_dim > 0) o.heads[2].second = reid_dim;  // hm, wh, id, reg
     auto net = std::make_shared<nn::DLASeg>(o);
     m.fairmot = net.get();
     m.module = net;
   } else if (arch == "depthmot-dla34") {
     depth::DLADepthOptions o;
     if (num_classes > 0) o.heads[0].second = num_classes;
+    if (reid_dim > 0) o.heads.insert(o.heads.begin() + 2, {"id", reid_dim});  // FairMOT's order
     auto net = std::make_shared<depth::DLADepth>(o);
     m.depthmot = net.get();
     m.module = net;
@@ -49,6 +54,12 @@ namespace {
 // The heatmap classes of a checkpoint: the rows of its last hm convolution, 0 without one.
 int64_t classes_of(const std::map<std::string, core::Tensor>& tensors) {
   const auto it = tensors.find("hm.2.weight");
+  return it == tensors.end() || it->second.dim() != 4 ? 0 : it->second.size(0);
+}
+
+// The embedding dimension of a checkpoint's ID head (id.2.weight rows), 0 without one.
+int64_t reid_dim_of(const std::map<std::string, core::Tensor>& tensors) {
+  const auto it = tensors.find("id.2.weight");
   return it == tensors.end() || it->second.dim() != 4 ? 0 : it->second.size(0);
 }
 
@@ -83,7 +94,7 @@ Model load_model(const std::string& arch, const std::string& path, int64_t num_c
                  std::string* summary) {
   core::io::CheckpointInfo info;
   const auto tensors = core::io::load_checkpoint(path, &info);
-  Model model = make_model(arch, num_classes > 0 ? num_classes : classes_of(tensors));
+  Model model = make_model(arch, num_classes > 0 ? num_classes : classes_of(tensors), reid_dim_of(tensors));
   const std::string text = load_tensors(model, tensors, info, path, strict);
   if (summary) *summary = text;
   return model;
@@ -105,7 +116,7 @@ bool inspect_checkpoint(const std::string& path, const std::string& arch, int64_
                  core::dtype_name(t.dtype()));
   if (arch.empty()) return true;
 
-  Model model = make_model(arch, num_classes > 0 ? num_classes : classes_of(tensors));
+  Model model = make_model(arch, num_classes > 0 ? num_classes : classes_of(tensors), reid_dim_of(tensors));
   const nn::LoadReport report = model.module->load_state_dict(tensors, false, unused_prefixes(arch));
   std::fprintf(out, "\nagainst %s (%zu state_dict entries): %lld match\n", arch.c_str(),
                model.module->state_dict().size(), static_cast<long long>(report.loaded));

@@ -31,8 +31,10 @@ struct Model {
 /// The architecture names accepted by make_model.
 std::vector<std::string> arch_names();
 /// Builds `arch` with num_classes heatmap classes (<= 0: the architecture's default, 1 for FairMOT, 5
-/// for DepthMOT); throws std::invalid_argument for an unknown name.
-Model make_model(const std::string& arch, int64_t num_classes = 0);
+/// for DepthMOT) and an ID head of reid_dim channels (0: the architecture's default, FairMOT's 128 and
+/// none for DepthMOT, which then gets FairMOT's head order hm, wh, id, reg); throws
+/// std::invalid_argument for an unknown name or reid_dim < 0.
+Model make_model(const std::string& arch, int64_t num_classes = 0, int64_t reid_dim = 0);
 /// Checkpoint keys that an architecture never uses but real checkpoints carry ("base.fc.", ...).
 std::vector<std::string> unused_prefixes(const std::string& arch);
 
@@ -43,8 +45,9 @@ std::vector<std::string> unused_prefixes(const std::string& arch);
 std::string load_weights(Model& model, const std::string& path, bool strict = true);
 
 /// make_model + load_weights in one read of the checkpoint; num_classes <= 0 takes the heatmap classes
-/// from the checkpoint (the rows of hm.2.weight; the architecture's default without one), so a model
-/// trained with any number of classes loads with only its arch. `summary` (optional) receives
+/// from the checkpoint (the rows of hm.2.weight; the architecture's default without one), and the ID
+/// head's size from id.2.weight, so a model trained with any number of classes, with or without --reid,
+/// loads with only its arch. `summary` (optional) receives
 /// load_weights' summary line.
 Model load_model(const std::string& arch, const std::string& path, int64_t num_classes = 0,
                  bool strict = true, std::string* summary = nullptr);

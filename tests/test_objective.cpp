@@ -285,6 +285,69 @@ TEST_CASE("objective: --no-depth and FairMOT's MotLoss weighting", "[objective]"
   CHECK_THROWS_AS(train::depthmot_objective(*depthmot, s_det, s_id, batch, {}), std::invalid_argument);
 }
 
+TEST_CASE("objective: DepthMOT with --reid adds FairMOT's ID term under its own weight", "[objective]") {
+  const testing::Fixture fx = testing::load_fixture("train_step");
+  depth::DLADepthOptions mo;
+  mo.heads = {{"hm", 5}, {"wh", 4}, {"id", 16}, {"reg", 2}};
+  depth::DLADepth model(mo);
+  nn::fill_seeded(model, kDepthmotSeed);
+  {
+    core::NoGradGuard no_grad;
+    for (const auto& [name, p] : model.named_parameters()) {
+      if (ends_with(name, "conv_offset_mask.weight")) p.mul_(kOffsetScale);
+      if (name.rfind("depth_decoder.dispconv_", 0) == 0 && ends_with(name, ".weight")) p.mul_(kDispScale);
+    }
+  }
+  model.train();
+  train::Batch batch;
+  batch.images = {testing::fixture_tensor(fx, "batch.prev"), testing::fixture_tensor(fx, "batch.cur"),
+                  testing::fixture_tensor(fx, "batch.next")};
+  batch.K = testing::fixture_tensor(fx, "batch.K");
+  batch.det.hm = testing::fixture_tensor(fx, "batch.hm");
+  batch.det.ind = testing::fixture_tensor(fx, "batch.ind");
+  batch.det.reg_mask = testing::fixture_tensor(fx, "batch.reg_mask");
+  batch.det.wh = testing::fixture_tensor(fx, "batch.wh");
+  batch.det.reg = testing::fixture_tensor(fx, "batch.reg");
+  batch.det.ids =
+      core::from_vector(std::vector<int64_t>{0, 1, 2, 0, 0, 0, 0, 0, 3, -1, 0, 0, 0, 0, 0, 0}, {2, 8});
+  const Tensor s_det = core::full({1}, depth::kUncertaintyInitDet).set_requires_grad();
+  const Tensor s_depth = core::full({1}, depth::kUncertaintyInitDepth).set_requires_grad();
+  const Tensor s_id = core::full({1}, train::kUncertaintyInitId).set_requires_grad();
+  core::Generator gen(3);
+  nn::Linear classifier(16, 4, true, &gen);
+  train::ObjectiveOptions options;
+  options.depth_loss.identity_noise = false;
+
+  const train::ObjectiveTerms plain = train::depthmot_objective(model, s_det, s_depth, batch, options);
+  CHECK(!plain.id.defined());
+  options.reid = true;
+  const train::ObjectiveTerms with_id =
+      train::depthmot_objective(model, s_det, s_depth, batch, options, s_id, &classifier);
+  REQUIRE(with_id.id.defined());
+  const Tensor id_head = model.forward_heads(batch.images[1]).at("id");
+  const double id =
+      train::id_loss(id_head, batch.det.reg_mask, batch.det.ind, batch.det.ids, classifier).item();
+  CHECK(with_id.id.item() == Approx(id).epsilon(1e-5));
+  CHECK(with_id.total.item() ==
+        Approx(plain.total.item() + 0.5 * (std::exp(1.05) * id - 1.05)).epsilon(1e-5));
+  CHECK(with_id.s_id == Approx(train::kUncertaintyInitId).epsilon(1e-6));
+  CHECK(with_id.depth.item() == plain.depth.item());
+  with_id.total.backward();
+  REQUIRE(s_id.grad().defined());
+  CHECK(s_id.grad().item() == Approx(0.5 * (1.0 - std::exp(1.05) * id)).epsilon(1e-4));
+  REQUIRE(classifier.weight.grad().defined());
+  for (const auto& [name, p] : model.named_parameters())
+    if (name == "id.2.weight") CHECK(p.grad().defined());
+
+  // The fixed sum adds FairMOT's 0.1 id; without the classifier there is no ID term.
+  options.multi_loss = train::MultiLoss::Fix;
+  const train::ObjectiveTerms fix_plain = train::depthmot_objective(model, {}, {}, batch, options);
+  const train::ObjectiveTerms fix_id =
+      train::depthmot_objective(model, {}, {}, batch, options, {}, &classifier);
+  CHECK(!fix_plain.id.defined());
+  CHECK(fix_id.total.item() == Approx(fix_plain.total.item() + 0.1 * id).epsilon(1e-5));
+}
+
 TEST_CASE("objective: options and errors", "[objective]") {
   const Tensor K = core::from_vector(std::vector<double>{50, 0, 48, 0, 120, 32, 0, 0, 1}, {1, 3, 3});
   const depth::Intrinsics cam = train::intrinsics_from_batch(K, DType::Float64);

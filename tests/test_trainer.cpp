@@ -160,3 +160,55 @@ TEST_CASE("depthmot-train stops on a non-finite loss, naming the step, the terms
   train::TrainOptions fresh = tiny_run(data, d.file("run"));
   CHECK_THROWS_WITH(train::run_training(fresh), Contains("already holds a run") && Contains("--resume"));
 }
+
+TEST_CASE("depthmot-train --reid trains the ID head and classifier, resumes exactly and tracks",
+          "[trainer]") {
+  testing::TempDir d("trainer_reid");
+  const std::string data = tiny_dataset(d);
+  train::TrainOptions a = tiny_run(data, d.file("a"));
+  a.objective.reid = true;
+  a.reid_dim = 16;
+  a.max_steps = 3;
+  const train::TrainResult ra = train::run_training(a);
+  REQUIRE(ra.losses.size() == 3);
+  // The ID loss is logged; the head is in the weights, the classifier (nID x 16) in the training state.
+  std::ifstream log(d.file("a/log.csv"));
+  std::string header, row;
+  std::getline(log, header);
+  std::getline(log, row);
+  CHECK(header.find(",id,") != std::string::npos);
+  CHECK(row.find(",nan,") == std::string::npos);
+  const auto weights = core::io::load_safetensors(ra.checkpoint);
+  CHECK(weights.at("id.2.weight").size(0) == 16);
+  const auto state = core::io::load_safetensors(train::train_state_path(d.file("a/checkpoints"), "last"));
+  CHECK(state.at("extra.classifier.weight").size(1) == 16);
+  CHECK(state.at("extra.classifier.weight").size(0) >= 3);
+  CHECK(state.count("extra.s_id") == 1);
+
+  train::TrainOptions b = tiny_run(data, d.file("b"));
+  b.objective.reid = true;
+  b.reid_dim = 16;
+  b.max_steps = 1;
+  const train::TrainResult rb1 = train::run_training(b);
+  b.resume = d.file("b");
+  b.max_steps = 3;
+  const train::TrainResult rb2 = train::run_training(b);
+  REQUIRE(rb2.losses.size() == 2);
+  CHECK(rb1.losses[0] == ra.losses[0]);
+  for (size_t i = 0; i < 2; ++i) CHECK(rb2.losses[i] == ra.losses[i + 1]);
+  // A run trained without --reid is not continued as a --reid run: its weights lack the ID head.
+  train::TrainOptions plain = tiny_run(data, d.file("c"));
+  plain.max_steps = 1;
+  train::run_training(plain);
+  plain.resume = d.file("c");
+  plain.objective.reid = true;
+  plain.max_steps = 2;
+  CHECK_THROWS_WITH(train::run_training(plain), Contains("id.2.weight"));
+
+  // The checkpoint with its ID head loads with only --arch.
+  const testing::ToolRun track = testing::run_tool(
+      "depthmot-track", {data + "/sequences/synth_0000", "--weights", ra.checkpoint, "--arch",
+                         "depthmot-dla34", "--input-size", "128x96", "--out", d.file("res.txt"), "--quiet"});
+  INFO(track.err);
+  CHECK(track.exit_code == 0);
+}

@@ -66,6 +66,7 @@ void save_train_checkpoint(const std::string& dir, const std::string& name, cons
                               {"step", std::to_string(state.step)},
                               {"batch_in_epoch", std::to_string(state.batch_in_epoch)},
                               {"best_metric", number_text(state.best_metric)},
+                              {"train_minutes", number_text(state.train_minutes)},
                               {"rng", state.rng},
                               {"config", state.config},
                               {"run_token", token}});
@@ -97,6 +98,7 @@ TrainState load_train_checkpoint(const std::string& dir, const std::string& name
   s.step = meta_int(smeta, "step", spath);
   s.batch_in_epoch = meta_int(smeta, "batch_in_epoch", spath);
   s.best_metric = std::strtod(meta(smeta, "best_metric", spath).c_str(), nullptr);
+  s.train_minutes = std::strtod(meta(smeta, "train_minutes", spath).c_str(), nullptr);
   s.rng = meta(smeta, "rng", spath);
   s.config = meta(smeta, "config", spath);
   for (const auto& [k, t] : tensors) {

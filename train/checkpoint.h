@@ -8,8 +8,8 @@
 //                                 model.load_state_dict, and in depthmot-track / -infer / -inspect --arch.
 // <dir>/<name>.train.safetensors  "optimizer.<key>" (the optimiser's state_dict), "extra.<key>" (trained
 //                                 tensors outside the model, e.g. the uncertainty weights s_det / s_depth),
-//                                 metadata {"epoch", "step", "batch_in_epoch", "best_metric", "rng",
-//                                 "config", "run_token"}.
+//                                 metadata {"epoch", "step", "batch_in_epoch", "best_metric",
+//                                 "train_minutes", "rng", "config", "run_token"}.
 // Both are written atomically (temporary + fsync + rename), the training state first: a crash leaves the
 // previous pair or a new training state beside the previous weights, which the shared run_token exposes
 // (load_train_checkpoint refuses a mismatched pair).
@@ -29,8 +29,9 @@ struct TrainState {
   int64_t step = 0;            // optimiser steps done
   int64_t batch_in_epoch = 0;  // batches of `epoch` already consumed (the loader's position)
   double best_metric = -std::numeric_limits<double>::infinity();  // best validation score so far
-  std::string rng;                                // core::Generator::state() of the run's generator
-  std::string config;                             // the resolved configuration (JSON)
+  double train_minutes = 0;  // training time so far, over every process of the run (validation excluded)
+  std::string rng;           // core::Generator::state() of the run's generator
+  std::string config;        // the resolved configuration (JSON)
   std::map<std::string, core::Tensor> optimizer;  // the optimiser's state_dict
   std::map<std::string, core::Tensor> extra;      // trained tensors outside the model
 };

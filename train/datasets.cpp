@@ -512,4 +512,19 @@ DatasetIndex load_dataset(const std::string& layout, const std::string& root, co
   throw std::invalid_argument("[load_dataset] expected layout visdrone, uavdt or mot, got '" + layout + "'");
 }
 
+int64_t assign_global_ids(DatasetIndex& index) {
+  int64_t next = 0;
+  for (SequenceRecord& seq : index.sequences) {
+    std::map<int64_t, int64_t> ids;
+    for (const FrameRecord& f : seq.frames)
+      for (const Annotation& a : f.boxes)
+        if (a.id >= 0) ids.emplace(a.id, 0);
+    for (auto& [id, global] : ids) global = next++;
+    for (FrameRecord& f : seq.frames)
+      for (Annotation& a : f.boxes)
+        if (a.id >= 0) a.id = ids.at(a.id);
+  }
+  return next;
+}
+
 }  // namespace depthmot::train

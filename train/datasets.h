@@ -49,6 +49,12 @@ struct DatasetOptions {
   float mot_min_visibility = 0;  // rows below go to ignore
 };
 
+/// FairMOT's identity numbering for the ID loss (gen_labels_*.py: one running counter over the sequences):
+/// every (sequence, track id) pair gets an id 0, 1, ... in sequence order and, within a sequence, in
+/// ascending track-id order; boxes without an identity keep -1 (ignore regions are left as they are).
+/// Returns the number of identities (the classifier's nID).
+int64_t assign_global_ids(DatasetIndex& index);
+
 /// The five classes the VisDrone toolkit evaluates: pedestrian 1, car 4, van 5, truck 6, bus 9.
 const std::vector<int>& visdrone_evaluated_classes();
 

@@ -107,7 +107,8 @@ depth::Intrinsics intrinsics_from_batch(const Tensor& K, core::DType dtype) {
 }
 
 ObjectiveTerms depthmot_objective(depth::DLADepth& model, const Tensor& s_det, const Tensor& s_depth,
-                                  const Batch& batch, const ObjectiveOptions& options) {
+                                  const Batch& batch, const ObjectiveOptions& options, const Tensor& s_id,
+                                  nn::Linear* classifier) {
   const char* who = "depthmot_objective";
   check_batch(batch, options.depth, who);
   if (options.multi_loss == MultiLoss::Uncertainty &&
@@ -128,14 +129,18 @@ ObjectiveTerms depthmot_objective(depth::DLADepth& model, const Tensor& s_det, c
   det_out.hm = head(out.heads, "hm", who);
   det_out.wh = head(out.heads, "wh", who);
   det_out.reg = head(out.heads, "reg", who);
-  // MotDepthLoss has no ID term (det_out.id stays undefined even when the model has an id head).
-  const DetLossParts parts = det_loss(det_out, batch.det, options.det);
+  // MotDepthLoss has no ID term; with reid (our extension) FairMOT's joins with its own weight.
+  const bool with_id = options.reid && classifier != nullptr && out.heads.count("id") > 0;
+  if (with_id) det_out.id = out.heads.at("id");
+  const DetLossParts parts = det_loss(det_out, batch.det, options.det, with_id ? classifier : nullptr);
 
   ObjectiveTerms t;
   fill_det(t, parts);
-  t.s_det = options.multi_loss == MultiLoss::Uncertainty ? scalar_value(s_det) : 0.0;
+  const bool uncertainty = options.multi_loss == MultiLoss::Uncertainty;
+  t.s_det = uncertainty ? scalar_value(s_det) : 0.0;
+  if (parts.id.defined() && uncertainty) t.s_id = scalar_value(s_id);
   if (!options.depth) {
-    t.total = scalar(fairmot_total(parts.det, Tensor(), s_det, Tensor(), options));
+    t.total = scalar(fairmot_total(parts.det, parts.id, s_det, s_id, options));
     return t;
   }
 
@@ -145,11 +150,18 @@ ObjectiveTerms depthmot_objective(depth::DLADepth& model, const Tensor& s_det, c
   const depth::DepthLossResult d =
       depth::depth_loss(out.disps, cur, prev, next, T_prev, T_next, cam.K, cam.inv_K, options.depth_loss);
 
-  if (options.multi_loss == MultiLoss::Uncertainty) {
-    t.total = scalar(depth::uncertainty_loss(parts.det, d.loss, s_det, s_depth, options.gamma));
+  if (uncertainty) {
+    Tensor total = depth::uncertainty_loss(parts.det, d.loss, s_det, s_depth, options.gamma);
+    if (parts.id.defined()) {
+      if (!s_id.defined()) throw std::invalid_argument("[depthmot_objective] expected s_id for the ID loss");
+      total = total + 0.5 * (core::exp(-s_id) * parts.id + s_id);
+    }
+    t.total = scalar(total);
     t.s_depth = scalar_value(s_depth);
   } else {
-    t.total = scalar(parts.det + options.gamma * d.loss);
+    Tensor total = parts.det + options.gamma * d.loss;
+    if (parts.id.defined()) total = total + options.fix_id_weight * parts.id;
+    t.total = scalar(total);
   }
 
   t.depth = d.loss.detach();

@@ -8,7 +8,9 @@
 //   1. DLA-34 on frame t only: the detection heads (hm logits, wh ltrb, reg) and disp_0..3
 //      (DLADepth::forward_all, one backbone pass).
 //   2. det = hm_weight focal(hm) + wh_weight RegL1(wh) + off_weight RegL1(reg) (train/losses.h det_loss).
-//      MotDepthLoss never computes an ID loss, even with --reid, so ObjectiveOptions::reid is ignored here.
+//      MotDepthLoss never computes an ID loss, even with --reid. Our extension: with ObjectiveOptions::reid,
+//      an "id" head and a classifier, FairMOT's ID cross-entropy joins with its own uncertainty weight s_id
+//      (uncertainty: + 0.5 (exp(-s_id) id + s_id); fix: + 0.1 id), as MotLoss adds it to det.
 //   3. Poses as the released code (monodepth2's convention): T_prev = pose(cat[t-1, t], invert=True) and
 //      T_next = pose(cat[t, t+1], invert=False), both from the first of the two predicted frames; they map
 //      points of camera t to camera t-1 / t+1.
@@ -47,13 +49,16 @@
 
 namespace depthmot::train {
 
+/// MotLoss's initial s_id.
+inline constexpr double kUncertaintyInitId = -1.05;
+
 /// --multi_loss: the learned uncertainty weighting (default) or the fixed sum.
 enum class MultiLoss { Uncertainty, Fix };
 
 struct ObjectiveOptions {
   DetLossWeights det;  // --hm_weight 1, --wh_weight 0.1, --off_weight 1, --id_weight 1
   bool depth = true;   // false: --no-depth (detection loss only, FairMOT's weighting)
-  bool reid = false;   // the ID loss (fairmot_objective only; MotDepthLoss has none)
+  bool reid = false;   // the ID loss (MotDepthLoss has none: depthmot_objective's is our extension)
   MultiLoss multi_loss = MultiLoss::Uncertainty;
   depth::DepthLossOptions depth_loss;  // min/max depth 0.1 / 500, smoothness 1e-3, identity noise
   double gamma = 50.0;                 // MotDepthLoss's depth_loss *= 50
@@ -84,11 +89,13 @@ depth::Intrinsics intrinsics_from_batch(const core::Tensor& K, core::DType dtype
 /// DepthMOT's training objective of `batch` (see the file comment). s_det, s_depth: learned scalars
 /// ([1] or 0-dim, the images' dtype), initialised to depth::kUncertaintyInitDet / kUncertaintyInitDepth;
 /// unused (may be undefined) with MultiLoss::Fix. The model must have hm, wh and reg heads; with
-/// options.depth = false only the heads run (no decoder, no pose) and s_depth is unused.
-/// Throws std::invalid_argument for missing heads or inconsistent batch shapes.
+/// options.depth = false only the heads run (no decoder, no pose) and s_depth is unused. The ID loss runs
+/// when options.reid, the model has an "id" head and `classifier` is given (s_id then as in
+/// fairmot_objective). Throws std::invalid_argument for missing heads or inconsistent batch shapes.
 ObjectiveTerms depthmot_objective(depth::DLADepth& model, const core::Tensor& s_det,
                                   const core::Tensor& s_depth, const Batch& batch,
-                                  const ObjectiveOptions& options = {});
+                                  const ObjectiveOptions& options = {}, const core::Tensor& s_id = {},
+                                  nn::Linear* classifier = nullptr);
 
 /// FairMOT's MotLoss on nn::DLASeg (the --no-depth baseline): heads of frame t (Batch::images[1]) only.
 /// The ID loss runs when options.reid, the model has an "id" head and `classifier` is given (ids from

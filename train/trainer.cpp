@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <stdexcept>
 
 #include "core/autograd/grad_mode.h"
@@ -54,10 +55,65 @@ double value_or_nan(const core::Tensor& t) {
 std::string describe_terms(const ObjectiveTerms& t) {
   char buf[256];
   std::snprintf(buf, sizeof buf,
-                "total %g, hm %g, wh %g, reg %g, photometric %g, smoothness %g, s_det %g, s_depth %g",
+                "total %g, hm %g, wh %g, reg %g, id %g, photometric %g, smoothness %g, s_det %g, s_depth %g",
                 value_or_nan(t.total), value_or_nan(t.hm), value_or_nan(t.wh), value_or_nan(t.reg),
-                value_or_nan(t.photometric), value_or_nan(t.smoothness), t.s_det, t.s_depth);
+                value_or_nan(t.id), value_or_nan(t.photometric), value_or_nan(t.smoothness), t.s_det,
+                t.s_depth);
   return buf;
+}
+
+// The validation log: OUT/val.csv (columns step, epoch, train_minutes and the validator's names, created at
+// the first validation), the TensorBoard scalars val/<name> and OUT/val_curves.png over training minutes.
+class Validation {
+ public:
+  Validation(const std::string& out, bool resumed)
+      : csv_path_((fs::path(out) / "val.csv").string()),
+        png_((fs::path(out) / "val_curves.png").string()),
+        resumed_(resumed) {}
+
+  void add(int64_t step, int64_t epoch, double minutes, const std::vector<std::pair<std::string, double>>& v,
+           EventWriter& events) {
+    std::vector<std::string> names;
+    for (const auto& [name, value] : v) names.push_back(name);
+    if (!csv_) {
+      std::vector<std::string> cols = {"step", "epoch", "train_minutes"};
+      cols.insert(cols.end(), names.begin(), names.end());
+      const bool append = resumed_ && fs::exists(csv_path_);
+      if (append) curves_ = read_csv_series(csv_path_, "train_minutes", names);
+      curves_.resize(names.size());
+      for (size_t k = 0; k < names.size(); ++k) curves_[k].name = names[k], curves_[k].panel = int(k);
+      csv_.emplace(csv_path_, cols, CsvLogOptions{.append = append});
+    }
+    std::vector<double> row = {double(step), double(epoch), minutes};
+    std::vector<std::pair<std::string, double>> scalars;
+    for (size_t k = 0; k < v.size(); ++k) {
+      row.push_back(v[k].second);
+      if (std::isfinite(v[k].second)) scalars.emplace_back("val/" + v[k].first, v[k].second);
+      curves_.at(k).x.push_back(minutes);
+      curves_[k].y.push_back(v[k].second);
+    }
+    csv_->row(row);
+    csv_->flush();
+    events.add_scalars(step, scalars);
+    events.flush();
+    plot_curves(png_, curves_, {.title = "validation over training minutes", .columns = 3, .smoothing = 0});
+  }
+
+ private:
+  std::string csv_path_, png_;
+  bool resumed_;
+  std::optional<CsvLog> csv_;
+  std::vector<Series> curves_;
+};
+
+std::string describe_validation(const std::vector<std::pair<std::string, double>>& v) {
+  std::string text;
+  for (const auto& [name, value] : v) {
+    char buf[64];
+    std::snprintf(buf, sizeof buf, "%s%s %.4g", text.empty() ? "" : ", ", name.c_str(), value);
+    text += buf;
+  }
+  return text;
 }
 
 }  // namespace
@@ -71,10 +127,17 @@ void check_train_options(const TrainOptions& o) {
     bad("expected --no-depth with fairmot-dla34 (it has no depth decoder)");
   if (o.epochs < 1 || o.batch_size < 1 || o.width % 32 || o.height % 32)
     bad("expected epochs, batch size >= 1 and an input size in multiples of 32");
+  if (!(o.depth_lr >= 0 && o.depth_lr <= 10))
+    bad("expected --depth-lr in [0, 10], got " + std::to_string(o.depth_lr));
+  if (o.objective.reid && (o.reid_dim < 1 || o.reid_dim > 4096))
+    bad("expected --reid-dim in [1, 4096], got " + std::to_string(o.reid_dim));
+  if (o.val_every < 0 || o.val_every_steps < 0)
+    bad("expected --val-every and --val-every-steps >= 0, got " + std::to_string(o.val_every) + " and " +
+        std::to_string(o.val_every_steps));
   LrSchedule::parse_lr_step(o.lr_step);  // throws on a malformed list
 }
 
-TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop) {
+TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, const Validator& validate) {
   check_train_options(o);
   const double start_ms = core::now_ms();
   const std::string ckpt_dir = (fs::path(o.out) / "checkpoints").string();
@@ -87,6 +150,11 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop) {
   DatasetOptions dopt;
   dopt.sequences = o.sequences;
   DatasetIndex index = load_dataset(o.layout, o.data, dopt);
+  const bool reid = o.objective.reid;
+  const int64_t num_ids = reid ? assign_global_ids(index) : 0;
+  if (reid && num_ids < 3)
+    bad("expected at least 3 identities for --reid (FairMOT's embedding scale needs nID >= 3), got " +
+        std::to_string(num_ids));
   SampleOptions so;
   so.width = o.width;
   so.height = o.height;
@@ -111,25 +179,40 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop) {
 
   // Model, uncertainty weights, optimiser. The seed also fixes the initial weights (PyTorch's manual_seed).
   core::manual_seed(o.seed);
-  depth::Model model = depth::make_model(o.arch, so.num_classes);
+  depth::Model model = depth::make_model(o.arch, so.num_classes, reid ? o.reid_dim : 0);
+  // The ID classifier belongs to the loss, as MotLoss's: in the optimiser and the training state, not in
+  // the model's weights.
+  std::optional<nn::Linear> classifier;
+  if (reid) classifier.emplace(o.reid_dim, num_ids);
   core::Generator gen(o.seed);
   if (!o.init.empty())
     std::fprintf(stderr, "depthmot-train: %s\n", depth::load_weights(model, o.init, false).c_str());
   core::Tensor s_det = core::full({1}, depth::kUncertaintyInitDet).set_requires_grad();
   core::Tensor s_depth = core::full({1}, depth::kUncertaintyInitDepth).set_requires_grad();
-  std::vector<ParamGroup> groups(2);
+  core::Tensor s_id = core::full({1}, kUncertaintyInitId).set_requires_grad();
+  // Groups: the detector (and with --depth-lr the depth decoder and pose network apart), then the loss's
+  // own parameters (FairMOT adds them to the same Adam).
+  const bool depth_group = o.depth_lr > 0 && depthmot;
+  std::vector<ParamGroup> groups(depth_group ? 3 : 2);
   groups[0].name = "model";
-  groups[1].name = "uncertainty";
+  groups.back().name = "uncertainty";
   for (ParamGroup& g : groups) g.lr = o.lr, g.weight_decay = o.weight_decay;
+  if (depth_group) groups[1].name = "depth", groups[1].lr = o.depth_lr;
   for (auto& [name, p] : model.module->named_parameters()) {
     if (frozen(name, o.freeze)) {
       p.set_requires_grad(false);
       continue;
     }
-    groups[0].params.push_back(p);
+    const bool depth_part = name.rfind("depth_decoder.", 0) == 0 || name.rfind("pose_", 0) == 0;
+    groups[depth_group && depth_part ? 1 : 0].params.push_back(p);
   }
-  groups[1].params = {s_det};
-  if (o.objective.depth) groups[1].params.push_back(s_depth);
+  groups.back().params = {s_det};
+  if (o.objective.depth) groups.back().params.push_back(s_depth);
+  if (reid) {
+    groups.back().params.push_back(s_id);
+    groups.back().params.push_back(classifier->weight);
+    groups.back().params.push_back(classifier->bias);
+  }
   std::unique_ptr<Optimizer> opt = make_optimizer(o, std::move(groups));
   const std::vector<core::Tensor> params = all_params(opt->param_groups());
   const LrSchedule schedule = LrSchedule::parse_lr_step(o.lr_step).with_warmup(o.warmup_steps, 0.1);
@@ -142,6 +225,15 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop) {
     core::NoGradGuard g;
     if (state.extra.count("s_det")) s_det.copy_(state.extra.at("s_det"));
     if (state.extra.count("s_depth")) s_depth.copy_(state.extra.at("s_depth"));
+    if (reid) {  // the weights loaded, so the run was trained with --reid
+      const core::Tensor& w = state.extra.at("classifier.weight");
+      if (w.sizes() != classifier->weight.sizes())
+        throw std::runtime_error(o.resume + ": classifier.weight is " + core::shape_str(w.sizes()) +
+                                 ", this dataset needs " + core::shape_str(classifier->weight.sizes()));
+      s_id.copy_(state.extra.at("s_id"));
+      classifier->weight.copy_(w);
+      classifier->bias.copy_(state.extra.at("classifier.bias"));
+    }
     gen.set_state(state.rng);
     state.config = o.config_json;
   }
@@ -168,13 +260,22 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop) {
   if (!o.resume.empty()) curves = read_csv_series(csv_path, "step", curve_names);
   for (size_t k = 0; k < curves.size(); ++k)
     curves[k].name = curve_names[k], curves[k].panel = curve_panels[k].second;
-  auto save = [&](int64_t epoch, int64_t batch) {
+  // Training time excludes validation; a resumed run continues the count of the one it resumes.
+  const double minutes_before = state.train_minutes;
+  double val_ms = 0;
+  auto train_minutes = [&] { return (core::now_ms() - start_ms - val_ms) / 60000.0; };
+  auto save = [&](int64_t epoch, int64_t batch, const char* name = "last") {
     state.epoch = epoch;
     state.batch_in_epoch = batch;
+    state.train_minutes = minutes_before + train_minutes();
     state.optimizer = opt->state_dict();
     state.extra = {{"s_det", s_det.detach()}, {"s_depth", s_depth.detach()}};
+    if (reid)
+      state.extra.insert({{"s_id", s_id.detach()},
+                          {"classifier.weight", classifier->weight.detach()},
+                          {"classifier.bias", classifier->bias.detach()}});
     state.rng = gen.state();
-    save_train_checkpoint(ckpt_dir, "last", *model.module, o.arch, state);
+    save_train_checkpoint(ckpt_dir, name, *model.module, o.arch, state);
   };
   auto plot = [&] {
     if (!curves[0].x.empty())
@@ -183,16 +284,43 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop) {
 
   TrainResult result;
   result.checkpoint = weights_path(ckpt_dir, "last");
+  if (fs::exists(weights_path(ckpt_dir, "best")))
+    result.best = weights_path(ckpt_dir, "best"), result.best_score = state.best_metric;
   const int64_t per_epoch = loader.batches_per_epoch();
   core::ProgressBar bar("train", o.quiet ? 0 : (o.epochs - state.epoch) * per_epoch - state.batch_in_epoch,
                         false);
   int64_t done_here = 0;
   bool ended = false;
+  Validation val(o.out, !o.resume.empty());
+  int64_t validated_step = -1;
+  // Scores checkpoints/last, just written at (epoch, batch); a better score keeps it as best and rewrites
+  // last so that a resumed run knows the best score.
+  int64_t step_epoch = state.epoch;  // the epoch of the last step (log.csv's epoch column)
+  auto run_validation = [&](int64_t epoch, int64_t batch) {
+    if (!validate || validated_step == state.step) return;
+    const double t0 = core::now_ms();
+    const std::vector<std::pair<std::string, double>> v = validate(result.checkpoint);
+    val.add(state.step, step_epoch, state.train_minutes, v, events);
+    result.last_validation = v;
+    validated_step = state.step;
+    const bool better = !v.empty() && v[0].second > state.best_metric;
+    if (better) {
+      state.best_metric = result.best_score = v[0].second;
+      save(epoch, batch, "best");
+      save(epoch, batch);
+      result.best = weights_path(ckpt_dir, "best");
+    }
+    val_ms += core::now_ms() - t0;
+    if (!o.quiet)
+      std::fprintf(stderr, "\ndepthmot-train: validation at step %lld: %s (%.0f s)%s\n",
+                   static_cast<long long>(state.step), describe_validation(v).c_str(),
+                   (core::now_ms() - t0) / 1000, better ? ", the best so far" : "");
+  };
   for (int64_t epoch = state.epoch; epoch < o.epochs && !ended; ++epoch) {
     loader.start_epoch(epoch, epoch == state.epoch ? state.batch_in_epoch : 0);
     Batch batch;
     for (int64_t b = epoch == state.epoch ? state.batch_in_epoch : 0;; ++b) {
-      const double minutes = (core::now_ms() - start_ms) / 60000.0;
+      const double minutes = train_minutes();
       TrainEnd why = TrainEnd::kFinished;
       if (stop && stop->load() != 0)
         why = TrainEnd::kSignal, result.signal = stop->load();
@@ -209,9 +337,10 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop) {
       if (!loader.next(&batch)) break;
       const double t0 = core::now_ms();
       model.module->train();
+      nn::Linear* cls = classifier ? &*classifier : nullptr;
       const ObjectiveTerms t =
-          depthmot ? depthmot_objective(*model.depthmot, s_det, s_depth, batch, objective)
-                   : fairmot_objective(*model.fairmot, s_det, core::Tensor(), batch, objective);
+          depthmot ? depthmot_objective(*model.depthmot, s_det, s_depth, batch, objective, s_id, cls)
+                   : fairmot_objective(*model.fairmot, s_det, s_id, batch, objective, cls);
       opt->zero_grad();
       const double total = t.total.item();
       auto non_finite = [&](const std::string& what) {
@@ -230,6 +359,7 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop) {
       opt->step();
       ++state.step;
       ++done_here;
+      step_epoch = epoch;
       result.losses.push_back(total);
       const double step_ms = core::now_ms() - t0;
       const double lr = o.lr * factor;
@@ -260,20 +390,26 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop) {
       char suffix[96];
       std::snprintf(suffix, sizeof suffix, "epoch %lld  loss %.4f", static_cast<long long>(epoch + 1), total);
       if (!o.quiet) bar.update(done_here, suffix);
-      if (o.checkpoint_every > 0 && state.step % o.checkpoint_every == 0) save(epoch, b + 1);
+      const bool validate_now = o.val_every_steps > 0 && state.step % o.val_every_steps == 0;
+      if (validate_now || (o.checkpoint_every > 0 && state.step % o.checkpoint_every == 0))
+        save(epoch, b + 1);
+      if (validate_now) run_validation(epoch, b + 1);
     }
     if (!ended) {
       save(epoch + 1, 0);
       plot();
+      if (o.val_every > 0 && (epoch + 1) % o.val_every == 0) run_validation(epoch + 1, 0);
     }
   }
   if (!o.quiet) bar.finish();
   if (ended) plot();  // a finished run drew them at its last epoch's end
+  // The weights a run ends with are always scored (not after a signal: the user wants out).
+  if (result.end != TrainEnd::kSignal) run_validation(state.epoch, state.batch_in_epoch);
   events.flush();
   csv.flush();
   result.steps = state.step;
   result.epoch = state.epoch;
-  result.minutes = (core::now_ms() - start_ms) / 60000.0;
+  result.minutes = train_minutes();
   return result;
 }
 

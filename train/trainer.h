@@ -11,9 +11,16 @@
 //   OUT/loss_curves.png              redrawn at the end of every epoch and of the run
 //   OUT/checkpoints/last.safetensors (+ last.train.safetensors)   every checkpoint_every steps, each epoch
 //                                                                 and at a stop
+//   OUT/checkpoints/best.safetensors (+ best.train.safetensors)   the checkpoint of the best validation
+//                                                                 score so far (with a validator)
+//   OUT/val.csv, OUT/val_curves.png  one row per validation: step, epoch (of that step, 0-based, as in
+//                                    log.csv), train_minutes, the validator's values; the curves over
+//                                    training minutes
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "train/objective.h"
@@ -36,6 +43,7 @@ struct TrainOptions {
   int epochs = 30;
   int batch_size = 4;
   double lr = 1e-4;
+  double depth_lr = 0;            // > 0: the depth decoder's and pose network's own learning rate (0: lr)
   std::string lr_step = "20,27";  // epochs after which lr x 0.1 (FairMOT's --lr-step)
   int warmup_steps = 0;
   OptimizerKind optimizer = OptimizerKind::kAdam;
@@ -43,15 +51,18 @@ struct TrainOptions {
   double momentum = 0.9;            // SGD only
   double clip_grad = 0;             // max global gradient norm; 0 = no clipping (the norm is still logged)
   std::vector<std::string> freeze;  // parameter-name prefixes kept fixed
-  ObjectiveOptions objective;       // loss weights, depth on / off
+  ObjectiveOptions objective;       // loss weights, depth on / off, reid (the ID head, classifier and loss)
+  int64_t reid_dim = 128;           // with objective.reid: the ID head's embedding size (FairMOT's reid_dim)
   // Run.
   std::string init;        // checkpoint to start from (non-strict: what fits is loaded)
   std::string resume;      // run folder to continue (its checkpoints/last)
   std::string out;         // run folder
   uint64_t seed = 0;       // initial weights (core::manual_seed), sample order, augmentation, loss noise
-  double max_minutes = 0;  // stop cleanly after this much training time; 0 = no limit
+  double max_minutes = 0;  // stop cleanly after this much training time (validation excluded); 0 = none
   int64_t max_steps = 0;   // stop cleanly after this many optimiser steps in total; 0 = no limit
   int64_t checkpoint_every = 500;  // steps
+  int val_every = 0;               // validate at the end of every val_every-th epoch; 0 = not by epoch
+  int64_t val_every_steps = 0;     // validate every val_every_steps steps; 0 = not by step
   bool quiet = false;              // no progress bar
   std::string config_json;         // the resolved options, saved in OUT/config.json and the checkpoints
 };
@@ -67,16 +78,27 @@ struct TrainResult {
   double minutes = 0;          // training time of this process
   std::vector<double> losses;  // the total loss of every step of this process
   std::string checkpoint;      // weights written last (OUT/checkpoints/last.safetensors)
+  std::string best;            // OUT/checkpoints/best.safetensors when a validation kept one, else ""
+  double best_score = 0;       // its score (the validator's first value)
+  std::vector<std::pair<std::string, double>> last_validation;  // the values of the last validation
 };
+
+/// Scores the weights in a checkpoint file on held-out data: (name, value) pairs, the same names in the same
+/// order on every call; the first value is the score `best` is chosen by (higher is better). The binary
+/// gives one that tracks held-out sequences (apps/pipeline/validate.h), which train cannot depend on.
+using Validator = std::function<std::vector<std::pair<std::string, double>>(const std::string& weights)>;
 
 /// Checks the options (std::invalid_argument naming the option) without touching any file.
 void check_train_options(const TrainOptions& options);
 
 /// Trains into options.out, which must not hold a run already unless options.resume names it (nothing of
 /// an earlier run is overwritten). `stop` (may be null) is polled before every step: non-zero (a signal
-/// number) writes a checkpoint and returns kSignal. A non-finite loss or gradient norm throws
+/// number) writes a checkpoint and returns kSignal. `validate` (may be empty) runs on checkpoints/last
+/// every val_every epochs / val_every_steps steps and at the end of the run; when its score beats the
+/// best so far, the checkpoint is kept as checkpoints/best. A non-finite loss or gradient norm throws
 /// std::runtime_error naming the step, the loss terms and the last checkpoint written (which stays intact).
 /// Data errors propagate as the readers and the loader throw them (naming the file).
-TrainResult run_training(const TrainOptions& options, const std::atomic<int>* stop = nullptr);
+TrainResult run_training(const TrainOptions& options, const std::atomic<int>* stop = nullptr,
+                         const Validator& validate = {});
 
 }  // namespace depthmot::train

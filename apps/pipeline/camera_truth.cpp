@@ -67,12 +67,32 @@ CameraTruth read_camera_truth(const std::string& poses_path, const std::string& 
   return t;
 }
 
+namespace {
+
+// ROOT and <seq> of a ROOT/sequences/<seq> folder.
+std::pair<fs::path, std::string> synth_root_and_name(const std::string& sequence_dir) {
+  fs::path seq = fs::path(sequence_dir).lexically_normal();
+  if (!seq.has_filename()) seq = seq.parent_path();
+  return {seq.parent_path().parent_path(), seq.filename().string()};
+}
+
+}  // namespace
+
 CameraTruth read_camera_truth_for_sequence(const std::string& sequence_dir) {
-  const fs::path seq = fs::path(sequence_dir).lexically_normal();
-  const std::string name = (seq.has_filename() ? seq : seq.parent_path()).filename().string();
-  const fs::path root = (seq.has_filename() ? seq : seq.parent_path()).parent_path().parent_path();
+  const auto [root, name] = synth_root_and_name(sequence_dir);
   return read_camera_truth((root / "poses" / (name + ".txt")).string(),
                            (root / "calib" / (name + ".txt")).string(), (root / "depth" / name).string());
+}
+
+std::optional<Eigen::Matrix3d> read_sequence_intrinsics(const std::string& sequence_dir) {
+  const auto [root, name] = synth_root_and_name(sequence_dir);
+  const fs::path calib = root / "calib" / (name + ".txt");
+  std::error_code ec;
+  if (!fs::is_regular_file(calib, ec)) return std::nullopt;
+  const std::array<double, 4> k = depth::read_calib_file(calib.string());
+  Eigen::Matrix3d K;
+  K << k[0], 0, k[2], 0, k[1], k[3], 0, 0, 1;
+  return K;
 }
 
 }  // namespace depthmot::pipeline

@@ -6,6 +6,7 @@
 // feeds them to DepthMOT's pose compensation, which shows what the compensation can do with a perfect
 // depth and pose network.
 #include <map>
+#include <optional>
 #include <string>
 
 #include <Eigen/Core>
@@ -34,5 +35,9 @@ CameraTruth read_camera_truth(const std::string& poses_path, const std::string& 
 /// The files of a depthmot-synth sequence folder ROOT/sequences/<seq>: ROOT/poses/<seq>.txt,
 /// ROOT/calib/<seq>.txt and ROOT/depth/<seq>/.
 CameraTruth read_camera_truth_for_sequence(const std::string& sequence_dir);
+
+/// The pinhole K of a depthmot-synth sequence folder ROOT/sequences/<seq> from ROOT/calib/<seq>.txt, or
+/// none when there is no such file (std::runtime_error "path:line: reason" for a malformed one).
+std::optional<Eigen::Matrix3d> read_sequence_intrinsics(const std::string& sequence_dir);
 
 }  // namespace depthmot::pipeline

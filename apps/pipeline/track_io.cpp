@@ -437,4 +437,22 @@ void JsonLinesWriter::add(int frame, const std::vector<TrackOutput>& tracks) {
   append(s, 1);
 }
 
+void DetectionWriter::add(int frame, const std::vector<tracker::Detection>& dets) {
+  if (frame < 1)
+    throw std::invalid_argument("[DetectionWriter] expected frame >= 1, got " + std::to_string(frame));
+  std::string block;
+  for (const tracker::Detection& d : dets) {
+    const Eigen::Vector4d b = d.box.tlwh();
+    if (!b.allFinite() || !std::isfinite(d.score))
+      throw std::invalid_argument(
+          "[DetectionWriter] expected finite boxes and scores, got a NaN/inf in frame " +
+          std::to_string(frame));
+    char buf[192];
+    std::snprintf(buf, sizeof buf, "%d,-1,%.4f,%.4f,%.4f,%.4f,%.5f,%d,-1,-1\n", frame, b[0], b[1], b[2], b[3],
+                  d.score, d.cls);
+    block += buf;
+  }
+  append(block, dets.size());
+}
+
 }  // namespace depthmot::pipeline

@@ -211,4 +211,14 @@ class JsonLinesWriter : public BufferedTextFile {
   int precision_;
 };
 
+/// The network's detections of every frame as a detection file read_detections reads back (with_class
+/// true): `frame,-1,x,y,w,h,score,class,-1,-1`, boxes with 4 decimals, scores with 5, class 0-based, rows in
+/// the order the tracker receives them.
+class DetectionWriter : public BufferedTextFile {
+ public:
+  using BufferedTextFile::BufferedTextFile;
+  /// Throws std::invalid_argument for frame < 1 or a non-finite box or score (leaving the writer unchanged).
+  void add(int frame, const std::vector<tracker::Detection>& dets);
+};
+
 }  // namespace depthmot::pipeline

@@ -97,15 +97,17 @@ void declare_track_options(cli::Parser& p, TrackOptions& o) {
       .on_set([&o] { o.per_class = true; });
 
   p.group("camera motion");
-  p.choice("--cmc", o.cmc,
-           {{"none", CmcMode::kNone},
-            {"pose", CmcMode::kPose},
-            {"gmc", CmcMode::kGmc},
-            {"file", CmcMode::kFile},
-            {"truth", CmcMode::kTruth}},
-           "pose: DepthMOT's depth + relative-pose compensation (needs the DepthMOT network); gmc: BoT-SORT "
-           "sparse optical flow + RANSAC; file: --cmc-file; truth: the pose compensation with the "
-           "ground-truth depth and poses of a depthmot-synth sequence (INPUT = ROOT/sequences/<seq>)");
+  p.choice(
+      "--cmc", o.cmc,
+      {{"none", CmcMode::kNone},
+       {"pose", CmcMode::kPose},
+       {"gmc", CmcMode::kGmc},
+       {"file", CmcMode::kFile},
+       {"truth", CmcMode::kTruth}},
+      "pose: DepthMOT's depth + relative-pose compensation (needs the DepthMOT network; K of a "
+      "depthmot-synth sequence's calib file, as in training, else DepthMOT's normalised K); gmc: BoT-SORT "
+      "sparse optical flow + RANSAC; file: --cmc-file; truth: the pose compensation with the "
+      "ground-truth depth and poses of a depthmot-synth sequence (INPUT = ROOT/sequences/<seq>)");
   p.option("--cmc-file", o.cmc_file, "FILE", "BoT-SORT warp file, one line per tracker call")
       .must_exist(cli::PathKind::kFile);
   p.option("--gmc-downscale", o.gmc_downscale, "D", "GMC works on frames downscaled by D").range(1, 64);
@@ -130,6 +132,9 @@ void declare_track_options(cli::Parser& p, TrackOptions& o) {
       .greater_than(0)
       .default_text("off");
   p.option("--json-lines", o.json_lines, "FILE", "one JSON object per frame").no_default();
+  p.option("--save-detections", o.save_detections, "FILE",
+           "the network's detections of every frame (score > 0.1), readable by --detections --classes all")
+      .no_default();
   p.option("--render", o.render, "OUT",
            "draw boxes, ids, trails and depth: a .mp4/.avi/.mkv video or an image folder")
       .no_default();
@@ -153,6 +158,7 @@ void check_track_options(const TrackOptions& o) {
   if (o.tracker == TrackerKind::kSort && o.cmc != CmcMode::kNone)
     bad("--tracker sort has no camera-motion compensation");
   if (!o.render.empty() && o.input.empty()) bad("--render needs the INPUT frames");
+  if (!o.save_detections.empty() && !network) bad("--save-detections needs the network (--weights CKPT)");
   if ((o.depth_levels > 1 || o.depth_levels_low > 1) && o.depth_source == DepthSourceKind::kNetwork &&
       o.arch != "depthmot-dla34")
     bad("--depth-levels > 1 with --depth-source network needs the DepthMOT network; use --depth-source "

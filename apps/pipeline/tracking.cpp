@@ -245,11 +245,17 @@ TrackSummary run_tracking(const TrackOptions& o) {
   if (o.cmc == CmcMode::kFile) warps = read_warp_file(o.cmc_file);
   std::optional<CameraTruth> truth;
   if (o.cmc == CmcMode::kTruth) truth = read_camera_truth_for_sequence(o.input);
+  // The pose network learns with the K the loader gives it: a synthetic sequence's own calibration, else
+  // DepthMOT's normalised K; the compensation uses the same.
+  std::optional<Eigen::Matrix3d> pose_K;
+  if (o.cmc == CmcMode::kPose) pose_K = read_sequence_intrinsics(o.input);
 
   const ResultFormat format = o.format;
   ResultWriter results(o.out, format, o.per_class, o.precision);
   std::optional<JsonLinesWriter> json;
   if (!o.json_lines.empty()) json.emplace(o.json_lines, o.precision);
+  std::optional<DetectionWriter> saved_dets;
+  if (!o.save_detections.empty()) saved_dets.emplace(o.save_detections);
   std::optional<Renderer> renderer;
   if (!o.render.empty()) renderer.emplace(o.render, frame_rate);
 
@@ -271,7 +277,9 @@ TrackSummary run_tracking(const TrackOptions& o) {
       const double t0 = now_ms();
       net = network->run(bgr);
       summary.network_ms += now_ms() - t0;
+      if (o.on_network_frame) o.on_network_frame(f, bgr, net.disparity, net.pose ? &*net.pose : nullptr);
       dets = std::move(net.dets);
+      if (saved_dets) saved_dets->add(f, dets);
     } else if (auto it = file_dets.find(f); it != file_dets.end()) {
       dets = it->second;
     }
@@ -301,7 +309,7 @@ TrackSummary run_tracking(const TrackOptions& o) {
       t0 = now_ms();
       tracker::PoseCompensation pc;
       if (o.cmc == CmcMode::kPose && net.pose && prev_depth.width > 0) {
-        pc.K = depthmot_intrinsics(bgr.cols, bgr.rows);
+        pc.K = pose_K ? *pose_K : depthmot_intrinsics(bgr.cols, bgr.rows);
         pc.T = *net.pose;
       } else if (truth && f > 1) {
         prev_depth = truth->depth(f - 1);
@@ -348,6 +356,7 @@ TrackSummary run_tracking(const TrackOptions& o) {
   else
     results.commit();
   if (json) json->commit();
+  if (saved_dets) saved_dets->commit();
   if (renderer) renderer->close();
   summary.tracks = static_cast<int>(ids.size());
   summary.boxes = static_cast<long long>(results.num_lines());

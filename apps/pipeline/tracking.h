@@ -1,9 +1,13 @@
 #pragma once
 // The depthmot-track pipeline as a library call (the binary is option parsing around run_tracking), so
 // that tests drive it end to end.
+#include <functional>
 #include <string>
 #include <vector>
 
+#include <Eigen/Core>
+
+#include "apps/pipeline/decode.h"
 #include "apps/pipeline/track_io.h"
 
 namespace depthmot::pipeline {
@@ -53,10 +57,17 @@ struct TrackOptions {
   std::string out;
   ResultFormat format = ResultFormat::kMot;
   std::string json_lines, render;
+  std::string save_detections;  // the network's detections as a detection file (DetectionWriter)
   int precision = 2;
   double min_box_area = -1, max_aspect_ratio = -1;
   int threads = 0;
   bool quiet = false;
+
+  /// Called after the network ran on frame `frame` (1-based, pixels `bgr`) with the DepthMOT disparity at
+  /// the frame's size (empty for FairMOT) and the pose network's previous-camera -> current-camera
+  /// transform (null on the first frame and for FairMOT); validation scores depth and pose from it.
+  std::function<void(int frame, const cv::Mat& bgr, const FloatImage& disparity, const Eigen::Matrix4d* pose)>
+      on_network_frame;
 };
 
 struct TrackSummary {
