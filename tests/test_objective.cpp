@@ -25,6 +25,7 @@
 #include "nn/seeded.h"
 #include "tests/fixtures.h"
 #include "train/objective.h"
+#include "train/optim.h"
 
 using namespace depthmot;
 using core::DType;
@@ -199,6 +200,49 @@ void objective_step(DType dtype, double term_tol, double grad_tol, double f32, d
     testing::require_rel_close(s.grad(), testing::fixture_tensor(fx, "grad." + name),
                                limit(fx, "gerr." + name, term_tol, f32), 0.0);
   }
+  // float64 only: the parameters after one Adam step (lr 1e-4) against torch.optim.Adam's on PyTorch's
+  // gradients. The first step is lr g / (|g| + eps), about lr sign(g), so float32's gradient rounding flips
+  // the sign of every small element and only float64 can be compared.
+  double worst_adam = 0.0;
+  if (f32 == 0.0) {
+    std::vector<Tensor> before;
+    std::vector<train::ParamGroup> groups(1);
+    groups[0].lr = 1e-4;
+    for (const auto& [name, param] : params) {
+      before.push_back(param.detach().clone());
+      groups[0].params.push_back(param);
+    }
+    groups[0].params.push_back(s_det);
+    groups[0].params.push_back(s_depth);
+    train::Adam adam(groups);
+    adam.step();
+    int64_t k = 0;
+    for (const auto& [name, param] : params) {
+      INFO("Adam step of parameter " << k << ": " << name);
+      const uint64_t index = uint64_t(k);
+      const std::vector<double> d = (param.detach() - before[size_t(k++)]).contiguous().to_vector<double>();
+      double norm2 = 0.0;
+      for (double v : d) norm2 += v * v;
+      const double norm = std::sqrt(norm2);
+      if (scalar(fx, "gnorm." + name) <= 1e-12 * max_ref_norm) {  // rounding noise: a step far below lr
+        CHECK(norm <= 1e-3 * 1e-4 * std::sqrt(double(d.size())));
+        continue;
+      }
+      const std::vector<double> ref = testing::fixture_tensor(fx, "adam." + name).to_vector<double>();
+      REQUIRE(ref.size() == 5);
+      double sq = 0.0;
+      for (uint64_t j = 0; j < 4; ++j) {
+        const double e = projection(d, 4 * index + j) - ref[1 + j];
+        sq += e * e;
+      }
+      const double err = std::max(std::abs(norm - ref[0]), std::sqrt(3.0 * sq / 4.0)) / ref[0];
+      worst_adam = std::max(worst_adam, err);
+      CHECK(err <= 1e-6);
+    }
+    for (const auto& [name, t] : {std::pair<std::string, Tensor>{"s_det", s_det}, {"s_depth", s_depth}})
+      testing::require_rel_close(t.detach(), testing::fixture_tensor(fx, "adam." + name), 1e-12, 0.0);
+  }
+  WARN(core::dtype_name(dtype) << " Adam step: worst relative error " << worst_adam);
   WARN(core::dtype_name(dtype) << " objective vs PyTorch float64: worst term " << worst_term
                                << ", gradient norms " << worst_norm << ", projection estimate " << worst_proj
                                << ", small gradients in full " << worst_small << " over " << p
