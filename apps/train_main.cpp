@@ -31,16 +31,29 @@ void declare(depthmot::cli::Parser& p, TrainOptions& o, ValOptions& v, int& thre
   using depthmot::cli::PathKind;
   using depthmot::train::OptimizerKind;
   p.group("data");
-  p.option("--data", o.data, "DIR", "dataset root (depthmot-synth's output is a VisDrone layout)")
+  p.option("--data", o.data, "PATH",
+           "dataset root (depthmot-synth's output is a VisDrone layout); jde: FairMOT's data config JSON")
       .required()
-      .must_exist(PathKind::kDirectory);
-  p.choice("--layout", o.layout, {"visdrone", "uavdt", "mot"}, "the dataset's layout");
+      .must_exist(PathKind::kAny);
+  p.choice("--layout", o.layout, {"visdrone", "uavdt", "mot", "jde"},
+           "the dataset's layout (train/datasets.h, train/jde_dataset.h)");
   p.option("--sequences", o.sequences, "LIST", "training sequences").default_text("all");
+  p.option("--split", o.split, "NAME",
+           "uavdt: official-train | official-test | depthmot-train | depthmot-test | all; jde: the data "
+           "config's key")
+      .default_text("uavdt all, jde train");
+  p.option("--jde-base", o.jde_base, "DIR", "jde: the folder the config's paths are relative to")
+      .must_exist(PathKind::kDirectory)
+      .default_text("the config's folder");
   p.option("--num-classes", o.num_classes, "C", "heatmap classes")
       .range(1, 1000)
       .default_text("2 for visdrone (pedestrian / vehicle), else 1");
   p.size("--input-size", o.width, o.height, "WxH", "network input").range(32, 8192).multiple_of(32);
   p.flag("--no-augment", o.augment, false, "no HSV jitter or flips");
+  p.option("--frame-gap", o.frame_gap, "G",
+           "triplets (t - G, t, t + G): a wider baseline for the depth and pose networks on high-frame-rate "
+           "video")
+      .range(1, 1000);
   p.option("--workers", o.workers, "N", "loader threads (0: batches built by the training thread)")
       .range(0, 64);
   p.group("model");

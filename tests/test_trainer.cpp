@@ -1,8 +1,11 @@
 // depthmot-train's loop on a tiny synthetic dataset: losses go through the whole DepthMOT objective, the run
 // folder holds what the header promises, and a resumed run continues exactly.
 #include <catch2/catch.hpp>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -211,4 +214,50 @@ TEST_CASE("depthmot-train --reid trains the ID head and classifier, resumes exac
                          "depthmot-dla34", "--input-size", "128x96", "--out", d.file("res.txt"), "--quiet"});
   INFO(track.err);
   CHECK(track.exit_code == 0);
+}
+
+TEST_CASE("depthmot-train reads FairMOT's JDE layout (data config, lists, labels_with_ids)", "[trainer]") {
+  testing::TempDir d("trainer_jde");
+  const std::string data = tiny_dataset(d);
+  // The synthetic sequence as FairMOT's gen_labels would write it: images/, labels_with_ids/ (class id cx
+  // cy w h, normalised), a list file and the data config.
+  const int W = 256, H = 192;
+  std::map<int, std::string> labels;
+  std::ifstream ann(data + "/annotations/synth_0000.txt");
+  for (std::string line; std::getline(ann, line);) {
+    std::vector<double> v;
+    std::stringstream ss(line);
+    for (std::string c; std::getline(ss, c, ',');) v.push_back(std::stod(c));
+    if (v[6] == 0) continue;
+    char buf[128];
+    std::snprintf(buf, sizeof buf, "0 %d %.6f %.6f %.6f %.6f\n", int(v[1]), (v[2] + v[4] / 2) / W,
+                  (v[3] + v[5] / 2) / H, v[4] / W, v[5] / H);
+    labels[int(v[0])] += buf;
+  }
+  std::string list;
+  for (int f = 1; f <= 4; ++f) {
+    char name[32];
+    std::snprintf(name, sizeof name, "%07d", f);
+    const std::string rel = std::string("synth/images/seq/") + name + ".jpg";
+    fs::create_directories(d.file("jde/synth/images/seq"));
+    fs::copy_file(data + "/sequences/synth_0000/" + name + ".jpg", d.file("jde/" + rel));
+    d.write(std::string("jde/synth/labels_with_ids/seq/") + name + ".txt", labels[f]);
+    list += rel + "\n";
+  }
+  d.write("jde/synth.train", list);
+  const std::string cfg =
+      d.write("jde/data.json", "{\"root\": \".\", \"train\": {\"synth\": \"synth.train\"}}");
+
+  train::TrainOptions o = tiny_run(cfg, d.file("run"));
+  o.layout = "jde";
+  o.max_steps = 2;
+  const train::TrainResult r = train::run_training(o);
+  REQUIRE(r.losses.size() == 2);
+  for (double l : r.losses) CHECK(std::isfinite(l));
+
+  o.out = d.file("run2");
+  o.split = "val";  // not in the config
+  CHECK_THROWS_WITH(train::run_training(o), Contains("val"));
+  o.layout = "visdrone";
+  CHECK_THROWS_WITH(train::check_train_options(o), Contains("--split only with"));
 }

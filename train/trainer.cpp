@@ -15,6 +15,7 @@
 #include "depth/models.h"
 #include "train/checkpoint.h"
 #include "train/datasets.h"
+#include "train/jde_dataset.h"
 #include "train/loader.h"
 #include "train/optim.h"
 #include "train/run_log.h"
@@ -122,11 +123,19 @@ void check_train_options(const TrainOptions& o) {
   if (o.arch != "depthmot-dla34" && o.arch != "fairmot-dla34")
     bad("expected an arch of depthmot-dla34 or fairmot-dla34, got '" + o.arch + "'");
   if (o.data.empty()) bad("expected a dataset root (--data), got none");
+  if (o.layout != "visdrone" && o.layout != "uavdt" && o.layout != "mot" && o.layout != "jde")
+    bad("expected a layout of visdrone, uavdt, mot or jde, got '" + o.layout + "'");
+  if (!o.split.empty() && o.layout != "uavdt" && o.layout != "jde")
+    bad("expected --split only with the uavdt or jde layout, got --layout " + o.layout);
+  if (o.layout == "uavdt" && !o.split.empty()) uavdt_split(o.split);  // throws for an unknown name
+  if (!o.jde_base.empty() && o.layout != "jde") bad("expected --jde-base only with --layout jde");
   if (o.out.empty()) bad("expected a run folder (--out), got none");
   if (o.arch == "fairmot-dla34" && o.objective.depth)
     bad("expected --no-depth with fairmot-dla34 (it has no depth decoder)");
   if (o.epochs < 1 || o.batch_size < 1 || o.width % 32 || o.height % 32)
     bad("expected epochs, batch size >= 1 and an input size in multiples of 32");
+  if (o.frame_gap < 1 || o.frame_gap > 1000)
+    bad("expected --frame-gap in [1, 1000], got " + std::to_string(o.frame_gap));
   if (!(o.depth_lr >= 0 && o.depth_lr <= 10))
     bad("expected --depth-lr in [0, 10], got " + std::to_string(o.depth_lr));
   if (o.objective.reid && (o.reid_dim < 1 || o.reid_dim > 4096))
@@ -149,7 +158,16 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
   // Data: triplets of the training sequences.
   DatasetOptions dopt;
   dopt.sequences = o.sequences;
-  DatasetIndex index = load_dataset(o.layout, o.data, dopt);
+  if (o.layout == "uavdt" && !o.split.empty()) dopt.uavdt_split = o.split;
+  DatasetIndex index;
+  if (o.layout == "jde") {
+    JdeOptions jo;
+    if (!o.split.empty()) jo.split = o.split;
+    index = read_jde(o.data, o.jde_base, jo);
+  } else {
+    index = load_dataset(o.layout, o.data, dopt);
+  }
+  verify_images(index, dopt);  // a bad image stops the run now, not hours in
   const bool reid = o.objective.reid;
   const int64_t num_ids = reid ? assign_global_ids(index) : 0;
   if (reid && num_ids < 3)
@@ -161,6 +179,7 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
   const bool depthmot = o.arch == "depthmot-dla34";
   so.resize = depthmot ? ResizeMode::Plain : ResizeMode::Letterbox;
   so.hsv = so.flip = o.augment;
+  so.frame_gap = o.frame_gap;
   so.for_depth = o.objective.depth;
   so.seed = o.seed;
   if (o.layout == "visdrone") {
@@ -304,17 +323,20 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
     result.last_validation = v;
     validated_step = state.step;
     const bool better = !v.empty() && v[0].second > state.best_metric;
+    const double seconds = (core::now_ms() - t0) / 1000;
+    val_ms += 1000 * seconds;  // before the saves below, which record the training minutes
     if (better) {
+      const double t1 = core::now_ms();
       state.best_metric = result.best_score = v[0].second;
       save(epoch, batch, "best");
       save(epoch, batch);
       result.best = weights_path(ckpt_dir, "best");
+      val_ms += core::now_ms() - t1;
     }
-    val_ms += core::now_ms() - t0;
     if (!o.quiet)
       std::fprintf(stderr, "\ndepthmot-train: validation at step %lld: %s (%.0f s)%s\n",
-                   static_cast<long long>(state.step), describe_validation(v).c_str(),
-                   (core::now_ms() - t0) / 1000, better ? ", the best so far" : "");
+                   static_cast<long long>(state.step), describe_validation(v).c_str(), seconds,
+                   better ? ", the best so far" : "");
   };
   for (int64_t epoch = state.epoch; epoch < o.epochs && !ended; ++epoch) {
     loader.start_epoch(epoch, epoch == state.epoch ? state.batch_in_epoch : 0);

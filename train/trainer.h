@@ -32,12 +32,16 @@ enum class OptimizerKind { kAdam, kAdamW, kSgd };
 struct TrainOptions {
   std::string arch = "depthmot-dla34";  // or "fairmot-dla34"
   // Data.
-  std::string layout = "visdrone";     // visdrone (also depthmot-synth's output) | uavdt | mot
+  std::string layout = "visdrone";     // visdrone (also depthmot-synth's output) | uavdt | mot | jde
+                                       // (data = FairMOT's data config JSON)
   std::string data;                    // dataset root
   std::vector<std::string> sequences;  // training sequences (all when empty)
+  std::string split;                   // uavdt: a uavdt_split() name; jde: the config's key ("" = default)
+  std::string jde_base;                // jde: the folder the config's paths are relative to ("" = its own)
   int num_classes = 0;                 // 0: 2 for visdrone (DepthMOT's pedestrian / vehicle), else 1
   int width = 576, height = 320;       // network input
   bool augment = true;                 // HSV jitter and horizontal flips
+  int frame_gap = 1;                   // triplets (t - gap, t, t + gap), in frame numbers
   int workers = 2;
   // Optimisation.
   int epochs = 30;

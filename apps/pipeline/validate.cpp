@@ -139,28 +139,31 @@ ValidationScores validate_checkpoint(const std::string& weights, const Validatio
     o.out = (fs::path(s.results_dir) / (seq + ".txt")).string();
     o.format = ResultFormat::kMot;  // class -1: every evaluated category counts (class-agnostic)
     o.quiet = true;
+    const int stride = std::max(s.depth_stride, 1);
+    auto score_depth = [&](int frame, const cv::Mat& bgr, const FloatImage& disp) {
+      const bool scored = (frame - 1) % stride == 0;
+      const bool picture = !s.depth_images_dir.empty() && (frame - 1) % 50 == 0 && frame <= 101;
+      if (!scored && !picture) return;
+      const FloatImage gt = truth->depth(frame);
+      if (gt.width != disp.width || gt.height != disp.height) return;
+      const FloatImage pred = disparity_to_depth(disp);
+      const core::Tensor g = to_tensor(gt), p = to_tensor(pred);
+      const depth::ImageDepthErrors e =
+          scored ? depth_eval.add(g, p) : depth::depth_errors(g, p, depth_eval.options());
+      if (scored) flat_eval.add(g, core::ones({gt.height, gt.width}));
+      if (picture) {
+        fs::create_directories(s.depth_images_dir);
+        write_depth_image(
+            (fs::path(s.depth_images_dir) / (seq + "_" + std::to_string(frame) + ".png")).string(), bgr, pred,
+            gt, e.valid_pixels > 0 ? e.ratio : 1.0);
+      }
+    };
     if (truth)
       o.on_network_frame = [&](int frame, const cv::Mat& bgr, const FloatImage& disp,
                                const Eigen::Matrix4d* pose) {
         if (disp.width == 0) return;
-        const bool picture = !s.depth_images_dir.empty() && (frame - 1) % 50 == 0 && frame <= 101;
-        if ((frame - 1) % std::max(s.depth_stride, 1) == 0 || picture) {
-          const FloatImage gt = truth->depth(frame);
-          const FloatImage pred = disparity_to_depth(disp);
-          if (gt.width == disp.width && gt.height == disp.height) {
-            const bool scored = (frame - 1) % std::max(s.depth_stride, 1) == 0;
-            const depth::ImageDepthErrors e =
-                scored ? depth_eval.add(to_tensor(gt), to_tensor(pred))
-                       : depth::depth_errors(to_tensor(gt), to_tensor(pred), depth_eval.options());
-            if (scored) flat_eval.add(to_tensor(gt), core::ones({gt.height, gt.width}));
-            if (picture) {
-              fs::create_directories(s.depth_images_dir);
-              write_depth_image(
-                  (fs::path(s.depth_images_dir) / (seq + "_" + std::to_string(frame) + ".png")).string(), bgr,
-                  pred, gt, e.valid_pixels > 0 ? e.ratio : 1.0);
-            }
-          }
-        }
+        score_depth(frame, bgr, disp);
+        // Poses pair up from the first frame on: the network's (prev -> cur) with the true one of cur.
         const auto g = truth->cam_to_world.find(frame);
         if (g == truth->cam_to_world.end()) return;
         if (pose != nullptr && !gt_poses.empty()) pred_relative.push_back(*pose);
