@@ -140,8 +140,8 @@ std::optional<ValidationSetup> validation_setup(const TrainOptions& o, const Val
       throw std::invalid_argument("--val-every needs validation sequences (--val-data or --val-sequences)");
     return std::nullopt;
   }
-  if (o.layout == "uavdt")
-    throw std::invalid_argument("validation supports the visdrone and mot layouts, got uavdt");
+  if (o.layout != "visdrone" && o.layout != "mot")
+    throw std::invalid_argument("validation supports the visdrone and mot layouts, got " + o.layout);
   ValidationSetup s;
   s.root = v.data.empty() ? o.data : v.data;
   s.layout = o.layout;
@@ -164,6 +164,7 @@ std::optional<ValidationSetup> validation_setup(const TrainOptions& o, const Val
       if (std::find(o.sequences.begin(), o.sequences.end(), seq) != o.sequences.end())
         throw std::invalid_argument("validation sequence '" + seq + "' is also a training sequence");
   }
+  depthmot::pipeline::validation_sequences(s);  // a missing sequence or annotation file stops us now
   return s;
 }
 

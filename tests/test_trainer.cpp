@@ -107,6 +107,9 @@ TEST_CASE("depthmot-train's loop: DepthMOT steps, run folder, exact resume", "[t
 
   c.lr_step = "x";
   CHECK_THROWS_AS(train::check_train_options(c), std::invalid_argument);
+  c.lr_step = "20";
+  c.frame_gap = 0;
+  CHECK_THROWS_WITH(train::check_train_options(c), Contains("--frame-gap"));
 }
 
 TEST_CASE("a trained checkpoint runs in depthmot-track, -infer and -inspect with only --arch",

@@ -235,6 +235,11 @@ TEST_CASE("depthmot-train refuses validation options that cannot work before any
       {"--data", data, "--out", d.file("c"), "--sequences", "synth_0001", "--val-sequences", "synth_0001"});
   CHECK(same.exit_code == 2);
   CHECK_THAT(same.err, Contains("'synth_0001' is also a training sequence"));
+  const testing::ToolRun missing = testing::run_tool(
+      "depthmot-train", {"--data", data, "--out", d.file("e"), "--val-data", data + "/sequences"});
+  CHECK(missing.exit_code == 1);
+  CHECK_THAT(missing.err, Contains("no such folder"));
+  CHECK(!fs::exists(d.file("e")));
   CHECK(!fs::exists(d.file("a")));
   CHECK(!fs::exists(d.file("b")));
   CHECK(!fs::exists(d.file("c")));
