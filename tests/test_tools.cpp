@@ -80,7 +80,7 @@ TEST_CASE("every tool: a bad value is a usage error naming the option, the value
   require_usage_error(run_tool("depthmot-synth", {"--out", "x", "--frames", "100000", "--objects", "1000"}),
                       "depthmot-synth",
                       "--frames times --objects: expected at most 20000000, got 100000 x 1000");
-  require_usage_error(run_tool("depthmot-train", {"--out", "x"}), "depthmot-train", "missing --data DIR");
+  require_usage_error(run_tool("depthmot-train", {"--out", "x"}), "depthmot-train", "missing --data PATH");
   require_usage_error(run_tool("depthmot-train", {"--data", ".", "--out", "x", "--arch", "fairmot-dla34"}),
                       "depthmot-train",
                       "[run_training] expected --no-depth with fairmot-dla34 (it has no depth decoder)");
