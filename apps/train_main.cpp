@@ -140,8 +140,6 @@ std::optional<ValidationSetup> validation_setup(const TrainOptions& o, const Val
       throw std::invalid_argument("--val-every needs validation sequences (--val-data or --val-sequences)");
     return std::nullopt;
   }
-  if (o.layout != "visdrone" && o.layout != "mot")
-    throw std::invalid_argument("validation supports the visdrone and mot layouts, got " + o.layout);
   ValidationSetup s;
   s.root = v.data.empty() ? o.data : v.data;
   s.layout = o.layout;

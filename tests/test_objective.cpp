@@ -41,16 +41,35 @@ bool ends_with(const std::string& s, const std::string& tail) {
   return s.size() >= tail.size() && s.compare(s.size() - tail.size(), tail.size(), tail) == 0;
 }
 
-std::shared_ptr<depth::DLADepth> seeded_depthmot() {
-  auto m = std::make_shared<depth::DLADepth>();
-  REQUIRE(m->state_dict().size() == 556);
-  nn::fill_seeded(*m, kDepthmotSeed);
+/// The fixture's weights: seeded, then tools/fixtures/models.py's rescalings.
+void seed_like_fixture(depth::DLADepth& m) {
+  nn::fill_seeded(m, kDepthmotSeed);
   core::NoGradGuard no_grad;
-  for (const auto& [name, p] : m->named_parameters()) {
+  for (const auto& [name, p] : m.named_parameters()) {
     if (ends_with(name, "conv_offset_mask.weight")) p.mul_(kOffsetScale);
     if (name.rfind("depth_decoder.dispconv_", 0) == 0 && ends_with(name, ".weight")) p.mul_(kDispScale);
   }
+}
+
+std::shared_ptr<depth::DLADepth> seeded_depthmot() {
+  auto m = std::make_shared<depth::DLADepth>();
+  REQUIRE(m->state_dict().size() == 556);
+  seed_like_fixture(*m);
   return m;
+}
+
+/// The fixture's batch (images and detection targets in `dtype`; K and ind as stored).
+train::Batch fixture_batch(const testing::Fixture& fx, DType dtype = DType::Float32) {
+  auto in = [&](const std::string& key) { return testing::fixture_tensor(fx, key).to(dtype); };
+  train::Batch batch;
+  batch.images = {in("batch.prev"), in("batch.cur"), in("batch.next")};
+  batch.K = testing::fixture_tensor(fx, "batch.K");
+  batch.det.hm = in("batch.hm");
+  batch.det.ind = testing::fixture_tensor(fx, "batch.ind");
+  batch.det.reg_mask = in("batch.reg_mask");
+  batch.det.wh = in("batch.wh");
+  batch.det.reg = in("batch.reg");
+  return batch;
 }
 
 /// g . r with r_i = -1 + 2 u_i, u_i = nn/seeded.h's uniform of (kProjSeed, k, i)
@@ -84,15 +103,7 @@ void objective_step(DType dtype, double term_tol, double grad_tol, double f32, d
   if (dtype == DType::Float64) testing::module_to_float64(*model);
   model->train();
 
-  auto in = [&](const std::string& key) { return testing::fixture_tensor(fx, key).to(dtype); };
-  train::Batch batch;
-  batch.images = {in("batch.prev"), in("batch.cur"), in("batch.next")};
-  batch.K = testing::fixture_tensor(fx, "batch.K");
-  batch.det.hm = in("batch.hm");
-  batch.det.ind = testing::fixture_tensor(fx, "batch.ind");
-  batch.det.reg_mask = in("batch.reg_mask");
-  batch.det.wh = in("batch.wh");
-  batch.det.reg = in("batch.reg");
+  const train::Batch batch = fixture_batch(fx, dtype);
 
   Tensor s_det = core::from_vector(std::vector<double>{depth::kUncertaintyInitDet}, {1}).to(dtype);
   Tensor s_depth = core::from_vector(std::vector<double>{depth::kUncertaintyInitDepth}, {1}).to(dtype);
@@ -203,8 +214,8 @@ void objective_step(DType dtype, double term_tol, double grad_tol, double f32, d
   // float64 only: the parameters after one Adam step (lr 1e-4) against torch.optim.Adam's on PyTorch's
   // gradients. The first step is lr g / (|g| + eps), about lr sign(g), so float32's gradient rounding flips
   // the sign of every small element and only float64 can be compared.
-  double worst_adam = 0.0;
   if (f32 == 0.0) {
+    double worst_adam = 0.0;
     std::vector<Tensor> before;
     std::vector<train::ParamGroup> groups(1);
     groups[0].lr = 1e-4;
@@ -241,8 +252,8 @@ void objective_step(DType dtype, double term_tol, double grad_tol, double f32, d
     }
     for (const auto& [name, t] : {std::pair<std::string, Tensor>{"s_det", s_det}, {"s_depth", s_depth}})
       testing::require_rel_close(t.detach(), testing::fixture_tensor(fx, "adam." + name), 1e-12, 0.0);
+    WARN("float64 Adam step vs torch.optim.Adam: worst relative error " << worst_adam);
   }
-  WARN(core::dtype_name(dtype) << " Adam step: worst relative error " << worst_adam);
   WARN(core::dtype_name(dtype) << " objective vs PyTorch float64: worst term " << worst_term
                                << ", gradient norms " << worst_norm << ", projection estimate " << worst_proj
                                << ", small gradients in full " << worst_small << " over " << p
@@ -334,24 +345,9 @@ TEST_CASE("objective: DepthMOT with --reid adds FairMOT's ID term under its own 
   depth::DLADepthOptions mo;
   mo.heads = {{"hm", 5}, {"wh", 4}, {"id", 16}, {"reg", 2}};
   depth::DLADepth model(mo);
-  nn::fill_seeded(model, kDepthmotSeed);
-  {
-    core::NoGradGuard no_grad;
-    for (const auto& [name, p] : model.named_parameters()) {
-      if (ends_with(name, "conv_offset_mask.weight")) p.mul_(kOffsetScale);
-      if (name.rfind("depth_decoder.dispconv_", 0) == 0 && ends_with(name, ".weight")) p.mul_(kDispScale);
-    }
-  }
+  seed_like_fixture(model);
   model.train();
-  train::Batch batch;
-  batch.images = {testing::fixture_tensor(fx, "batch.prev"), testing::fixture_tensor(fx, "batch.cur"),
-                  testing::fixture_tensor(fx, "batch.next")};
-  batch.K = testing::fixture_tensor(fx, "batch.K");
-  batch.det.hm = testing::fixture_tensor(fx, "batch.hm");
-  batch.det.ind = testing::fixture_tensor(fx, "batch.ind");
-  batch.det.reg_mask = testing::fixture_tensor(fx, "batch.reg_mask");
-  batch.det.wh = testing::fixture_tensor(fx, "batch.wh");
-  batch.det.reg = testing::fixture_tensor(fx, "batch.reg");
+  train::Batch batch = fixture_batch(fx);
   batch.det.ids =
       core::from_vector(std::vector<int64_t>{0, 1, 2, 0, 0, 0, 0, 0, 3, -1, 0, 0, 0, 0, 0, 0}, {2, 8});
   const Tensor s_det = core::full({1}, depth::kUncertaintyInitDet).set_requires_grad();

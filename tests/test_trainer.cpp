@@ -12,8 +12,8 @@
 #include "core/io/safetensors.h"
 #include "depth/models.h"
 #include "tests/fixtures.h"
+#include "tests/train_fixtures.h"
 #include "train/checkpoint.h"
-#include "train/synth/io.h"
 #include "train/trainer.h"
 
 using namespace depthmot;
@@ -23,40 +23,15 @@ using Catch::Matchers::Contains;
 namespace {
 
 std::string tiny_dataset(const testing::TempDir& d) {
-  train::synth::SynthOptions s;
-  s.out = d.file("synth");
-  s.seed = 3;
-  s.sequences = 1;
-  s.frames = 4;  // 2 triplets (the ends are skipped): 2 steps an epoch at batch 1
-  s.width = 256;
-  s.height = 192;
-  s.objects = 12;
-  train::synth::write_synth_dataset(s);
-  return s.out;
+  return testing::tiny_synth_dataset(d);
 }
 
 train::TrainOptions tiny_run(const std::string& data, const std::string& out) {
-  train::TrainOptions o;
-  o.data = data;
-  o.out = out;
-  o.width = 128;
-  o.height = 96;
-  o.batch_size = 1;
-  o.workers = 0;
-  o.epochs = 2;
-  o.lr = 1e-4;
-  o.seed = 9;
-  o.quiet = true;
-  o.checkpoint_every = 1000;
-  o.config_json = "{\"test\": true}";
-  return o;
+  return testing::tiny_train_options(data, out);
 }
 
 int lines_of(const std::string& path) {
-  std::ifstream f(path);
-  int n = 0;
-  for (std::string l; std::getline(f, l);) ++n;
-  return n;
+  return int(testing::lines_of(path).size());
 }
 
 }  // namespace

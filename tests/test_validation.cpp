@@ -16,9 +16,9 @@
 #include "apps/pipeline/validate.h"
 #include "core/io/safetensors.h"
 #include "tests/fixtures.h"
+#include "tests/train_fixtures.h"
 #include "tracker/eval/protocols.h"
 #include "train/checkpoint.h"
-#include "train/synth/io.h"
 #include "train/trainer.h"
 
 using namespace depthmot;
@@ -27,42 +27,18 @@ using Catch::Matchers::Contains;
 
 namespace {
 
-// Two sequences of 4 frames: 2 triplets each.
+// Two sequences: training on synth_0000, validation on synth_0001.
 std::string tiny_dataset(const testing::TempDir& d) {
-  train::synth::SynthOptions s;
-  s.out = d.file("synth");
-  s.seed = 5;
-  s.sequences = 2;
-  s.frames = 4;
-  s.width = 256;
-  s.height = 192;
-  s.objects = 12;
-  train::synth::write_synth_dataset(s);
-  return s.out;
+  return testing::tiny_synth_dataset(d, 2);
 }
 
 train::TrainOptions tiny_run(const std::string& data, const std::string& out) {
-  train::TrainOptions o;
-  o.data = data;
-  o.out = out;
-  o.sequences = {"synth_0000"};  // 2 steps an epoch at batch 1
-  o.width = 128;
-  o.height = 96;
-  o.batch_size = 1;
-  o.workers = 0;
-  o.epochs = 2;
-  o.seed = 4;
-  o.quiet = true;
-  o.checkpoint_every = 1000;
+  train::TrainOptions o = testing::tiny_train_options(data, out);
+  o.sequences = {"synth_0000"};
   return o;
 }
 
-std::vector<std::string> lines_of(const std::string& path) {
-  std::ifstream f(path);
-  std::vector<std::string> lines;
-  for (std::string l; std::getline(f, l);) lines.push_back(l);
-  return lines;
-}
+using testing::lines_of;
 
 int64_t checkpoint_step(const std::string& weights) {
   std::map<std::string, std::string> meta;
