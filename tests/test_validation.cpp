@@ -153,6 +153,14 @@ TEST_CASE("depthmot-track --save-detections writes what tracks the same again fr
   train::TrainOptions o = tiny_run(data, d.file("run"));
   o.max_steps = 1;
   const std::string ckpt = train::run_training(o).checkpoint;
+  {  // an untrained network scores about sigmoid(-2.19) = 0.1, the detection floor, with boxes near 0
+     // wide: lift the scores to about 0.5 and the ltrb sides to 2 cells
+    std::map<std::string, std::string> meta;
+    auto w = core::io::load_safetensors(ckpt, &meta);
+    w.at("hm.2.bias") = core::zeros_like(w.at("hm.2.bias"));
+    w.at("wh.2.bias") = core::full(w.at("wh.2.bias").sizes(), 2.0);
+    core::io::save_safetensors(ckpt, w, meta);
+  }
 
   pipeline::TrackOptions net;
   net.input = data + "/sequences/synth_0001";
