@@ -38,6 +38,7 @@ add_library(core STATIC
   io/json.cpp
   io/atomic_file.cpp
   progress.cpp
+  profiler.cpp
   selfcheck.cpp
   io/safetensors.cpp
   io/zip.cpp

@@ -9,6 +9,8 @@
 #include <new>
 #include <vector>
 
+#include "core/profiler.h"
+
 namespace depthmot::core {
 namespace {
 
@@ -57,6 +59,7 @@ void* fresh_block(size_t size) {
 void* allocate(size_t nbytes, size_t* rounded_size) {
   size_t size = round_size(std::max<size_t>(nbytes, 1));
   *rounded_size = size;
+  profiler::note_allocation(size);
   Cache& c = cache();
   {
     std::lock_guard<std::mutex> lock(c.mutex);

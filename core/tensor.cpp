@@ -11,6 +11,7 @@
 #include "core/check.h"
 #include "core/kernels/loops.h"
 #include "core/ops/reduce.h"
+#include "core/profiler.h"
 #include "core/random.h"
 
 namespace depthmot::core {
@@ -341,6 +342,7 @@ Tensor Tensor::contiguous() const {
 }
 
 Tensor Tensor::clone() const {
+  DM_PROFILE_OP("clone");
   Tensor out = empty(sizes(), dtype());
   {
     NoGradGuard guard;
@@ -351,6 +353,7 @@ Tensor Tensor::clone() const {
 
 Tensor Tensor::to(DType target) const {
   if (target == dtype()) return *this;
+  DM_PROFILE_OP("to");
   Tensor out = empty(sizes(), target);
   {
     NoGradGuard guard;
@@ -401,6 +404,7 @@ void Tensor::backward(const Tensor& grad, bool retain_graph) const {
 // ---- in-place ------------------------------------------------------------------------------------------
 
 const Tensor& Tensor::fill_(double value) const {
+  DM_PROFILE_OP("fill_");
   check_inplace(*this, "fill_");
   storage()->bump_version();
   auto g = kernels::make_geometry<1>(sizes(), {strides()});
@@ -418,6 +422,7 @@ const Tensor& Tensor::fill_(double value) const {
 }
 
 const Tensor& Tensor::copy_(const Tensor& src) const {
+  DM_PROFILE_OP("copy_");
   check_inplace(*this, "copy_");
   DM_CHECK(broadcast_shapes(src.sizes(), sizes(), "copy_") == sizes(), "copy_",
            "expected a source that broadcasts to ", sizes(), ", got ", src.sizes());
@@ -447,6 +452,7 @@ const Tensor& Tensor::copy_(const Tensor& src) const {
 }
 
 const Tensor& Tensor::add_(const Tensor& other, double alpha) const {
+  DM_PROFILE_OP("add_");
   check_inplace(*this, "add_");
   storage()->bump_version();
   DM_CHECK(other.dtype() == dtype(), "add_", "expected matching dtypes, got ", dtype_name(dtype()), " and ",
@@ -472,6 +478,7 @@ const Tensor& Tensor::add_(const Tensor& other, double alpha) const {
 }
 
 const Tensor& Tensor::mul_(double value) const {
+  DM_PROFILE_OP("mul_");
   check_inplace(*this, "mul_");
   storage()->bump_version();
   auto g = kernels::make_geometry<1>(sizes(), {strides()});

@@ -9,6 +9,7 @@
 
 #include "core/autograd/grad_mode.h"
 #include "core/check.h"
+#include "core/profiler.h"
 
 // This file is compiled with -ffp-contract=off (train/CMakeLists.txt): every a + b * c below rounds twice
 // unless written as std::fma, which is where PyTorch's vectorised CPU kernels fuse (add with alpha).
@@ -233,6 +234,8 @@ std::vector<Optimizer::StateKey> Adam::state_keys() const {
 
 void Adam::step() {
   core::NoGradGuard no_grad;
+  core::profiler::PhaseGuard phase(core::profiler::Phase::Optimizer);
+  DM_PROFILE_OP("Adam.step");
   const AdamOptions& o = options_;
   for (Slot& slot : flat_) {
     const Tensor g = grad_of(name_, slot.param);
@@ -301,6 +304,8 @@ std::vector<Optimizer::StateKey> SGD::state_keys() const {
 
 void SGD::step() {
   core::NoGradGuard no_grad;
+  core::profiler::PhaseGuard phase(core::profiler::Phase::Optimizer);
+  DM_PROFILE_OP("SGD.step");
   const SgdOptions& o = options_;
   for (Slot& slot : flat_) {
     const Tensor g = grad_of(name_, slot.param);

@@ -44,6 +44,8 @@ struct ModelOptions {
   int threads = 0;  // 0: all cores
   int runs = 7;
   bool backward = false;
+  bool train_step = false;
+  bool profile = false;
   std::string json;
 };
 CommandHelp model_help();

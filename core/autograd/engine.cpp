@@ -10,6 +10,7 @@
 #include "core/check.h"
 #include "core/ops/elementwise.h"
 #include "core/ops/reduce.h"
+#include "core/profiler.h"
 
 namespace depthmot::core {
 
@@ -37,6 +38,7 @@ void run_backward(const std::vector<Tensor>& roots, const std::vector<Tensor>& g
   DM_CHECK(roots.size() == grads.size(), "backward", "expected one gradient per root, got ", grads.size(),
            " for ", roots.size(), " roots");
   NoGradGuard no_grad;
+  profiler::PhaseGuard phase(profiler::Phase::Backward);
 
   // A leaf root seeds its own AccumulateGrad node.
   std::vector<std::pair<Node*, Tensor>> seeds;
@@ -95,6 +97,7 @@ void run_backward(const std::vector<Tensor>& roots, const std::vector<Tensor>& g
     }
     std::vector<Tensor> outs;
     if (g.defined()) {
+      DM_PROFILE_OP(n->name().c_str());
       outs = n->apply(g);
       if (!retain_graph) n->release();
       if (outs.size() != n->next_edges().size() && !n->next_edges().empty())

@@ -23,6 +23,14 @@ struct ConvGeometry {
   int64_t in_per_group() const { return in_channels / groups; }
   int64_t out_per_group() const { return out_channels / groups; }
   int64_t taps() const { return kernel_h * kernel_w; }
+  /// Multiply-adds of the forward pass (a transposed convolution's: input pixels x out / groups x taps).
+  double macs() const {
+    const double pixels = transposed ? double(in_h) * double(in_w) : double(out_h) * double(out_w);
+    const double channels = transposed ? double(in_channels) * double(out_per_group())
+                                       : double(out_channels) * double(in_per_group());
+    return double(batch) * pixels * channels * double(taps());
+  }
+  bool transposed = false;  // set by conv_transpose_geometry
 };
 
 /// Output length of a convolution along one axis: (in + 2 pad - dil (k - 1) - 1) / stride + 1, or 0 when the

@@ -5,6 +5,7 @@
 #include "core/autograd/node.h"
 #include "core/kernels/vec_math.h"
 #include "core/ops/map.h"
+#include "core/profiler.h"
 
 namespace depthmot::core {
 
@@ -18,6 +19,7 @@ namespace vec = kernels::vec;
 // formula serves both dtypes (see detail::vmap1). Constants are written V(c) to take the right width.
 
 Tensor sigmoid(const Tensor& x) {
+  DM_PROFILE_OP("sigmoid");
   Tensor out = vmap1("sigmoid", x, [](auto v) { return vec::sigmoid(v); });
   return record("sigmoid", out, {x}, [od = save(out)](const Tensor& g) {
     return std::vector<Tensor>{
@@ -26,6 +28,7 @@ Tensor sigmoid(const Tensor& x) {
 }
 
 Tensor tanh(const Tensor& x) {
+  DM_PROFILE_OP("tanh");
   Tensor out = vmap1(
       "tanh", x, [](auto v) { return vec::tanh(v); }, 4);
   return record("tanh", out, {x}, [od = save(out)](const Tensor& g) {
@@ -35,6 +38,7 @@ Tensor tanh(const Tensor& x) {
 }
 
 Tensor relu(const Tensor& x) {
+  DM_PROFILE_OP("relu");
   // !(v <= 0) rather than v > 0: NaN propagates, as in PyTorch.
   Tensor out = map1<detail::Types::Numeric>("relu", x, [](auto v) { return !(v <= 0) ? v : decltype(v)(0); });
   return record("relu", out, {x}, [od = save(out)](const Tensor& g) {
@@ -44,6 +48,7 @@ Tensor relu(const Tensor& x) {
 }
 
 Tensor elu(const Tensor& x, double alpha) {
+  DM_PROFILE_OP("elu");
   Tensor out = vmap1("elu", x, [alpha](auto v) {
     using V = decltype(v);
     return vec::select(v > V(0.0f), v, V(alpha) * vec::expm1(v));
@@ -58,6 +63,7 @@ Tensor elu(const Tensor& x, double alpha) {
 }
 
 Tensor log_sigmoid(const Tensor& x) {
+  DM_PROFILE_OP("log_sigmoid");
   Tensor out = vmap1(
       "log_sigmoid", x, [](auto v) { return vec::log_sigmoid(v); }, 4);
   return record("log_sigmoid", out, {x}, [xd = save(x)](const Tensor& g) {
@@ -67,6 +73,7 @@ Tensor log_sigmoid(const Tensor& x) {
 }
 
 Tensor softplus(const Tensor& x, double beta, double threshold) {
+  DM_PROFILE_OP("softplus");
   // Linear above the threshold (PyTorch's rule); below it the stable max(z, 0) + log1p(exp(-|z|)), which is
   // log1p(exp(z)) without its overflow for large thresholds.
   Tensor out = vmap1(

@@ -5,11 +5,14 @@
 #include "core/check.h"
 #include "core/kernels/conv2d.h"
 #include "core/ops/conv_geometry.h"
+#include "core/profiler.h"
 
 namespace depthmot::core {
 
 Tensor conv2d(const Tensor& input, const Tensor& weight, const Tensor& bias, const Conv2dOptions& options) {
+  DM_PROFILE_OP("conv2d");
   const kernels::ConvGeometry p = conv_geometry(input, weight, bias, options, "conv2d");
+  profiler::add_flops(2 * p.macs());
   DM_CHECK(weight.numel() > 0, "conv2d", "expected a non-empty weight, got ", weight.sizes());
   const Tensor x = input.contiguous(), w = weight.contiguous();
   kernels::WeightIdentity weight_id;
@@ -34,6 +37,7 @@ Tensor conv2d(const Tensor& input, const Tensor& weight, const Tensor& bias, con
   return record("conv2d", out, {input, weight, bias},
                 [xs = need_w ? save(x) : SavedTensor(), ws = need_x ? save(w) : SavedTensor(), p, need_x,
                  need_w, need_b](const Tensor& grad) {
+                  profiler::add_flops(2 * p.macs() * (int(need_x) + int(need_w)));
                   const Tensor g = grad.contiguous();
                   Tensor gx, gw, gb;
                   if (need_x) gx = empty({p.batch, p.in_channels, p.in_h, p.in_w}, g.dtype());

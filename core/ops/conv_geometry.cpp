@@ -99,6 +99,7 @@ ConvGeometry conv_transpose_geometry(const Shape& input, const Shape& weight, co
   DM_CHECK(g.in_channels == weight[0], op, "expected input with ", weight[0], " channels for weight ", weight,
            ", got ", input);
   g.out_channels = weight[1] * g.groups;
+  g.transposed = true;
   g.out_pad_h = o.output_padding[0];
   g.out_pad_w = o.output_padding[1];
   g.out_h =

@@ -3,6 +3,7 @@
 #include "core/autograd/node.h"
 #include "core/kernels/conv_transpose2d.h"
 #include "core/ops/conv_geometry.h"
+#include "core/profiler.h"
 
 namespace depthmot::core {
 
@@ -10,7 +11,9 @@ constexpr const char* kOp = "conv_transpose2d";
 
 Tensor conv_transpose2d(const Tensor& input, const Tensor& weight, const Tensor& bias,
                         const ConvTranspose2dOptions& options) {
+  DM_PROFILE_OP("conv_transpose2d");
   const kernels::ConvGeometry p = conv_transpose_geometry(input, weight, bias, options, kOp);
+  profiler::add_flops(2 * p.macs());
   // Detached first so that making them contiguous records nothing.
   const Tensor x = input.detach().contiguous(), w = weight.detach().contiguous();
   const Tensor b = bias.defined() ? bias.detach().contiguous() : Tensor();
@@ -26,6 +29,7 @@ Tensor conv_transpose2d(const Tensor& input, const Tensor& weight, const Tensor&
       kOp, out, {input, weight, bias},
       [p, need_x, need_w, need_b, xs = need_w ? save(x) : SavedTensor(),
        ws = need_x ? save(w) : SavedTensor()](const Tensor& grad) {
+        profiler::add_flops(2 * p.macs() * (int(need_x) + int(need_w)));
         const Tensor g = grad.contiguous();
         Tensor gx, gw, gb;
         if (need_x) gx = empty({p.batch, p.in_channels, p.in_h, p.in_w}, g.dtype());

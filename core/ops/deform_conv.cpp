@@ -4,6 +4,7 @@
 #include "core/check.h"
 #include "core/kernels/deform_conv2d.h"
 #include "core/ops/conv_geometry.h"
+#include "core/profiler.h"
 
 namespace depthmot::core {
 namespace {
@@ -52,7 +53,9 @@ T* out_ptr(const Tensor& t) {
 
 Tensor deform_conv2d(const Tensor& input, const Tensor& offset, const Tensor& mask, const Tensor& weight,
                      const Tensor& bias, const Conv2dOptions& options) {
+  DM_PROFILE_OP("deform_conv2d");
   const kernels::ConvGeometry p = check_deform(input, offset, mask, weight, bias, options);
+  profiler::add_flops(2 * p.macs());
   const Tensor x = plain(input), off = plain(offset), m = plain(mask), w = plain(weight), b = plain(bias);
   Tensor out = empty({p.batch, p.out_channels, p.out_h, p.out_w}, input.dtype());
   dispatch_floating(input.dtype(), kOp, [&](auto tag) {
@@ -69,6 +72,7 @@ Tensor deform_conv2d(const Tensor& input, const Tensor& offset, const Tensor& ma
   auto keep = [&](const Tensor& t) { return need_samples ? save(t) : SavedTensor(); };
   return record(kOp, out, {input, offset, mask, weight, bias},
                 [p, need, xs = keep(x), offs = keep(off), ms = keep(m), ws = keep(w)](const Tensor& grad) {
+                  profiler::add_flops(2 * p.macs() * (int(need.x) + int(need.w)));
                   const Tensor g = grad.contiguous();
                   auto make = [&](bool needed, const Shape& sizes) {
                     return needed ? empty(sizes, g.dtype()) : Tensor();

@@ -7,6 +7,7 @@
 #include "core/autograd/node.h"
 #include "core/check.h"
 #include "core/kernels/index.h"
+#include "core/profiler.h"
 
 namespace depthmot::core {
 namespace {
@@ -105,6 +106,7 @@ std::pair<int64_t, int64_t> outer_inner(const Shape& sizes, int64_t d) {
 }  // namespace
 
 Tensor gather(const Tensor& x, int64_t dim, const Tensor& index) {
+  DM_PROFILE_OP("gather");
   check_index_dtype(index, "gather");
   DM_CHECK(std::max<int64_t>(x.dim(), 1) == std::max<int64_t>(index.dim(), 1), "gather",
            "expected an index with as many dims as the input ", x.sizes(), ", got ", index.sizes());
@@ -124,6 +126,7 @@ Tensor gather(const Tensor& x, int64_t dim, const Tensor& index) {
 }
 
 Tensor scatter_add(const Tensor& x, int64_t dim, const Tensor& index, const Tensor& src) {
+  DM_PROFILE_OP("scatter_add");
   check_index_dtype(index, "scatter_add");
   DM_CHECK(x.dtype() == src.dtype(), "scatter_add", "expected x and src of one dtype, got ",
            dtype_name(x.dtype()), " and ", dtype_name(src.dtype()));
@@ -161,6 +164,7 @@ Tensor scatter_add(const Tensor& x, int64_t dim, const Tensor& index, const Tens
 }
 
 Tensor index_select(const Tensor& x, int64_t dim, const Tensor& index) {
+  DM_PROFILE_OP("index_select");
   check_index_dtype(index, "index_select");
   DM_CHECK(index.dim() <= 1, "index_select", "expected a 1-D int64 index, got ", index.sizes());
   const int64_t d = wrap_dim(dim, x.dim(), "index_select");

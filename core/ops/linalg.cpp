@@ -8,6 +8,7 @@
 #include "core/check.h"
 #include "core/kernels/gemm.h"
 #include "core/ops/elementwise.h"
+#include "core/profiler.h"
 
 namespace depthmot::core {
 namespace {
@@ -73,6 +74,7 @@ Tensor product(const Tensor& a, const Tensor& b) {
   p.b_col_stride = b.stride(-1);
   p.c_row_stride = n;
   p.c_col_stride = 1;
+  profiler::add_flops(2.0 * double(count) * double(m) * double(n) * double(k));
   dispatch_floating(a.dtype(), "matmul", [&](auto tag) {
     using T = decltype(tag);
     kernels::gemm_batched<T>(p, count, a.data<T>(), ao.data(), b.data<T>(), bo.data(), out.data<T>(),
@@ -99,6 +101,7 @@ Tensor product_op(const char* name, const Tensor& a, const Tensor& b) {
 }  // namespace
 
 Tensor matmul(const Tensor& a, const Tensor& b) {
+  DM_PROFILE_OP("matmul");
   check_operands("matmul", a, b);
   DM_CHECK(a.dim() >= 1 && b.dim() >= 1, "matmul", "expected tensors with at least 1 dim, got ", a.sizes(),
            " and ", b.sizes());
@@ -130,6 +133,7 @@ Tensor matmul(const Tensor& a, const Tensor& b) {
 }
 
 Tensor mm(const Tensor& a, const Tensor& b) {
+  DM_PROFILE_OP("mm");
   check_operands("mm", a, b);
   DM_CHECK(a.dim() == 2 && b.dim() == 2, "mm", "expected 2-D tensors, got ", a.sizes(), " and ", b.sizes());
   DM_CHECK(a.size(1) == b.size(0), "mm", "expected matching inner dims, got ", a.sizes(), " and ", b.sizes());
@@ -137,6 +141,7 @@ Tensor mm(const Tensor& a, const Tensor& b) {
 }
 
 Tensor bmm(const Tensor& a, const Tensor& b) {
+  DM_PROFILE_OP("bmm");
   check_operands("bmm", a, b);
   DM_CHECK(a.dim() == 3 && b.dim() == 3, "bmm", "expected 3-D tensors, got ", a.sizes(), " and ", b.sizes());
   DM_CHECK(a.size(0) == b.size(0), "bmm", "expected equal batch sizes, got ", a.sizes(), " and ", b.sizes());
@@ -146,6 +151,7 @@ Tensor bmm(const Tensor& a, const Tensor& b) {
 }
 
 Tensor linear(const Tensor& x, const Tensor& weight, const Tensor& bias) {
+  DM_PROFILE_OP("linear");
   DM_CHECK(x.defined() && weight.defined(), "linear",
            "expected defined input and weight, got an undefined one");
   DM_CHECK(weight.dim() == 2, "linear", "expected a 2-D weight [out, in], got ", weight.sizes());

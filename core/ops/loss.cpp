@@ -6,6 +6,7 @@
 #include "core/autograd/node.h"
 #include "core/check.h"
 #include "core/ops/softmax.h"
+#include "core/profiler.h"
 
 namespace depthmot::core {
 namespace {
@@ -129,11 +130,13 @@ Tensor nll_impl(const char* op, const Tensor& lp, const Tensor& target, int64_t 
 
 Tensor nll_loss(const Tensor& log_probs, const Tensor& target, int64_t ignore_index, Reduction reduction,
                 const Tensor& weight) {
+  DM_PROFILE_OP("nll_loss");
   return nll_impl("nll_loss", log_probs, target, ignore_index, reduction, weight);
 }
 
 Tensor cross_entropy(const Tensor& logits, const Tensor& target, int64_t ignore_index, Reduction reduction,
                      const Tensor& weight) {
+  DM_PROFILE_OP("cross_entropy");
   // Validate first so that errors name cross_entropy rather than log_softmax.
   check_loss_args("cross_entropy", logits, target, weight);
   return nll_impl("cross_entropy", log_softmax(logits, class_dim(logits)), target, ignore_index, reduction,

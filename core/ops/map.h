@@ -6,6 +6,7 @@
 
 #include "core/check.h"
 #include "core/kernels/elementwise.h"
+#include "core/profiler.h"
 #include "core/tensor.h"
 
 namespace depthmot::core::detail {
@@ -33,6 +34,7 @@ using result_t = std::conditional_t<std::is_same_v<R, bool> || std::is_same_v<R,
 /// out = f(x) elementwise; the result is T, or Bool when f returns bool.
 template <Types K = Types::Floating, class F>
 Tensor map1(const char* op, const Tensor& x, F f) {
+  DM_PROFILE_OP(op);
   return dispatch<K>(x.dtype(), op, [&](auto tag) {
     using T = decltype(tag);
     using R = result_t<decltype(f(T{})), T>;
@@ -46,6 +48,7 @@ Tensor map1(const char* op, const Tensor& x, F f) {
 /// out = f(a, b) with broadcasting; a and b must share a dtype.
 template <Types K = Types::Floating, class F>
 Tensor map2(const char* op, const Tensor& a, const Tensor& b, F f) {
+  DM_PROFILE_OP(op);
   DM_CHECK(a.dtype() == b.dtype(), op, "expected tensors of one dtype, got ", dtype_name(a.dtype()), " and ",
            dtype_name(b.dtype()));
   Shape sizes = broadcast_shapes(a.sizes(), b.sizes(), op);
@@ -66,6 +69,7 @@ Tensor map2(const char* op, const Tensor& a, const Tensor& b, F f) {
 /// (kernels::parallel_threshold): about 2 for exp, log and sigmoid, 4 for tanh, softplus and log_sigmoid.
 template <class F>
 Tensor vmap1(const char* op, const Tensor& x, F f, int64_t cost = 2) {
+  DM_PROFILE_OP(op);
   return dispatch_floating(x.dtype(), op, [&](auto tag) {
     using T = decltype(tag);
     Tensor out = empty(x.sizes(), dtype_of<T>());
@@ -82,6 +86,7 @@ Tensor vmap1(const char* op, const Tensor& x, F f, int64_t cost = 2) {
 /// out = f(a, b) with broadcasting, f generic over the value type as in vmap1; a and b share a dtype.
 template <class F>
 Tensor vmap2(const char* op, const Tensor& a, const Tensor& b, F f, int64_t cost = 2) {
+  DM_PROFILE_OP(op);
   DM_CHECK(a.dtype() == b.dtype(), op, "expected tensors of one dtype, got ", dtype_name(a.dtype()), " and ",
            dtype_name(b.dtype()));
   Shape sizes = broadcast_shapes(a.sizes(), b.sizes(), op);
@@ -102,6 +107,7 @@ Tensor vmap2(const char* op, const Tensor& a, const Tensor& b, F f, int64_t cost
 /// out = f(a, b, c) with broadcasting; a, b and c must share a dtype, except that `a` may be Bool.
 template <Types K = Types::Floating, class F>
 Tensor map3(const char* op, const Tensor& a, const Tensor& b, const Tensor& c, F f) {
+  DM_PROFILE_OP(op);
   DM_CHECK(b.dtype() == c.dtype() && (a.dtype() == b.dtype() || a.dtype() == DType::Bool), op,
            "expected tensors of one dtype, got ", dtype_name(a.dtype()), ", ", dtype_name(b.dtype()), " and ",
            dtype_name(c.dtype()));

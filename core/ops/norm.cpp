@@ -8,6 +8,7 @@
 #include "core/check.h"
 #include "core/kernels/batch_norm.h"
 #include "core/ops/elementwise.h"
+#include "core/profiler.h"
 
 namespace depthmot::core {
 namespace {
@@ -31,6 +32,7 @@ Tensor owned_f64(const Tensor& t) {
 
 Tensor batch_norm2d(const Tensor& x, const Tensor& weight, const Tensor& bias, const Tensor& running_mean,
                     const Tensor& running_var, bool training, double momentum, double eps) {
+  DM_PROFILE_OP("batch_norm2d");
   const char* op = "batch_norm2d";
   DM_CHECK(x.defined(), op, "expected a defined input, got an undefined one");
   DM_CHECK(x.dim() == 4, op, "expected a 4-D input [N, C, H, W], got ", x.sizes());
@@ -114,6 +116,7 @@ Tensor batch_norm2d(const Tensor& x, const Tensor& weight, const Tensor& bias, c
 FoldedConv fold_batch_norm(const Tensor& conv_weight, const Tensor& conv_bias, const Tensor& bn_weight,
                            const Tensor& bn_bias, const Tensor& running_mean, const Tensor& running_var,
                            double eps) {
+  DM_PROFILE_OP("fold_batch_norm");
   const char* op = "fold_batch_norm";
   DM_CHECK(conv_weight.defined() && running_mean.defined() && running_var.defined(), op,
            "expected a defined conv weight, running_mean and running_var, got an undefined one");

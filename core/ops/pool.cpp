@@ -3,6 +3,7 @@
 #include "core/autograd/node.h"
 #include "core/check.h"
 #include "core/kernels/pool2d.h"
+#include "core/profiler.h"
 
 namespace depthmot::core {
 namespace {
@@ -80,11 +81,13 @@ MaxPool2dResult max_pool2d_with_indices(const Tensor& x, const Pool2dOptions& op
 }
 
 Tensor max_pool2d(const Tensor& x, const Pool2dOptions& options) {
+  DM_PROFILE_OP("max_pool2d");
   return max_pool_impl(x, options, x.defined() && needs_grad({x})).values;
 }
 
 Tensor avg_pool2d(const Tensor& x, const Pool2dOptions& options, bool count_include_pad,
                   std::optional<int64_t> divisor_override) {
+  DM_PROFILE_OP("avg_pool2d");
   DM_CHECK(options.dilation[0] == 1 && options.dilation[1] == 1, "avg_pool2d",
            "expected dilation [1, 1] for average pooling, got dilation ", pair(options.dilation));
   kernels::Pool2dParams p = make_params("avg_pool2d", x, options);

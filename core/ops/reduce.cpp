@@ -5,6 +5,7 @@
 #include "core/check.h"
 #include "core/kernels/reduce.h"
 #include "core/ops/elementwise.h"
+#include "core/profiler.h"
 
 namespace depthmot::core {
 namespace {
@@ -128,6 +129,7 @@ ValuesIndices extremum_dim(const char* op, const Tensor& x, int64_t dim, bool ke
 }  // namespace
 
 Tensor sum(const Tensor& x, const std::vector<int64_t>& dims, bool keepdim) {
+  DM_PROFILE_OP("sum");
   Plan p = make_plan(x, dims, keepdim, "sum");
   Tensor out = sum_impl(x, p, 1.0);
   return record("sum", out, {x}, [sizes = x.sizes(), keep = p.keep_sizes](const Tensor& g) {
@@ -136,6 +138,7 @@ Tensor sum(const Tensor& x, const std::vector<int64_t>& dims, bool keepdim) {
 }
 
 Tensor mean(const Tensor& x, const std::vector<int64_t>& dims, bool keepdim) {
+  DM_PROFILE_OP("mean");
   DM_CHECK(is_floating(x.dtype()), "mean", "expected a float32 or float64 tensor, got ",
            dtype_name(x.dtype()));
   Plan p = make_plan(x, dims, keepdim, "mean");
@@ -147,37 +150,47 @@ Tensor mean(const Tensor& x, const std::vector<int64_t>& dims, bool keepdim) {
 }
 
 Tensor amax(const Tensor& x, const std::vector<int64_t>& dims, bool keepdim) {
+  DM_PROFILE_OP("amax");
   return extremum_values("amax", x, dims, keepdim, true);
 }
 Tensor amin(const Tensor& x, const std::vector<int64_t>& dims, bool keepdim) {
+  DM_PROFILE_OP("amin");
   return extremum_values("amin", x, dims, keepdim, false);
 }
 Tensor max(const Tensor& x) {
+  DM_PROFILE_OP("max");
   return extremum_values("max", x, {}, false, true);
 }
 Tensor min(const Tensor& x) {
+  DM_PROFILE_OP("min");
   return extremum_values("min", x, {}, false, false);
 }
 
 ValuesIndices max(const Tensor& x, int64_t dim, bool keepdim) {
+  DM_PROFILE_OP("max");
   return extremum_dim("max", x, dim, keepdim, true);
 }
 ValuesIndices min(const Tensor& x, int64_t dim, bool keepdim) {
+  DM_PROFILE_OP("min");
   return extremum_dim("min", x, dim, keepdim, false);
 }
 
 Tensor argmax(const Tensor& x, int64_t dim, bool keepdim) {
+  DM_PROFILE_OP("argmax");
   NoGradGuard guard;
   return extremum_dim("argmax", x, dim, keepdim, true).indices;
 }
 Tensor argmin(const Tensor& x, int64_t dim, bool keepdim) {
+  DM_PROFILE_OP("argmin");
   NoGradGuard guard;
   return extremum_dim("argmin", x, dim, keepdim, false).indices;
 }
 Tensor argmax(const Tensor& x) {
+  DM_PROFILE_OP("argmax");
   return argmax(x.detach().reshape({-1}), 0);
 }
 Tensor argmin(const Tensor& x) {
+  DM_PROFILE_OP("argmin");
   return argmin(x.detach().reshape({-1}), 0);
 }
 

@@ -6,6 +6,7 @@
 #include "core/check.h"
 #include "core/kernels/grid_sample.h"
 #include "core/kernels/upsample.h"
+#include "core/profiler.h"
 
 namespace depthmot::core {
 namespace {
@@ -83,26 +84,31 @@ Tensor bilinear(const Tensor& x, const kernels::UpsampleParams& p) {
 }  // namespace
 
 Tensor upsample_nearest2d(const Tensor& x, std::array<int64_t, 2> size) {
+  DM_PROFILE_OP("upsample_nearest2d");
   return nearest(x, sized_params("upsample_nearest2d", x, size));
 }
 
 Tensor upsample_nearest2d(const Tensor& x, double scale_h, double scale_w) {
+  DM_PROFILE_OP("upsample_nearest2d");
   return nearest(x, scaled_params("upsample_nearest2d", x, scale_h, scale_w));
 }
 
 Tensor upsample_bilinear2d(const Tensor& x, std::array<int64_t, 2> size, bool align_corners) {
+  DM_PROFILE_OP("upsample_bilinear2d");
   kernels::UpsampleParams p = sized_params("upsample_bilinear2d", x, size);
   p.align_corners = align_corners;
   return bilinear(x, p);
 }
 
 Tensor upsample_bilinear2d(const Tensor& x, double scale_h, double scale_w, bool align_corners) {
+  DM_PROFILE_OP("upsample_bilinear2d");
   kernels::UpsampleParams p = scaled_params("upsample_bilinear2d", x, scale_h, scale_w);
   p.align_corners = align_corners;
   return bilinear(x, p);
 }
 
 Tensor grid_sample(const Tensor& input, const Tensor& grid, GridPadding padding, bool align_corners) {
+  DM_PROFILE_OP("grid_sample");
   const char* op = "grid_sample";
   check_input(op, input);
   DM_CHECK(grid.defined(), op, "expected a defined grid, got an undefined one");

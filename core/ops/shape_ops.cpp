@@ -7,6 +7,7 @@
 #include "core/check.h"
 #include "core/kernels/index.h"
 #include "core/kernels/pad.h"
+#include "core/profiler.h"
 
 namespace depthmot::core {
 namespace {
@@ -79,6 +80,7 @@ std::vector<bool> requires_grad_flags(const std::vector<Tensor>& tensors) {
 }  // namespace
 
 Tensor cat(const std::vector<Tensor>& tensors, int64_t dim) {
+  DM_PROFILE_OP("cat");
   check_list(tensors, "cat");
   const Tensor* ref = nullptr;
   for (size_t i = 0; i < tensors.size(); ++i) {
@@ -110,6 +112,7 @@ Tensor cat(const std::vector<Tensor>& tensors, int64_t dim) {
 }
 
 Tensor stack(const std::vector<Tensor>& tensors, int64_t dim) {
+  DM_PROFILE_OP("stack");
   check_list(tensors, "stack");
   for (const Tensor& t : tensors)
     DM_CHECK(t.sizes() == tensors[0].sizes(), "stack", "expected tensors of one shape, got ",
@@ -290,6 +293,7 @@ Tensor pad_index(const Tensor& x, const std::vector<int64_t>& pads, PadMode mode
 }  // namespace
 
 Tensor pad(const Tensor& x, const std::vector<int64_t>& pads, PadMode mode, double value) {
+  DM_PROFILE_OP("pad");
   DM_CHECK(pads.size() % 2 == 0, "pad", "expected an even number of pad values, got ", pads.size());
   DM_CHECK(int64_t(pads.size()) <= 2 * x.dim(), "pad", "expected at most ", 2 * x.dim(),
            " pad values for input ", x.sizes(), ", got ", pads.size());

@@ -5,6 +5,7 @@
 #include "core/autograd/node.h"
 #include "core/check.h"
 #include "core/kernels/softmax.h"
+#include "core/profiler.h"
 
 namespace depthmot::core {
 namespace {
@@ -42,9 +43,11 @@ Tensor softmax_op(const char* op, const Tensor& x, int64_t dim, bool log) {
 }  // namespace
 
 Tensor softmax(const Tensor& x, int64_t dim) {
+  DM_PROFILE_OP("softmax");
   return softmax_op("softmax", x, dim, false);
 }
 Tensor log_softmax(const Tensor& x, int64_t dim) {
+  DM_PROFILE_OP("log_softmax");
   return softmax_op("log_softmax", x, dim, true);
 }
 
