@@ -1,0 +1,37 @@
+#pragma once
+// Winograd F(4x4, 3x3) convolution for float 3x3 stride-1 convolutions (AVX-512 only; raw pointers, no
+// autograd). Layouts as conv2d.h: input [N, C_in, H, W], weight [C_out, C_in, 3, 3] (OIHW), bias [C_out],
+// output [N, C_out, H_out, W_out], all contiguous.
+//
+// The output is cut into 4x4 tiles (6x6 input windows). Four tiles in a row make a "quad" (16 output
+// columns); four quads, from anywhere in the batch, fill the 16 vector lanes of a "group" (lane 4 j + i =
+// tile j of quad i, the order an in-register 4x4 transpose of the quads' rows gives). Per block of up to
+// 4 groups (64 tiles):
+//   input transform  V[36][C_in][slots]    = B^T d B per channel (masked loads at the borders),
+//   36 GEMMs         M[36][C_out][slots]   = U[36][C_out][C_in] x V (U = G g G^T, C_out padded to 6 k),
+//   output transform out = A^T m A + bias, optional ReLU, stored straight into NCHW (partial tiles masked).
+// Threads take contiguous runs of (block, output-channel chunk); every output element is computed by one
+// fixed sequence of operations, so results do not depend on the thread count.
+
+#include "core/kernels/conv2d.h"
+
+namespace depthmot::core::kernels {
+
+/// True when the Winograd path applies and is expected to be faster than conv2d_forward's direct path:
+/// AVX-512 build, 3x3 kernel, stride 1, dilation 1, groups 1, pads <= 2, and a shape where it measured
+/// faster (see the .cpp).
+bool conv2d_winograd_forward_applicable(const ConvGeometry& p);
+/// out = conv(input, weight) + bias (bias may be null), then max(out, 0) when relu. Requires the geometry
+/// conditions of conv2d_winograd_forward_applicable except the speed rule. With weight_id.id != 0 the
+/// transformed weights are cached across calls keyed by (id, version, offset) and the channel counts.
+void conv2d_winograd_forward(const ConvGeometry& p, const float* input, const float* weight,
+                             const float* bias, float* out, bool relu, const WeightIdentity& weight_id);
+/// True when conv2d_winograd_backward_input applies and is expected to be faster (same rules, on the
+/// transposed problem: grad_out -> grad_input).
+bool conv2d_winograd_backward_input_applicable(const ConvGeometry& p);
+/// grad_input (overwritten) of a 3x3 stride-1 conv: the Winograd convolution of grad_out with the weight
+/// flipped and its channels swapped, padded by 2 - pad.
+void conv2d_winograd_backward_input(const ConvGeometry& p, const float* grad_out, const float* weight,
+                                    float* grad_input);
+
+}  // namespace depthmot::core::kernels
