@@ -23,6 +23,7 @@ add_executable(depthmot_tests
   test_gemm.cpp
   test_pack.cpp
   test_conv2d.cpp
+  test_conv2d_winograd.cpp
   test_conv_transpose2d.cpp
   test_deform_conv2d.cpp
   test_batch_norm.cpp

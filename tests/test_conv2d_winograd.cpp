@@ -1,0 +1,215 @@
+#include <omp.h>
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "core/check.h"
+#include "core/core.h"
+#include "core/kernels/conv2d.h"
+#include "core/kernels/conv2d_winograd.h"
+
+using namespace depthmot::core;
+using kernels::ConvGeometry;
+using kernels::WeightIdentity;
+
+namespace {
+
+struct Case {
+  int64_t n, cin, cout, h, w, ph, pw;
+};
+
+ConvGeometry geometry(const Case& c) {
+  ConvGeometry p;
+  p.batch = c.n;
+  p.in_channels = c.cin;
+  p.out_channels = c.cout;
+  p.in_h = c.h;
+  p.in_w = c.w;
+  p.kernel_h = p.kernel_w = 3;
+  p.pad_h = c.ph;
+  p.pad_w = c.pw;
+  p.out_h = kernels::conv_output_size(c.h, 3, 1, c.ph, 1);
+  p.out_w = kernels::conv_output_size(c.w, 3, 1, c.pw, 1);
+  return p;
+}
+
+std::string describe(const Case& c) {
+  return str_cat("input [", c.n, ", ", c.cin, ", ", c.h, ", ", c.w, "] -> ", c.cout, " channels, pad (", c.ph,
+                 ", ", c.pw, ")");
+}
+
+std::vector<float> uniform_floats(size_t n, uint64_t seed) {
+  Generator gen(seed);
+  std::vector<float> v(n);
+  for (float& x : v) x = float(gen.uniform() * 2.0 - 1.0);
+  return v;
+}
+
+std::vector<double> to_double(const std::vector<float>& v) {
+  return {v.begin(), v.end()};
+}
+
+// F(4x4, 3x3) rounds more than a direct sum (its transforms scale values by up to ~10 before the products
+// are summed back), so the bound is relative to the output's scale: max |got - want| <= 1e-4 max |want| +
+// 1e-6.
+void require_close(const std::vector<float>& got, const std::vector<double>& want) {
+  REQUIRE(got.size() == want.size());
+  double err = 0.0, scale = 0.0;
+  bool finite = true;
+  for (size_t i = 0; i < got.size(); ++i) {
+    finite = finite && std::isfinite(got[i]);
+    err = std::max(err, std::abs(double(got[i]) - want[i]));
+    scale = std::max(scale, std::abs(want[i]));
+  }
+  REQUIRE(finite);
+  INFO("max error " << err << ", output scale " << scale);
+  REQUIRE(err <= 1e-4 * scale + 1e-6);
+}
+
+// Partial tiles (sizes not multiples of 4, images of one pixel), channel counts off the 6-row and
+// 16-lane blocks, batches whose quads share a vector group, every pad the path takes.
+const Case kCases[] = {
+    {1, 1, 1, 1, 1, 1, 1},  {1, 3, 5, 3, 5, 1, 1},    {2, 17, 33, 7, 9, 1, 1}, {1, 33, 17, 13, 6, 1, 1},
+    {2, 3, 1, 5, 3, 1, 1},  {1, 16, 32, 9, 21, 1, 1}, {2, 5, 7, 13, 37, 1, 1}, {1, 17, 6, 6, 5, 0, 0},
+    {2, 4, 9, 11, 8, 2, 2}, {1, 7, 13, 4, 17, 0, 2},  {1, 2, 3, 3, 3, 0, 0},   {2, 33, 40, 19, 34, 1, 1},
+};
+
+}  // namespace
+
+TEST_CASE("conv2d winograd: forward matches the float64 reference", "[conv2d][winograd]") {
+  uint64_t seed = 1;
+  for (const Case& c : kCases) {
+    const ConvGeometry p = geometry(c);
+    const auto x = uniform_floats(size_t(c.n * c.cin * c.h * c.w), seed++);
+    const auto wt = uniform_floats(size_t(c.cout * c.cin * 9), seed++);
+    const auto b = uniform_floats(size_t(c.cout), seed++);
+    const size_t out_size = size_t(p.batch * p.out_channels * p.out_h * p.out_w);
+    std::vector<double> want(out_size);
+    const auto xd = to_double(x), wd = to_double(wt), bd = to_double(b);
+    for (const bool bias : {false, true})
+      for (const bool relu : {false, true}) {
+        INFO(describe(c) << (bias ? " bias" : "") << (relu ? " relu" : ""));
+        kernels::conv2d_forward_ref<double>(p, xd.data(), wd.data(), bias ? bd.data() : nullptr, want.data());
+        if (relu)
+          for (double& v : want) v = std::max(v, 0.0);
+        std::vector<float> got(out_size, NAN);
+        kernels::conv2d_winograd_forward(p, x.data(), wt.data(), bias ? b.data() : nullptr, got.data(), relu,
+                                         {});
+        require_close(got, want);
+        if (relu) REQUIRE(*std::min_element(got.begin(), got.end()) >= 0.0f);
+      }
+  }
+}
+
+TEST_CASE("conv2d winograd: backward-input matches the float64 reference", "[conv2d][winograd]") {
+  uint64_t seed = 100;
+  for (const Case& c : kCases) {
+    INFO(describe(c));
+    const ConvGeometry p = geometry(c);
+    const auto gy = uniform_floats(size_t(p.batch * p.out_channels * p.out_h * p.out_w), seed++);
+    const auto wt = uniform_floats(size_t(c.cout * c.cin * 9), seed++);
+    std::vector<double> want(size_t(c.n * c.cin * c.h * c.w));
+    const auto gyd = to_double(gy), wd = to_double(wt);
+    kernels::conv2d_backward_input_ref<double>(p, gyd.data(), wd.data(), want.data());
+    std::vector<float> got(want.size(), NAN);
+    kernels::conv2d_winograd_backward_input(p, gy.data(), wt.data(), got.data());
+    require_close(got, want);
+  }
+}
+
+TEST_CASE("conv2d winograd: 1 and 2 threads give the same bits", "[conv2d][winograd]") {
+  // Several (block, channel chunk) work items, so two threads split them (and both transform a block).
+  const Case cases[] = {{2, 20, 40, 30, 37, 1, 1}, {1, 33, 64, 45, 70, 1, 1}, {2, 17, 33, 13, 29, 0, 2}};
+  for (const Case& c : cases) {
+    INFO(describe(c));
+    const ConvGeometry p = geometry(c);
+    const auto x = uniform_floats(size_t(c.n * c.cin * c.h * c.w), 7);
+    const auto wt = uniform_floats(size_t(c.cout * c.cin * 9), 8);
+    const auto b = uniform_floats(size_t(c.cout), 9);
+    const auto gy = uniform_floats(size_t(p.batch * p.out_channels * p.out_h * p.out_w), 10);
+    auto run = [&] {
+      std::vector<float> y(gy.size()), gx(x.size());
+      kernels::conv2d_winograd_forward(p, x.data(), wt.data(), b.data(), y.data(), true, {});
+      kernels::conv2d_winograd_backward_input(p, gy.data(), wt.data(), gx.data());
+      y.insert(y.end(), gx.begin(), gx.end());
+      return y;
+    };
+    const int threads = omp_get_max_threads();
+    omp_set_num_threads(1);
+    const std::vector<float> one = run();
+    omp_set_num_threads(std::max(2, threads));
+    const std::vector<float> two = run();
+    omp_set_num_threads(threads);
+    REQUIRE(one == two);
+  }
+}
+
+TEST_CASE("conv2d winograd: cached weights are reused only for the same identity", "[conv2d][winograd]") {
+  const Case c{1, 17, 33, 13, 6, 1, 1};
+  const ConvGeometry p = geometry(c);
+  const auto x = uniform_floats(size_t(c.n * c.cin * c.h * c.w), 20);
+  const auto w1 = uniform_floats(size_t(c.cout * c.cin * 9), 21);
+  const auto w2 = uniform_floats(size_t(c.cout * c.cin * 9), 22);
+  const auto b = uniform_floats(size_t(c.cout), 23);
+  const size_t out_size = size_t(p.batch * p.out_channels * p.out_h * p.out_w);
+  auto fwd = [&](const std::vector<float>& w, const WeightIdentity& id) {
+    std::vector<float> y(out_size);
+    kernels::conv2d_winograd_forward(p, x.data(), w.data(), b.data(), y.data(), false, id);
+    return y;
+  };
+  auto ref = [&](const std::vector<float>& w) {
+    std::vector<double> y(out_size);
+    const auto xd = to_double(x), wd = to_double(w), bd = to_double(b);
+    kernels::conv2d_forward_ref<double>(p, xd.data(), wd.data(), bd.data(), y.data());
+    return y;
+  };
+  const WeightIdentity id{0x5eed'0001, 1, 0};
+  const std::vector<float> uncached = fwd(w1, {}), first = fwd(w1, id), second = fwd(w1, id);
+  REQUIRE(first == uncached);
+  REQUIRE(second == first);
+  require_close(second, ref(w1));
+  // Same identity, other values: the cache answers (the caller promised equal identities mean equal
+  // values), which shows the second call above did not transform the weights again.
+  REQUIRE(fwd(w2, id) == first);
+  // A new version (or offset) is another entry.
+  const std::vector<float> bumped = fwd(w2, {id.id, 2, 0});
+  require_close(bumped, ref(w2));
+  REQUIRE(bumped == fwd(w2, {}));
+  require_close(fwd(w2, {id.id, 1, 64}), ref(w2));
+}
+
+TEST_CASE("conv2d winograd: applies only to 3x3 stride-1 ungrouped convolutions", "[conv2d][winograd]") {
+  ConvGeometry p = geometry({1, 64, 64, 152, 272, 1, 1});
+#if defined(__AVX512F__)
+  REQUIRE(kernels::conv2d_winograd_forward_applicable(p));
+  REQUIRE(kernels::conv2d_winograd_backward_input_applicable(p));
+#endif
+  auto rejected = [](ConvGeometry q) {
+    return !kernels::conv2d_winograd_forward_applicable(q) &&
+           !kernels::conv2d_winograd_backward_input_applicable(q);
+  };
+  ConvGeometry q = p;
+  q.stride_h = q.stride_w = 2;
+  q.out_h = 76;
+  q.out_w = 136;
+  REQUIRE(rejected(q));
+  q = p;
+  q.kernel_h = q.kernel_w = 5;
+  q.pad_h = q.pad_w = 2;
+  REQUIRE(rejected(q));
+  q = p;
+  q.dil_h = q.dil_w = 2;
+  q.pad_h = q.pad_w = 2;
+  REQUIRE(rejected(q));
+  q = p;
+  q.groups = 2;
+  REQUIRE(rejected(q));
+  q = p;
+  q.pad_h = q.pad_w = 3;
+  q.out_h = 156;
+  q.out_w = 276;
+  REQUIRE(rejected(q));
+}
