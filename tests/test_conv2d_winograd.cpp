@@ -181,11 +181,23 @@ TEST_CASE("conv2d winograd: cached weights are reused only for the same identity
   require_close(fwd(w2, {id.id, 1, 64}), ref(w2));
 }
 
-TEST_CASE("conv2d winograd: applies only to 3x3 stride-1 ungrouped convolutions", "[conv2d][winograd]") {
-  ConvGeometry p = geometry({1, 64, 64, 152, 272, 1, 1});
+TEST_CASE("conv2d winograd: applies only to 3x3 stride-1 ungrouped convolutions where it is faster",
+          "[conv2d][winograd]") {
+  const ConvGeometry p = geometry({1, 64, 64, 152, 272, 1, 1});
 #if defined(__AVX512F__)
-  REQUIRE(kernels::conv2d_winograd_forward_applicable(p));
-  REQUIRE(kernels::conv2d_winograd_backward_input_applicable(p));
+  for (const Case& c : {Case{1, 64, 64, 152, 272, 1, 1}, Case{1, 512, 512, 19, 34, 1, 1},
+                        Case{2, 64, 256, 80, 144, 1, 1}, Case{1, 8, 8, 152, 272, 0, 2}}) {
+    INFO(describe(c));
+    REQUIRE(kernels::conv2d_winograd_forward_applicable(geometry(c)));
+    REQUIRE(kernels::conv2d_winograd_backward_input_applicable(geometry(c)));
+  }
+  // Too few tile slots (8 x 8, 10 x 18 at batch 2: the weight transform is not amortised), too few
+  // reduction channels.
+  REQUIRE(!kernels::conv2d_winograd_forward_applicable(geometry({1, 64, 64, 8, 8, 1, 1})));
+  REQUIRE(!kernels::conv2d_winograd_forward_applicable(geometry({2, 512, 512, 10, 18, 1, 1})));
+  REQUIRE(!kernels::conv2d_winograd_forward_applicable(geometry({1, 4, 16, 152, 272, 1, 1})));
+  REQUIRE(kernels::conv2d_winograd_backward_input_applicable(geometry({1, 4, 16, 152, 272, 1, 1})));
+  REQUIRE(!kernels::conv2d_winograd_backward_input_applicable(geometry({1, 16, 4, 152, 272, 1, 1})));
 #endif
   auto rejected = [](ConvGeometry q) {
     return !kernels::conv2d_winograd_forward_applicable(q) &&

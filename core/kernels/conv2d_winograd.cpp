@@ -381,10 +381,21 @@ bool geometry_ok(const ConvGeometry& p) {
          p.out_h > 0 && p.out_w > 0 && p.batch > 0;
 }
 
+// The speed rule, for a correlation with k reduction channels producing a batch of h x w images. From
+// measurements against the direct kernels (1 thread, Zen 5; the uncached weight transform included):
+// below one full block of 64 tile slots the weight transform (36 k m floats) is not amortised, below
+// 6 pixels per slot (small or narrow images: quads of 4 tiles pad each tile row) the saved products do
+// not pay for the transforms, and below 8 reduction channels neither do they (4 -> 16: 1.15x).
+bool faster(int64_t batch, int64_t h, int64_t w, int64_t k) {
+  const int64_t quads = batch * ((h + 3) / 4) * (((w + 3) / 4 + 3) / 4);
+  const int64_t slots = (quads + 3) / 4 * kLanes;
+  return slots >= 64 && batch * h * w >= 6 * slots && k >= 8;
+}
+
 }  // namespace
 
 bool conv2d_winograd_forward_applicable(const ConvGeometry& p) {
-  return geometry_ok(p);
+  return geometry_ok(p) && faster(p.batch, p.out_h, p.out_w, p.in_channels);
 }
 
 void conv2d_winograd_forward(const ConvGeometry& p, const float* input, const float* weight,
@@ -415,7 +426,7 @@ void conv2d_winograd_forward(const ConvGeometry& p, const float* input, const fl
 }
 
 bool conv2d_winograd_backward_input_applicable(const ConvGeometry& p) {
-  return geometry_ok(p);
+  return geometry_ok(p) && faster(p.batch, p.in_h, p.in_w, p.out_channels);
 }
 
 void conv2d_winograd_backward_input(const ConvGeometry& p, const float* grad_out, const float* weight,

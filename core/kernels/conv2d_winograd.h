@@ -18,16 +18,17 @@
 namespace depthmot::core::kernels {
 
 /// True when the Winograd path applies and is expected to be faster than conv2d_forward's direct path:
-/// AVX-512 build, 3x3 kernel, stride 1, dilation 1, groups 1, pads <= 2, and a shape where it measured
-/// faster (see the .cpp).
+/// AVX-512 build, 3x3 kernel, stride 1, dilation 1, groups 1, pads <= 2, at least 8 input channels, and
+/// an output that fills at least 64 tile slots (4x4 tiles, rows of tiles padded to multiples of 4) with at
+/// least 6 output pixels per slot (e.g. 19 x 34 at batch 1, not 10 x 18 at batch 2).
 bool conv2d_winograd_forward_applicable(const ConvGeometry& p);
 /// out = conv(input, weight) + bias (bias may be null), then max(out, 0) when relu. Requires the geometry
-/// conditions of conv2d_winograd_forward_applicable except the speed rule. With weight_id.id != 0 the
+/// conditions of conv2d_winograd_forward_applicable (not its speed rule). With weight_id.id != 0 the
 /// transformed weights are cached across calls keyed by (id, version, offset) and the channel counts.
 void conv2d_winograd_forward(const ConvGeometry& p, const float* input, const float* weight,
                              const float* bias, float* out, bool relu, const WeightIdentity& weight_id);
-/// True when conv2d_winograd_backward_input applies and is expected to be faster (same rules, on the
-/// transposed problem: grad_out -> grad_input).
+/// True when conv2d_winograd_backward_input applies and is expected to be faster: the same rules on the
+/// transposed problem (grad_out's out_channels reduced, grad_input's in_h x in_w produced).
 bool conv2d_winograd_backward_input_applicable(const ConvGeometry& p);
 /// grad_input (overwritten) of a 3x3 stride-1 conv: the Winograd convolution of grad_out with the weight
 /// flipped and its channels swapped, padded by 2 - pad.
