@@ -12,6 +12,8 @@
 //   output transform out = A^T m A + bias, optional ReLU, stored straight into NCHW (partial tiles masked).
 // Threads take contiguous runs of (block, output-channel chunk); every output element is computed by one
 // fixed sequence of operations, so results do not depend on the thread count.
+// Rounding: the transforms scale values by up to ~100 before the products are summed back, so errors are
+// about 10x the direct path's (measured max |error| / max |output|: 7e-6 at 64 channels, 2e-5 at 512).
 
 #include "core/kernels/conv2d.h"
 
