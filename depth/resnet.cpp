@@ -8,6 +8,7 @@
 #include "core/ops/elementwise.h"
 #include "core/ops/reduce.h"
 #include "core/shape.h"
+#include "nn/fused.h"
 
 namespace depthmot::depth {
 
@@ -44,9 +45,8 @@ ResNetBasicBlock::ResNetBasicBlock(int64_t in, int64_t out, int64_t stride, core
 }
 
 Tensor ResNetBasicBlock::forward(const Tensor& x) {
-  Tensor out = core::relu(bn1->forward(conv1->forward(x)));
-  out = bn2->forward(conv2->forward(out));
-  return core::relu(out + (downsample ? downsample->forward(x) : x));
+  const Tensor out = nn::conv_bn_act(*conv1, *bn1, x, Tensor(), true);
+  return nn::conv_bn_act(*conv2, *bn2, out, downsample ? downsample->forward(x) : x, true);
 }
 
 ResNet::ResNet(const ResNetOptions& o) : nn::Module("ResNet") {
@@ -76,7 +76,7 @@ std::vector<Tensor> ResNet::forward_features(const Tensor& x) {
                                 ", H, W], got " + core::shape_str(x.sizes()));
   std::vector<Tensor> f;
   f.reserve(5);
-  f.push_back(core::relu(bn1->forward(conv1->forward(x))));
+  f.push_back(nn::conv_bn_act(*conv1, *bn1, x, Tensor(), true));
   f.push_back(layer1->forward(maxpool->forward(f.back())));
   f.push_back(layer2->forward(f.back()));
   f.push_back(layer3->forward(f.back()));

@@ -1,6 +1,7 @@
 add_library(nn STATIC
   module.cpp
   layers.cpp
+  fused.cpp
   seeded.cpp
   dla.cpp
 )

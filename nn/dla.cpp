@@ -8,6 +8,7 @@
 #include "core/ops/pool.h"
 #include "core/ops/shape_ops.h"
 #include "core/shape.h"
+#include "nn/fused.h"
 
 namespace depthmot::nn {
 
@@ -40,9 +41,8 @@ Tensor BasicBlock::forward(const Tensor& x) {
 }
 
 Tensor BasicBlock::forward(const Tensor& x, const Tensor& residual) {
-  Tensor out = core::relu(bn1->forward(conv1->forward(x)));
-  out = bn2->forward(conv2->forward(out));
-  return core::relu(out + residual);
+  const Tensor out = conv_bn_act(*conv1, *bn1, x, Tensor(), true);
+  return conv_bn_act(*conv2, *bn2, out, residual, true);
 }
 
 Root::Root(int64_t in, int64_t out, core::Generator* gen) : Module("Root") {
@@ -56,7 +56,7 @@ Tensor Root::forward(const std::vector<Tensor>& children) {
   if (channels != conv->weight.size(1))
     throw std::invalid_argument("[Root] expected children with " + std::to_string(conv->weight.size(1)) +
                                 " channels in total, got " + std::to_string(channels));
-  return core::relu(bn->forward(conv->forward(core::cat(children, 1))));
+  return conv_bn_act(*conv, *bn, core::cat(children, 1), Tensor(), true);
 }
 
 Tree::Tree(int64_t levels_, int64_t in, int64_t out, int64_t stride, bool level_root_, int64_t root_dim,
@@ -140,7 +140,7 @@ DeformConv::DeformConv(int64_t in, int64_t out, core::Generator* gen) : Module("
 }
 
 Tensor DeformConv::forward(const Tensor& x) {
-  return actf->forward(conv->forward(x));
+  return dcn_bn_relu(*conv, static_cast<BatchNorm2d&>(*(*actf)[0]), x);
 }
 
 IDAUp::IDAUp(int64_t o, const std::vector<int64_t>& channels, const std::vector<int64_t>& up_f,

@@ -12,6 +12,7 @@
 #include "core/ops/norm.h"
 #include "core/ops/pool.h"
 #include "core/ops/shape_ops.h"
+#include "nn/fused.h"
 
 namespace depthmot::nn {
 
@@ -78,6 +79,10 @@ Tensor Conv2d::forward(const Tensor& x) {
   return core::conv2d(x, weight, bias, options);
 }
 
+Tensor Conv2d::forward_relu(const Tensor& x) {
+  return core::conv2d_relu(x, weight, bias, options);
+}
+
 // ---- ConvTranspose2d -----------------------------------------------------------------------------------
 
 ConvTranspose2d::ConvTranspose2d(int64_t in_channels, int64_t out_channels, int64_t kernel,
@@ -138,8 +143,13 @@ BatchNorm2d::BatchNorm2d(int64_t channels, double eps, double momentum)
 }
 
 Tensor BatchNorm2d::forward(const Tensor& x) {
+  return forward_act(x, Tensor(), false);
+}
+
+Tensor BatchNorm2d::forward_act(const Tensor& x, const Tensor& residual, bool relu) {
   const bool training = is_training();
-  Tensor y = core::batch_norm2d(x, weight, bias, running_mean, running_var, training, momentum, eps);
+  Tensor y = core::batch_norm2d_act(x, weight, bias, running_mean, running_var, training, momentum, eps,
+                                    residual, relu);
   if (training) {
     core::NoGradGuard no_grad;
     num_batches_tracked.add_(core::scalar_tensor(1.0, DType::Int64));
@@ -178,11 +188,16 @@ DCN::DCN(int64_t in_channels, int64_t out_channels, int64_t kernel, int64_t stri
 }
 
 Tensor DCN::forward(const Tensor& x) {
+  return forward_with(x, weight, bias, false);
+}
+
+Tensor DCN::forward_with(const Tensor& x, const Tensor& w, const Tensor& b, bool relu) {
   const Tensor out = conv_offset_mask->forward(x);
   const std::vector<Tensor> parts = core::chunk(out, 3, 1);
   const Tensor offset = core::cat({parts[0], parts[1]}, 1);
   const Tensor mask = core::sigmoid(parts[2]);
-  return core::deform_conv2d(x, offset, mask, weight, bias, conv_options(stride, padding, dilation));
+  const Tensor y = core::deform_conv2d(x, offset, mask, w, b, conv_options(stride, padding, dilation));
+  return relu ? core::relu(y) : y;
 }
 
 // ---- Linear --------------------------------------------------------------------------------------------
@@ -262,8 +277,28 @@ Sequential::Sequential(std::vector<std::shared_ptr<Module>> modules) : Module("S
 }
 
 Tensor Sequential::forward(const Tensor& x) {
+  // Conv2d -> BatchNorm2d [-> ReLU], Conv2d -> ReLU and BatchNorm2d -> ReLU run fused (fused.h).
   Tensor y = x;
-  for (const auto& m : items_) y = m->forward(y);
+  const size_t n = items_.size();
+  auto is_relu = [&](size_t i) { return i < n && dynamic_cast<ReLU*>(items_[i].get()) != nullptr; };
+  for (size_t i = 0; i < n;) {
+    auto* conv = dynamic_cast<Conv2d*>(items_[i].get());
+    auto* bn = dynamic_cast<BatchNorm2d*>(items_[i].get());
+    auto* next_bn = conv && i + 1 < n ? dynamic_cast<BatchNorm2d*>(items_[i + 1].get()) : nullptr;
+    if (conv && next_bn) {
+      const bool relu = is_relu(i + 2);
+      y = conv_bn_act(*conv, *next_bn, y, Tensor(), relu);
+      i += relu ? 3 : 2;
+    } else if (conv && is_relu(i + 1)) {
+      y = conv->forward_relu(y);
+      i += 2;
+    } else if (bn && is_relu(i + 1)) {
+      y = bn->forward_act(y, Tensor(), true);
+      i += 2;
+    } else {
+      y = items_[i++]->forward(y);
+    }
+  }
   return y;
 }
 

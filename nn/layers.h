@@ -28,6 +28,13 @@ namespace depthmot::nn {
 /// groups.
 core::Conv2dOptions conv_options(int64_t stride, int64_t padding, int64_t dilation = 1, int64_t groups = 1);
 
+/// An eval-mode convolution with its BatchNorm folded in (core::fold_batch_norm), kept while the versions
+/// of the tensors it was folded from do not change (see fused.h).
+struct FoldCache {
+  std::vector<std::array<uint64_t, 3>> key;  // (storage id, version, offset) of each source tensor
+  Tensor weight, bias;
+};
+
 class Conv2d : public Module {
  public:
   Conv2d(int64_t in_channels, int64_t out_channels, std::array<int64_t, 2> kernel,
@@ -36,9 +43,12 @@ class Conv2d : public Module {
          bool bias = true, core::Generator* gen = nullptr)
       : Conv2d(in_channels, out_channels, {kernel, kernel}, options, bias, gen) {}
   Tensor forward(const Tensor& x) override;
+  /// relu(forward(x)) with the ReLU fused into the convolution.
+  Tensor forward_relu(const Tensor& x);
 
   Tensor weight, bias;  // [out, in / groups, kH, kW], [out] or undefined
   core::Conv2dOptions options;
+  FoldCache fold_cache;  // with a following BatchNorm2d in eval mode
 };
 
 struct ConvTranspose2dOptions {
@@ -67,6 +77,9 @@ class BatchNorm2d : public Module {
   /// Training mode: batch statistics, running statistics updated (unbiased variance), num_batches_tracked
   /// incremented; eval mode: running statistics.
   Tensor forward(const Tensor& x) override;
+  /// relu(forward(x) + residual) when relu, else forward(x) + residual (residual may be undefined), fused
+  /// into one pass (core::batch_norm2d_act).
+  Tensor forward_act(const Tensor& x, const Tensor& residual, bool relu);
 
   Tensor weight, bias, running_mean, running_var, num_batches_tracked;
   double eps, momentum;
@@ -80,10 +93,14 @@ class DCN : public Module {
   DCN(int64_t in_channels, int64_t out_channels, int64_t kernel = 3, int64_t stride = 1, int64_t padding = 1,
       int64_t dilation = 1, int64_t deformable_groups = 1, core::Generator* gen = nullptr);
   Tensor forward(const Tensor& x) override;
+  /// forward(x) with another weight and bias (the offsets and mask still from conv_offset_mask), then
+  /// ReLU when relu: the eval-mode DCN with a BatchNorm folded in.
+  Tensor forward_with(const Tensor& x, const Tensor& weight, const Tensor& bias, bool relu);
 
   Tensor weight, bias;  // [out, in, k, k], [out]
   std::shared_ptr<Conv2d> conv_offset_mask;
   int64_t stride, padding, dilation, deformable_groups;
+  FoldCache fold_cache;  // with a following BatchNorm2d in eval mode
 };
 
 class Linear : public Module {

@@ -28,6 +28,7 @@ add_executable(depthmot_tests
   test_deform_conv2d.cpp
   test_batch_norm.cpp
   test_profiler.cpp
+  test_fused.cpp
   test_pool.cpp
   test_resize.cpp
   test_pth.cpp

@@ -49,15 +49,20 @@ BnRun run_bn(const Tensor& x, const Tensor& w, const Tensor& b, const Tensor& g,
   for (int64_t c = 0; c < p.c; ++c) is[c] = 1.0 / std::sqrt(v[c] + 1e-5);
   const float* wp = w.defined() ? w.data<float>() : nullptr;
   r.y = empty(x.sizes());
-  (Ref ? kernels::batch_norm_forward_ref<float>
-       : kernels::batch_norm_forward<float>)(p, x.data<float>(), m, is, wp,
-                                             b.defined() ? b.data<float>() : nullptr, r.y.data<float>());
+  const float* bp = b.defined() ? b.data<float>() : nullptr;
+  if (Ref)
+    kernels::batch_norm_forward_ref<float>(p, x.data<float>(), m, is, wp, bp, r.y.data<float>());
+  else
+    kernels::batch_norm_forward<float>(p, x.data<float>(), m, is, wp, bp, r.y.data<float>());
   r.gx = empty(x.sizes());
   r.gw = empty({p.c});
   r.gb = empty({p.c});
-  (Ref ? kernels::batch_norm_backward_ref<float>
-       : kernels::batch_norm_backward<float>)(p, training, g.data<float>(), x.data<float>(), m, is, wp,
-                                              r.gx.data<float>(), r.gw.data<float>(), r.gb.data<float>());
+  if (Ref)
+    kernels::batch_norm_backward_ref<float>(p, training, g.data<float>(), x.data<float>(), m, is, wp,
+                                            r.gx.data<float>(), r.gw.data<float>(), r.gb.data<float>());
+  else
+    kernels::batch_norm_backward<float>(p, training, g.data<float>(), x.data<float>(), m, is, wp,
+                                        r.gx.data<float>(), r.gw.data<float>(), r.gb.data<float>());
   return r;
 }
 

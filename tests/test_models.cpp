@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "core/core.h"
+#include "core/kernels/conv2d.h"
 #include "depth/dla_depth.h"
 #include "nn/dla.h"
 #include "nn/seeded.h"
@@ -252,8 +253,17 @@ TEST_CASE("models: FairMOT DLA-34 training step matches PyTorch in float64 (BN b
 TEST_CASE("models: FairMOT DLA-34 training step in float32 is as close to PyTorch as float32 allows",
           "[models][fairmot][train]") {
   // BN batch statistics over 4 values per channel at level5 make this ill-conditioned: PyTorch float32 is
-  // up to 4e-2 (gradients) away from float64, so the limit is 3x PyTorch's own error.
-  fairmot_train(DType::Float32, 1e-5, 3.0);
+  // up to 4e-2 (gradients) away from float64, so the limit is 3x PyTorch's own error on the direct
+  // convolution kernels. The Winograd 3x3 path rounds about 10x more per layer (conv2d_winograd.h), which
+  // measured up to 3.2x PyTorch's error here: 5x for it.
+  SECTION("direct convolutions") {
+    core::kernels::set_winograd_enabled(false);
+    fairmot_train(DType::Float32, 1e-5, 3.0);
+    core::kernels::set_winograd_enabled(true);
+  }
+  SECTION("Winograd 3x3 convolutions") {
+    fairmot_train(DType::Float32, 1e-5, 5.0);
+  }
 }
 
 TEST_CASE("models: DepthMOT DLADepth matches PyTorch (seeded weights, eval)", "[models][depthmot]") {

@@ -14,15 +14,25 @@ int64_t plane_grain(const BatchNormParams& p) {
   return std::max<int64_t>(1, (int64_t(1) << 15) / std::max<int64_t>(p.hw, 1));
 }
 
-// sum(a) and sum(a * b) over one plane, each in double (vectorised, fixed order).
+// sum(a) and sum(a * b) over one plane, each in double (vectorised, fixed order); a counts only where
+// mask > 0 when mask is given.
 template <class T>
-void plane_sums(const T* a, const T* b, double shift, int64_t n, double& s1, double& s2) {
+void plane_sums(const T* a, const T* b, const T* mask, double shift, int64_t n, double& s1, double& s2) {
   double x1 = 0, x2 = 0;
+  if (mask) {
 #pragma omp simd reduction(+ : x1, x2)
-  for (int64_t j = 0; j < n; ++j) {
-    double g = double(a[j]);
-    x1 += g;
-    x2 += g * (double(b[j]) - shift);
+    for (int64_t j = 0; j < n; ++j) {
+      double g = mask[j] > 0 ? double(a[j]) : 0.0;
+      x1 += g;
+      x2 += g * (double(b[j]) - shift);
+    }
+  } else {
+#pragma omp simd reduction(+ : x1, x2)
+    for (int64_t j = 0; j < n; ++j) {
+      double g = double(a[j]);
+      x1 += g;
+      x2 += g * (double(b[j]) - shift);
+    }
   }
   s1 = x1;
   s2 = x2;
@@ -65,7 +75,7 @@ void batch_norm_stats(const BatchNormParams& p, const T* x, double* mean, double
 
 template <class T>
 void batch_norm_forward(const BatchNormParams& p, const T* x, const double* mean, const double* invstd,
-                        const T* weight, const T* bias, T* y) {
+                        const T* weight, const T* bias, T* y, const T* residual, bool relu) {
   parallel_for(p.n * p.c, plane_grain(p), [&](int64_t begin, int64_t end) {
     for (int64_t r = begin; r < end; ++r) {
       const int64_t c = r % p.c;
@@ -74,8 +84,26 @@ void batch_norm_forward(const BatchNormParams& p, const T* x, const double* mean
       const T b = bias ? bias[c] : T(0);
       const T* in = x + r * p.hw;
       T* out = y + r * p.hw;
+      const T* res = residual ? residual + r * p.hw : nullptr;
+      if (res && relu) {
 #pragma omp simd
-      for (int64_t j = 0; j < p.hw; ++j) out[j] = (in[j] - m) * s + b;
+        for (int64_t j = 0; j < p.hw; ++j) {
+          const T v = (in[j] - m) * s + b + res[j];
+          out[j] = v <= T(0) ? T(0) : v;
+        }
+      } else if (res) {
+#pragma omp simd
+        for (int64_t j = 0; j < p.hw; ++j) out[j] = (in[j] - m) * s + b + res[j];
+      } else if (relu) {
+#pragma omp simd
+        for (int64_t j = 0; j < p.hw; ++j) {
+          const T v = (in[j] - m) * s + b;
+          out[j] = v <= T(0) ? T(0) : v;
+        }
+      } else {
+#pragma omp simd
+        for (int64_t j = 0; j < p.hw; ++j) out[j] = (in[j] - m) * s + b;
+      }
     }
   });
 }
@@ -83,7 +111,7 @@ void batch_norm_forward(const BatchNormParams& p, const T* x, const double* mean
 template <class T>
 void batch_norm_backward(const BatchNormParams& p, bool training, const T* grad_out, const T* x,
                          const double* mean, const double* invstd, const T* weight, T* grad_x, T* grad_weight,
-                         T* grad_bias) {
+                         T* grad_bias, const T* relu_out) {
   const int64_t rows = p.n * p.c;
   const double m = double(p.n * p.hw);
   const bool need_sums = training ? grad_x || grad_weight || grad_bias : grad_weight || grad_bias;
@@ -92,7 +120,8 @@ void batch_norm_backward(const BatchNormParams& p, bool training, const T* grad_
     std::vector<double> s1(static_cast<size_t>(rows)), s2(static_cast<size_t>(rows));
     parallel_for(rows, plane_grain(p), [&](int64_t begin, int64_t end) {
       for (int64_t r = begin; r < end; ++r)
-        plane_sums(grad_out + r * p.hw, x + r * p.hw, mean[r % p.c], p.hw, s1[size_t(r)], s2[size_t(r)]);
+        plane_sums(grad_out + r * p.hw, x + r * p.hw, relu_out ? relu_out + r * p.hw : nullptr, mean[r % p.c],
+                   p.hw, s1[size_t(r)], s2[size_t(r)]);
     });
     for (int64_t r = 0; r < rows; ++r) {  // fixed order: deterministic whatever the thread count
       sum_g[size_t(r % p.c)] += s1[size_t(r)];
@@ -109,18 +138,32 @@ void batch_norm_backward(const BatchNormParams& p, bool training, const T* grad_
       const int64_t c = r % p.c;
       const double w = weight ? double(weight[c]) : 1.0;
       const T* g = grad_out + r * p.hw;
+      const T* mask = relu_out ? relu_out + r * p.hw : nullptr;
       T* gx = grad_x + r * p.hw;
       if (training) {
         // In double: the three terms cancel almost exactly when a channel has few values.
         const double mg = sum_g[size_t(c)] / m, k = invstd[c] * invstd[c] * sum_gx[size_t(c)] / m;
         const double mu = mean[c], sd = w * invstd[c];
         const T* in = x + r * p.hw;
+        if (mask) {
 #pragma omp simd
-        for (int64_t j = 0; j < p.hw; ++j) gx[j] = T((double(g[j]) - mg - (double(in[j]) - mu) * k) * sd);
+          for (int64_t j = 0; j < p.hw; ++j) {
+            const double gj = mask[j] > 0 ? double(g[j]) : 0.0;
+            gx[j] = T((gj - mg - (double(in[j]) - mu) * k) * sd);
+          }
+        } else {
+#pragma omp simd
+          for (int64_t j = 0; j < p.hw; ++j) gx[j] = T((double(g[j]) - mg - (double(in[j]) - mu) * k) * sd);
+        }
       } else {
         const T s = T(w * invstd[c]);
+        if (mask) {
 #pragma omp simd
-        for (int64_t j = 0; j < p.hw; ++j) gx[j] = g[j] * s;
+          for (int64_t j = 0; j < p.hw; ++j) gx[j] = mask[j] > 0 ? g[j] * s : T(0);
+        } else {
+#pragma omp simd
+          for (int64_t j = 0; j < p.hw; ++j) gx[j] = g[j] * s;
+        }
       }
     }
   });
@@ -190,11 +233,11 @@ void batch_norm_backward_ref(const BatchNormParams& p, bool training, const T* g
   template void batch_norm_stats<T>(const BatchNormParams&, const T*, double*, double*);                    \
   template void batch_norm_stats_ref<T>(const BatchNormParams&, const T*, double*, double*);                \
   template void batch_norm_forward<T>(const BatchNormParams&, const T*, const double*, const double*,       \
-                                      const T*, const T*, T*);                                              \
+                                      const T*, const T*, T*, const T*, bool);                              \
   template void batch_norm_forward_ref<T>(const BatchNormParams&, const T*, const double*, const double*,   \
                                           const T*, const T*, T*);                                          \
   template void batch_norm_backward<T>(const BatchNormParams&, bool, const T*, const T*, const double*,     \
-                                       const double*, const T*, T*, T*, T*);                                \
+                                       const double*, const T*, T*, T*, T*, const T*);                      \
   template void batch_norm_backward_ref<T>(const BatchNormParams&, bool, const T*, const T*, const double*, \
                                            const double*, const T*, T*, T*, T*);
 DM_INSTANTIATE(float)

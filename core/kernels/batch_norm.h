@@ -18,11 +18,12 @@ void batch_norm_stats(const BatchNormParams& p, const T* x, double* mean, double
 template <class T>
 void batch_norm_stats_ref(const BatchNormParams& p, const T* x, double* mean, double* var);
 
-/// y = (x - mean[c]) * invstd[c] * weight[c] + bias[c]; weight and bias may be null (1 and 0).
+/// y = (x - mean[c]) * invstd[c] * weight[c] + bias[c]; weight and bias may be null (1 and 0). Fused
+/// epilogue: + residual (same layout, may be null), then max(., 0) when relu (NaN stays NaN).
 /// y may alias x.
 template <class T>
 void batch_norm_forward(const BatchNormParams& p, const T* x, const double* mean, const double* invstd,
-                        const T* weight, const T* bias, T* y);
+                        const T* weight, const T* bias, T* y, const T* residual = nullptr, bool relu = false);
 template <class T>
 void batch_norm_forward_ref(const BatchNormParams& p, const T* x, const double* mean, const double* invstd,
                             const T* weight, const T* bias, T* y);
@@ -32,11 +33,12 @@ void batch_norm_forward_ref(const BatchNormParams& p, const T* x, const double* 
 ///   grad_x = w invstd (g - mean(g) - xhat mean(g xhat)),  xhat = (x - mean) invstd;
 /// otherwise they are constants (running statistics) and grad_x = w invstd g. In both modes
 /// grad_weight[c] = sum(g xhat) and grad_bias[c] = sum(g). weight may be null (1); any of grad_x,
-/// grad_weight and grad_bias may be null (not computed).
+/// grad_weight and grad_bias may be null (not computed). With relu_out (the output of a fused ReLU, same
+/// layout) grad_out counts only where relu_out > 0, as if ReLU's backward had run first.
 template <class T>
 void batch_norm_backward(const BatchNormParams& p, bool training, const T* grad_out, const T* x,
                          const double* mean, const double* invstd, const T* weight, T* grad_x, T* grad_weight,
-                         T* grad_bias);
+                         T* grad_bias, const T* relu_out = nullptr);
 template <class T>
 void batch_norm_backward_ref(const BatchNormParams& p, bool training, const T* grad_out, const T* x,
                              const double* mean, const double* invstd, const T* weight, T* grad_x,

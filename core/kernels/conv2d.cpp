@@ -3,7 +3,9 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <cstdlib>
 #include <cstring>
+#include <string_view>
 #include <vector>
 
 // GCC 12 reports a false -Wmaybe-uninitialized inside its own AVX-512 intrinsics (GCC bug 105593).
@@ -16,6 +18,7 @@
 #pragma GCC diagnostic pop
 
 #include "core/kernels/conv2d_cv.h"
+#include "core/kernels/conv2d_winograd.h"
 #include "core/kernels/loops.h"
 #include "core/kernels/pack.h"
 #include "core/kernels/sgemm.h"
@@ -752,20 +755,54 @@ void backward_weight_f32(const ConvGeometry& p, const float* input, const float*
 
 }  // namespace
 
+namespace {
+
+bool g_winograd = [] {
+  const char* v = std::getenv("DEPTHMOT_WINOGRAD");
+  return !(v && std::string_view(v) == "0");
+}();
+
+// out = max(out, 0) in place, keeping NaN (the epilogue of the paths without a fused one).
+void relu_inplace(float* out, int64_t n) {
+  parallel_for(n, 1 << 15, [&](int64_t begin, int64_t end) {
+    for (int64_t i = begin; i < end; ++i) out[i] = out[i] <= 0.0f ? 0.0f : out[i];
+  });
+}
+
+}  // namespace
+
+bool winograd_enabled() {
+  return g_winograd;
+}
+void set_winograd_enabled(bool enabled) {
+  g_winograd = enabled;
+}
+
 template <>
 void conv2d_forward<float>(const ConvGeometry& p, const float* input, const float* weight, const float* bias,
-                           float* out, const WeightIdentity& weight_id) {
-  if (conv2d_cv_forward_applicable(p)) return conv2d_cv_forward(p, input, weight, bias, out, weight_id);
-  forward_f32(p, input, weight, bias, out);
+                           float* out, const WeightIdentity& weight_id, bool relu) {
+  if (g_winograd && conv2d_winograd_forward_applicable(p))
+    return conv2d_winograd_forward(p, input, weight, bias, out, relu, weight_id);
+  if (conv2d_cv_forward_applicable(p)) {
+    conv2d_cv_forward(p, input, weight, bias, out, weight_id);
+  } else {
+    forward_f32(p, input, weight, bias, out);
+  }
+  if (relu) relu_inplace(out, p.batch * p.out_channels * p.out_h * p.out_w);
 }
 template <>
 void conv2d_forward<double>(const ConvGeometry& p, const double* input, const double* weight,
-                            const double* bias, double* out, const WeightIdentity&) {
+                            const double* bias, double* out, const WeightIdentity&, bool relu) {
   conv2d_forward_ref(p, input, weight, bias, out);
+  if (relu)
+    for (int64_t i = 0, n = p.batch * p.out_channels * p.out_h * p.out_w; i < n; ++i)
+      out[i] = out[i] <= 0.0 ? 0.0 : out[i];
 }
 template <>
 void conv2d_backward_input<float>(const ConvGeometry& p, const float* grad_out, const float* weight,
                                   float* grad_input) {
+  if (g_winograd && conv2d_winograd_backward_input_applicable(p))
+    return conv2d_winograd_backward_input(p, grad_out, weight, grad_input);
   if (conv2d_cv_backward_input_applicable(p))
     return conv2d_cv_backward_input(p, grad_out, weight, grad_input);
   backward_input_f32(p, grad_out, weight, grad_input);

@@ -24,6 +24,10 @@
 // a multiple of 32, the passes run the channel-vector kernels of conv2d_cv.h instead, which keep 32 channels
 // in the vector lanes and broadcast pixels straight from NCHW (faster on every DLA-34 / ResNet-18 layer
 // with such channel counts; see docs/benchmarks.md).
+// 3x3 stride-1 convolutions with enough channels and pixels run Winograd F(4x4, 3x3) instead, forward and
+// backward-input (conv2d_winograd.h: about 10x the direct path's rounding error, still ~1e-5 of the output
+// scale); set_winograd_enabled(false), or DEPTHMOT_WINOGRAD=0 in the environment, keeps every convolution
+// on the direct kernels.
 // double: the reference loops (used by the float64 gradchecks).
 
 #include <cstdint>
@@ -40,10 +44,15 @@ struct WeightIdentity {
   int64_t offset = 0;
 };
 
-/// out = conv(input, weight) + bias (bias may be null).
+/// out = conv(input, weight) + bias (bias may be null), then max(out, 0) when relu (NaN stays NaN).
 template <class T>
 void conv2d_forward(const ConvGeometry& p, const T* input, const T* weight, const T* bias, T* out,
-                    const WeightIdentity& weight_id = {});
+                    const WeightIdentity& weight_id = {}, bool relu = false);
+/// Whether 3x3 stride-1 float convolutions may take the Winograd path (default: on unless the environment
+/// has DEPTHMOT_WINOGRAD=0). Process-wide; not for use while convolutions run on other threads.
+bool winograd_enabled();
+void set_winograd_enabled(bool enabled);
+
 /// grad_input = d<out, grad_out>/d input (overwritten).
 template <class T>
 void conv2d_backward_input(const ConvGeometry& p, const T* grad_out, const T* weight, T* grad_input);

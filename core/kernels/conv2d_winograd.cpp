@@ -227,7 +227,7 @@ void output_transform_group(const WinoConv& w, const QuadOut* qo, const float* m
     at6(t[a], y);
     for (int b = 0; b < 4; ++b) {
       y[b] = _mm512_add_ps(y[b], bias);
-      if (w.relu) y[b] = _mm512_max_ps(y[b], zero);
+      if (w.relu) y[b] = _mm512_max_ps(zero, y[b]);  // NaN stays NaN, as torch.relu
     }
     transpose4(y, z);
     for (int i = 0; i < 4; ++i)

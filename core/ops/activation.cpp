@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "core/autograd/engine.h"
 #include "core/autograd/node.h"
 #include "core/kernels/vec_math.h"
 #include "core/ops/map.h"
@@ -37,13 +38,27 @@ Tensor tanh(const Tensor& x) {
   });
 }
 
+Tensor relu_backward(const Tensor& grad, const Tensor& output) {
+  return map2("relu_backward", grad, output, [](auto gv, auto y) { return y > 0 ? gv : decltype(gv)(0); });
+}
+
 Tensor relu(const Tensor& x) {
   DM_PROFILE_OP("relu");
   // !(v <= 0) rather than v > 0: NaN propagates, as in PyTorch.
   Tensor out = map1<detail::Types::Numeric>("relu", x, [](auto v) { return !(v <= 0) ? v : decltype(v)(0); });
-  return record("relu", out, {x}, [od = save(out)](const Tensor& g) {
-    return std::vector<Tensor>{
-        map2("relu_backward", g, od, [](auto gv, auto y) { return y > 0 ? gv : decltype(gv)(0); })};
+  return record("relu", out, {x},
+                [od = save(out)](const Tensor& g) { return std::vector<Tensor>{relu_backward(g, od)}; });
+}
+
+Tensor add_relu(const Tensor& a, const Tensor& b) {
+  DM_PROFILE_OP("add_relu");
+  Tensor out = map2<detail::Types::Floating>("add_relu", a, b, [](auto x, auto y) {
+    const auto v = x + y;
+    return !(v <= 0) ? v : decltype(v)(0);
+  });
+  return record("add_relu", out, {a, b}, [od = save(out), sa = a.sizes(), sb = b.sizes()](const Tensor& g) {
+    const Tensor m = relu_backward(g, od);
+    return std::vector<Tensor>{sum_to(m, sa), sum_to(m, sb)};
   });
 }
 

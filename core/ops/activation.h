@@ -8,6 +8,10 @@ namespace depthmot::core {
 Tensor sigmoid(const Tensor& x);
 Tensor tanh(const Tensor& x);
 Tensor relu(const Tensor& x);
+/// relu(a + b) in one pass (broadcasting as add; floating types).
+Tensor add_relu(const Tensor& a, const Tensor& b);
+/// ReLU's backward from its output: grad where output > 0, else 0. Records nothing.
+Tensor relu_backward(const Tensor& grad, const Tensor& output);
 /// x if x > 0 else alpha * (exp(x) - 1).
 Tensor elu(const Tensor& x, double alpha = 1.0);
 /// log(sigmoid(x)), computed stably.

@@ -22,5 +22,9 @@ struct Conv2dOptions {
 /// twice (the backward is not itself recorded).
 Tensor conv2d(const Tensor& input, const Tensor& weight, const Tensor& bias = Tensor(),
               const Conv2dOptions& options = {});
+/// relu(conv2d(input, weight, bias, options)) in one pass: the ReLU is the convolution's epilogue (one
+/// output written once; NaN stays NaN as in torch.relu). Same gradients as the two ops.
+Tensor conv2d_relu(const Tensor& input, const Tensor& weight, const Tensor& bias = Tensor(),
+                   const Conv2dOptions& options = {});
 
 }  // namespace depthmot::core

@@ -7,6 +7,7 @@
 #include "core/autograd/node.h"
 #include "core/check.h"
 #include "core/kernels/batch_norm.h"
+#include "core/ops/activation.h"
 #include "core/ops/elementwise.h"
 #include "core/profiler.h"
 
@@ -30,10 +31,12 @@ Tensor owned_f64(const Tensor& t) {
 
 }  // namespace
 
-Tensor batch_norm2d(const Tensor& x, const Tensor& weight, const Tensor& bias, const Tensor& running_mean,
-                    const Tensor& running_var, bool training, double momentum, double eps) {
-  DM_PROFILE_OP("batch_norm2d");
-  const char* op = "batch_norm2d";
+namespace {
+
+Tensor batch_norm_impl(const char* op, const Tensor& x, const Tensor& weight, const Tensor& bias,
+                       const Tensor& running_mean, const Tensor& running_var, bool training, double momentum,
+                       double eps, const Tensor& residual, bool relu) {
+  DM_PROFILE_OP(op);
   DM_CHECK(x.defined(), op, "expected a defined input, got an undefined one");
   DM_CHECK(x.dim() == 4, op, "expected a 4-D input [N, C, H, W], got ", x.sizes());
   DM_CHECK(is_floating(x.dtype()), op, "expected a float32 or float64 tensor, got ", dtype_name(x.dtype()));
@@ -49,6 +52,11 @@ Tensor batch_norm2d(const Tensor& x, const Tensor& weight, const Tensor& bias, c
            "expected running_mean and running_var in eval mode, got neither");
   DM_CHECK(!training || m > 1, op, "expected more than 1 value per channel when training, got input ",
            x.sizes());
+  if (residual.defined()) {
+    DM_CHECK(residual.sizes() == x.sizes() && residual.dtype() == x.dtype(), op,
+             "expected a residual of the input's shape ", x.sizes(), " and dtype ", dtype_name(x.dtype()),
+             ", got ", residual.sizes(), " ", dtype_name(residual.dtype()));
+  }
 
   const Tensor xc = x.contiguous();
   const kernels::BatchNormParams p{x.size(0), c, x.size(2) * x.size(3)};
@@ -84,33 +92,59 @@ Tensor batch_norm2d(const Tensor& x, const Tensor& weight, const Tensor& bias, c
 
   const Tensor wc = weight.defined() ? weight.contiguous() : Tensor();
   const Tensor bc = bias.defined() ? bias.contiguous() : Tensor();
+  const Tensor rc = residual.defined() ? residual.contiguous() : Tensor();
   Tensor y = empty(x.sizes(), x.dtype());
   dispatch_floating(x.dtype(), op, [&](auto tag) {
     using T = decltype(tag);
     kernels::batch_norm_forward<T>(p, xc.data<T>(), mp, ip, wc.defined() ? wc.data<T>() : nullptr,
-                                   bc.defined() ? bc.data<T>() : nullptr, y.data<T>());
+                                   bc.defined() ? bc.data<T>() : nullptr, y.data<T>(),
+                                   rc.defined() ? rc.data<T>() : nullptr, relu);
   });
 
   const bool need_x = x.requires_grad(), need_w = weight.defined() && weight.requires_grad(),
-             need_b = bias.defined() && bias.requires_grad();
-  return record(
-      op, y, {x, weight, bias},
-      [xd = save(xc), wd = save(wc), mean, invstd, p, training, need_x, need_w, need_b](const Tensor& grad) {
-        const Tensor g = grad.contiguous();
-        const Tensor& xs = xd.get();
-        const Tensor& ws = wd.get();
-        Tensor gx = need_x ? empty(xs.sizes(), xs.dtype()) : Tensor();
-        Tensor gw = need_w ? empty({p.c}, xs.dtype()) : Tensor();
-        Tensor gb = need_b ? empty({p.c}, xs.dtype()) : Tensor();
-        dispatch_floating(xs.dtype(), "batch_norm2d_backward", [&](auto tag) {
-          using T = decltype(tag);
-          kernels::batch_norm_backward<T>(p, training, g.data<T>(), xs.data<T>(), mean.data<double>(),
-                                          invstd.data<double>(), ws.defined() ? ws.data<T>() : nullptr,
-                                          need_x ? gx.data<T>() : nullptr, need_w ? gw.data<T>() : nullptr,
-                                          need_b ? gb.data<T>() : nullptr);
-        });
-        return std::vector<Tensor>{gx, gw, gb};
-      });
+             need_b = bias.defined() && bias.requires_grad(),
+             need_r = residual.defined() && residual.requires_grad();
+  // The residual's gradient is the (ReLU-masked) output gradient itself; without one the mask is applied
+  // inside the kernel, so no masked copy is made.
+  const bool track = needs_grad({x, weight, bias, residual});
+  return record(op, y, {x, weight, bias, residual},
+                [xd = save(xc), wd = save(wc), yd = relu && track ? save(y) : SavedTensor(), mean, invstd, p,
+                 training, need_x, need_w, need_b, need_r](const Tensor& grad) {
+                  Tensor g = grad.contiguous();
+                  Tensor gr;
+                  if (need_r) g = gr = yd.defined() ? relu_backward(g, yd.get()) : g;
+                  const Tensor mask = yd.defined() && !need_r ? yd.get() : Tensor();
+                  const Tensor& xs = xd.get();
+                  const Tensor& ws = wd.get();
+                  Tensor gx = need_x ? empty(xs.sizes(), xs.dtype()) : Tensor();
+                  Tensor gw = need_w ? empty({p.c}, xs.dtype()) : Tensor();
+                  Tensor gb = need_b ? empty({p.c}, xs.dtype()) : Tensor();
+                  dispatch_floating(xs.dtype(), "batch_norm2d_backward", [&](auto tag) {
+                    using T = decltype(tag);
+                    kernels::batch_norm_backward<T>(
+                        p, training, g.data<T>(), xs.data<T>(), mean.data<double>(), invstd.data<double>(),
+                        ws.defined() ? ws.data<T>() : nullptr, need_x ? gx.data<T>() : nullptr,
+                        need_w ? gw.data<T>() : nullptr, need_b ? gb.data<T>() : nullptr,
+                        mask.defined() ? mask.data<T>() : nullptr);
+                  });
+                  return std::vector<Tensor>{gx, gw, gb, gr};
+                });
+}
+
+}  // namespace
+
+Tensor batch_norm2d(const Tensor& x, const Tensor& weight, const Tensor& bias, const Tensor& running_mean,
+                    const Tensor& running_var, bool training, double momentum, double eps) {
+  return batch_norm_impl("batch_norm2d", x, weight, bias, running_mean, running_var, training, momentum, eps,
+                         Tensor(), false);
+}
+
+Tensor batch_norm2d_act(const Tensor& x, const Tensor& weight, const Tensor& bias, const Tensor& running_mean,
+                        const Tensor& running_var, bool training, double momentum, double eps,
+                        const Tensor& residual, bool relu) {
+  return batch_norm_impl(relu ? (residual.defined() ? "batch_norm2d_add_relu" : "batch_norm2d_relu")
+                              : (residual.defined() ? "batch_norm2d_add" : "batch_norm2d"),
+                         x, weight, bias, running_mean, running_var, training, momentum, eps, residual, relu);
 }
 
 FoldedConv fold_batch_norm(const Tensor& conv_weight, const Tensor& conv_bias, const Tensor& bn_weight,

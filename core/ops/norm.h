@@ -20,6 +20,14 @@ namespace depthmot::core {
 Tensor batch_norm2d(const Tensor& x, const Tensor& weight, const Tensor& bias, const Tensor& running_mean,
                     const Tensor& running_var, bool training, double momentum = 0.1, double eps = 1e-5);
 
+/// batch_norm2d with a fused epilogue: relu(batch_norm2d(x, ...) + residual) when relu, else
+/// batch_norm2d(x, ...) + residual; residual (x's shape and dtype) may be undefined. One pass over the
+/// activation forward and one backward (the ReLU mask is applied inside the backward kernel), with the
+/// gradients of the unfused ops (residual included).
+Tensor batch_norm2d_act(const Tensor& x, const Tensor& weight, const Tensor& bias, const Tensor& running_mean,
+                        const Tensor& running_var, bool training, double momentum, double eps,
+                        const Tensor& residual, bool relu);
+
 /// A convolution's parameters: weight [C_out, C_in / groups, kH, kW] (OIHW) and bias [C_out].
 struct FoldedConv {
   Tensor weight, bias;
