@@ -315,6 +315,18 @@ def cmd_best(args):
 MODEL_GMAC = {"fairmot-dla34": 90.16, "depthmot-dla34": 128.30}  # at 1088x608, batch 1 (as depthmot-bench)
 
 
+def replace_dcn_by_conv(torch, torch_models, model):
+    """The compute-bound anchor: every DCN becomes a plain 3x3 convolution with its weight and bias."""
+    for module in model.modules():
+        if isinstance(module, torch_models.DeformConv):
+            dcn = module.conv
+            conv = torch.nn.Conv2d(dcn.weight.shape[1], dcn.weight.shape[0], 3, 1, 1, bias=True)
+            with torch.no_grad():
+                conv.weight.copy_(dcn.weight)
+                conv.bias.copy_(dcn.bias)
+            module.conv = conv
+
+
 def cmd_model(args):
     """Same protocol as `depthmot-bench model`: seeded weights, random input, median of runs after 2 warm-ups."""
     ensure_tunables()
@@ -329,6 +341,8 @@ def cmd_model(args):
     w, h = (int(v) for v in args.input_size.split("x"))
     model = torch_models.build_fairmot() if args.arch == "fairmot-dla34" else torch_models.build_depthmot()
     torch_models.fill_seeded(model, 1)
+    if args.dcn == "conv3x3":
+        replace_dcn_by_conv(torch, torch_models, model)
     model.train(args.backward)
     gen = torch.Generator().manual_seed(7)
     x = torch.rand(args.batch, 3, h, w, generator=gen)
@@ -364,11 +378,13 @@ def cmd_model(args):
     gflops = (3.0 if args.backward else 1.0) * 2 * macs / (med * 1e6)
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     kind = "forward+backward" if args.backward else "forward"
-    print(f"pytorch {torch.__version__} {args.arch} {args.input_size} batch {args.batch}, {args.threads} thread(s), "
-          f"{kind}: {med:.1f} ms (median of {args.runs}), {gflops:.1f} GFLOP/s, peak RSS {peak_mb:.0f} MB")
+    print(f"pytorch {torch.__version__} {args.arch} (DCN: {args.dcn}) {args.input_size} batch {args.batch}, "
+          f"{args.threads} thread(s), {kind}: {med:.1f} ms (median of {args.runs}), {gflops:.1f} GFLOP/s, "
+          f"peak RSS {peak_mb:.0f} MB")
     if args.json:
         write_atomically(args.json, json.dumps({
-            "framework": f"pytorch {torch.__version__}", "arch": args.arch, "input_size": args.input_size,
+            "framework": f"pytorch {torch.__version__}", "arch": args.arch, "dcn": args.dcn,
+            "input_size": args.input_size,
             "batch": args.batch, "threads": args.threads, "backward": args.backward, "ms": round(med, 3),
             "gflops": round(gflops, 2), "peak_rss_mb": round(peak_mb, 1)}) + "\n")
 
@@ -407,6 +423,9 @@ def main():
     d.add_argument("--backward", action="store_true", help="forward in training mode + backward")
     d.add_argument("--threads", type=positive(1), default=2, help="torch.set_num_threads (default 2)")
     d.add_argument("--runs", type=positive(1), default=7)
+    d.add_argument("--dcn", choices=["torchvision", "conv3x3"], default="torchvision",
+                   help="torchvision's deform_conv2d (what a PyTorch user gets), or every DCN replaced by a plain "
+                        "3x3 convolution (the compute-bound anchor)")
     d.add_argument("--json", help="also write the result to this file (atomically)")
     d.set_defaults(fn=cmd_model)
     args = parser.parse_args()

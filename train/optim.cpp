@@ -16,6 +16,10 @@
 
 namespace depthmot::train {
 
+namespace {
+constexpr int64_t kParallelElements = 1 << 15;  // below, a parallel region costs more than it saves
+}  // namespace
+
 using core::DType;
 using core::Tensor;
 
@@ -266,6 +270,8 @@ void Adam::step() {
       const T b1 = T(o.beta1), one_minus_b1 = T(1 - o.beta1);
       const T b2 = T(o.beta2), one_minus_b2 = T(1 - o.beta2);
       const T bc2 = T(bias_correction2_sqrt), eps = T(o.eps), neg_step = T(-step_size);
+      // Elements are independent: any split over threads gives the same result.
+#pragma omp parallel for schedule(static) if (n >= kParallelElements)
       for (int64_t j = 0; j < n; ++j) {
         T gj = gr[j];
         if (o.decoupled) {
@@ -321,6 +327,7 @@ void SGD::step() {
       T* buf = o.momentum != 0 ? slot.state["momentum_buffer"].data<T>() : nullptr;
       const T wd = T(group.weight_decay), mom = T(o.momentum), one_minus_damp = T(1 - o.dampening);
       const T neg_lr = T(-group.lr);
+#pragma omp parallel for schedule(static) if (n >= kParallelElements)
       for (int64_t j = 0; j < n; ++j) {
         T d = gr[j];
         if (group.weight_decay != 0) d = std::fma(p[j], wd, d);  // d_p.add(param, alpha=weight_decay)

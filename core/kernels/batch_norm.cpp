@@ -2,7 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <type_traits>
 #include <vector>
+
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
 
 #include "core/kernels/loops.h"
 
@@ -20,9 +25,24 @@ template <class T>
 void plane_sums(const T* a, const T* b, const T* mask, double shift, int64_t n, double& s1, double& s2) {
   double x1 = 0, x2 = 0;
   if (mask) {
-#pragma omp simd reduction(+ : x1, x2)
-    for (int64_t j = 0; j < n; ++j) {
-      double g = mask[j] > 0 ? double(a[j]) : 0.0;
+    int64_t j = 0;
+#if defined(__AVX512F__)
+    // GCC leaves the masked loop scalar and branchy (the mask is ~50 % random after a ReLU): by hand.
+    if constexpr (std::is_same_v<T, float>) {
+      __m512d v1 = _mm512_setzero_pd(), v2 = _mm512_setzero_pd();
+      const __m512d sh = _mm512_set1_pd(shift);
+      for (; j + 8 <= n; j += 8) {
+        const __mmask8 k = _mm256_cmp_ps_mask(_mm256_loadu_ps(mask + j), _mm256_setzero_ps(), _CMP_GT_OQ);
+        const __m512d g = _mm512_maskz_cvtps_pd(k, _mm256_loadu_ps(a + j));
+        v1 = _mm512_add_pd(v1, g);
+        v2 = _mm512_fmadd_pd(g, _mm512_sub_pd(_mm512_cvtps_pd(_mm256_loadu_ps(b + j)), sh), v2);
+      }
+      x1 = _mm512_reduce_add_pd(v1);
+      x2 = _mm512_reduce_add_pd(v2);
+    }
+#endif
+    for (; j < n; ++j) {
+      const double g = mask[j] > 0 ? double(a[j]) : 0.0;
       x1 += g;
       x2 += g * (double(b[j]) - shift);
     }
@@ -146,8 +166,23 @@ void batch_norm_backward(const BatchNormParams& p, bool training, const T* grad_
         const double mu = mean[c], sd = w * invstd[c];
         const T* in = x + r * p.hw;
         if (mask) {
-#pragma omp simd
-          for (int64_t j = 0; j < p.hw; ++j) {
+          int64_t j = 0;
+#if defined(__AVX512F__)
+          if constexpr (std::is_same_v<T, float>) {
+            const __m512d vmg = _mm512_set1_pd(mg), vk = _mm512_set1_pd(k), vmu = _mm512_set1_pd(mu),
+                          vsd = _mm512_set1_pd(sd);
+            for (; j + 8 <= p.hw; j += 8) {
+              const __mmask8 km =
+                  _mm256_cmp_ps_mask(_mm256_loadu_ps(mask + j), _mm256_setzero_ps(), _CMP_GT_OQ);
+              const __m512d gm = _mm512_maskz_cvtps_pd(km, _mm256_loadu_ps(g + j));
+              const __m512d xc = _mm512_sub_pd(_mm512_cvtps_pd(_mm256_loadu_ps(in + j)), vmu);
+              const __m512d r =
+                  _mm512_mul_pd(_mm512_sub_pd(_mm512_sub_pd(gm, vmg), _mm512_mul_pd(xc, vk)), vsd);
+              _mm256_storeu_ps(gx + j, _mm512_cvtpd_ps(r));
+            }
+          }
+#endif
+          for (; j < p.hw; ++j) {
             const double gj = mask[j] > 0 ? double(g[j]) : 0.0;
             gx[j] = T((gj - mg - (double(in[j]) - mu) * k) * sd);
           }
@@ -159,7 +194,10 @@ void batch_norm_backward(const BatchNormParams& p, bool training, const T* grad_
         const T s = T(w * invstd[c]);
         if (mask) {
 #pragma omp simd
-          for (int64_t j = 0; j < p.hw; ++j) gx[j] = mask[j] > 0 ? g[j] * s : T(0);
+          for (int64_t j = 0; j < p.hw; ++j) {
+            const T gj = g[j] * s;
+            gx[j] = mask[j] > T(0) ? gj : T(0);
+          }
         } else {
 #pragma omp simd
           for (int64_t j = 0; j < p.hw; ++j) gx[j] = g[j] * s;
