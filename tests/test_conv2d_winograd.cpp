@@ -13,7 +13,6 @@
 
 using namespace depthmot::core;
 using kernels::ConvGeometry;
-using kernels::WeightIdentity;
 
 namespace {
 
@@ -96,8 +95,7 @@ TEST_CASE("conv2d winograd: forward matches the float64 reference", "[conv2d][wi
         if (relu)
           for (double& v : want) v = std::max(v, 0.0);
         std::vector<float> got(out_size, NAN);
-        kernels::conv2d_winograd_forward(p, x.data(), wt.data(), bias ? b.data() : nullptr, got.data(), relu,
-                                         {});
+        kernels::conv2d_winograd_forward(p, x.data(), wt.data(), bias ? b.data() : nullptr, got.data(), relu);
         require_close(got, want);
         if (relu) REQUIRE(*std::min_element(got.begin(), got.end()) >= 0.0f);
       }
@@ -132,7 +130,7 @@ TEST_CASE("conv2d winograd: 1 and 2 threads give the same bits", "[conv2d][winog
     const auto gy = uniform_floats(size_t(p.batch * p.out_channels * p.out_h * p.out_w), 10);
     auto run = [&] {
       std::vector<float> y(gy.size()), gx(x.size());
-      kernels::conv2d_winograd_forward(p, x.data(), wt.data(), b.data(), y.data(), true, {});
+      kernels::conv2d_winograd_forward(p, x.data(), wt.data(), b.data(), y.data(), true);
       kernels::conv2d_winograd_backward_input(p, gy.data(), wt.data(), gx.data());
       y.insert(y.end(), gx.begin(), gx.end());
       return y;
@@ -145,40 +143,6 @@ TEST_CASE("conv2d winograd: 1 and 2 threads give the same bits", "[conv2d][winog
     omp_set_num_threads(threads);
     REQUIRE(one == two);
   }
-}
-
-TEST_CASE("conv2d winograd: cached weights are reused only for the same identity", "[conv2d][winograd]") {
-  const Case c{1, 17, 33, 13, 6, 1, 1};
-  const ConvGeometry p = geometry(c);
-  const auto x = uniform_floats(size_t(c.n * c.cin * c.h * c.w), 20);
-  const auto w1 = uniform_floats(size_t(c.cout * c.cin * 9), 21);
-  const auto w2 = uniform_floats(size_t(c.cout * c.cin * 9), 22);
-  const auto b = uniform_floats(size_t(c.cout), 23);
-  const size_t out_size = size_t(p.batch * p.out_channels * p.out_h * p.out_w);
-  auto fwd = [&](const std::vector<float>& w, const WeightIdentity& id) {
-    std::vector<float> y(out_size);
-    kernels::conv2d_winograd_forward(p, x.data(), w.data(), b.data(), y.data(), false, id);
-    return y;
-  };
-  auto ref = [&](const std::vector<float>& w) {
-    std::vector<double> y(out_size);
-    const auto xd = to_double(x), wd = to_double(w), bd = to_double(b);
-    kernels::conv2d_forward_ref<double>(p, xd.data(), wd.data(), bd.data(), y.data());
-    return y;
-  };
-  const WeightIdentity id{0x5eed'0001, 1, 0};
-  const std::vector<float> uncached = fwd(w1, {}), first = fwd(w1, id), second = fwd(w1, id);
-  REQUIRE(first == uncached);
-  REQUIRE(second == first);
-  require_close(second, ref(w1));
-  // Same identity, other values: the cache answers (the caller promised equal identities mean equal
-  // values), which shows the second call above did not transform the weights again.
-  REQUIRE(fwd(w2, id) == first);
-  // A new version (or offset) is another entry.
-  const std::vector<float> bumped = fwd(w2, {id.id, 2, 0});
-  require_close(bumped, ref(w2));
-  REQUIRE(bumped == fwd(w2, {}));
-  require_close(fwd(w2, {id.id, 1, 64}), ref(w2));
 }
 
 TEST_CASE("conv2d winograd: applies only to 3x3 stride-1 ungrouped convolutions where it is faster",

@@ -782,7 +782,7 @@ template <>
 void conv2d_forward<float>(const ConvGeometry& p, const float* input, const float* weight, const float* bias,
                            float* out, const WeightIdentity& weight_id, bool relu) {
   if (g_winograd && conv2d_winograd_forward_applicable(p))
-    return conv2d_winograd_forward(p, input, weight, bias, out, relu, weight_id);
+    return conv2d_winograd_forward(p, input, weight, bias, out, relu);
   if (conv2d_cv_forward_applicable(p)) {
     conv2d_cv_forward(p, input, weight, bias, out, weight_id);
   } else {

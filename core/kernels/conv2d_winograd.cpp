@@ -9,15 +9,14 @@
 #include <algorithm>
 #include <array>
 #include <cstdlib>
-#include <list>
 #include <memory>
-#include <mutex>
 #include <new>
 #include <vector>
 
 #include "core/kernels/loops.h"
 #include "core/kernels/sgemm.h"
 #include "core/kernels/simd.h"
+#include "core/storage.h"
 
 namespace depthmot::core::kernels {
 
@@ -290,50 +289,6 @@ size_t transformed_weight_floats(int64_t m, int64_t k) {
   return size_t(36 * row_blocks(m) * kRows * k);
 }
 
-// Transformed forward weights kept across calls for weights that do not change (inference), keyed by
-// the caller's WeightIdentity and the channel counts. Least recently used entries go past kCacheBytes.
-class TransformedWeightCache {
- public:
-  static constexpr size_t kCacheBytes = size_t(512) << 20;
-
-  const float* get(int64_t m, int64_t k, const WeightIdentity& id, const float* weight) {
-    const std::array<int64_t, 5> key{int64_t(id.id), int64_t(id.version), id.offset, m, k};
-    std::lock_guard<std::mutex> lock(mutex_);
-    for (auto it = entries_.begin(); it != entries_.end(); ++it)
-      if (it->key == key) {
-        entries_.splice(entries_.begin(), entries_, it);
-        return entries_.front().data.get();
-      }
-    Entry e{key, std::unique_ptr<float[], void (*)(void*)>(nullptr, std::free),
-            transformed_weight_floats(m, k) * 4};
-    e.data.reset(static_cast<float*>(std::aligned_alloc(64, (e.bytes + 63) / 64 * 64)));
-    if (!e.data) throw std::bad_alloc();
-    transform_weights(weight, m, k, false, e.data.get());
-    bytes_ += e.bytes;
-    entries_.push_front(std::move(e));
-    while (bytes_ > kCacheBytes && entries_.size() > 1) {
-      bytes_ -= entries_.back().bytes;
-      entries_.pop_back();
-    }
-    return entries_.front().data.get();
-  }
-
- private:
-  struct Entry {
-    std::array<int64_t, 5> key;
-    std::unique_ptr<float[], void (*)(void*)> data;
-    size_t bytes;
-  };
-  std::mutex mutex_;
-  std::list<Entry> entries_;
-  size_t bytes_ = 0;
-};
-
-TransformedWeightCache& weight_cache() {
-  static TransformedWeightCache* cache = new TransformedWeightCache();  // never destroyed (used until exit)
-  return *cache;
-}
-
 // Runs one correlation: work items (block of groups, chunk of output-channel row blocks), split over the
 // threads in contiguous runs; a thread transforms a block's input once for its consecutive items.
 void run(WinoConv w) {
@@ -394,21 +349,37 @@ bool faster(int64_t batch, int64_t h, int64_t w, int64_t k) {
 
 }  // namespace
 
+namespace {
+
+// Per-call transformed weights from the caching allocator: they go back to the pool that activations also
+// draw from, instead of a buffer of their own (up to 38 MB at 512 channels).
+struct PooledFloats {
+  float* data = nullptr;
+  size_t capacity = 0;
+  explicit PooledFloats(size_t n) {
+    if (n) data = static_cast<float*>(allocate(n * sizeof(float), &capacity));
+  }
+  ~PooledFloats() {
+    if (data) deallocate(data, capacity);
+  }
+  PooledFloats(const PooledFloats&) = delete;
+  PooledFloats& operator=(const PooledFloats&) = delete;
+};
+
+}  // namespace
+
 bool conv2d_winograd_forward_applicable(const ConvGeometry& p) {
   return geometry_ok(p) && faster(p.batch, p.out_h, p.out_w, p.in_channels);
 }
 
 void conv2d_winograd_forward(const ConvGeometry& p, const float* input, const float* weight,
-                             const float* bias, float* out, bool relu, const WeightIdentity& weight_id) {
+                             const float* bias, float* out, bool relu) {
+  // The weights are transformed on every call: it costs little beside the convolution, and keeping them
+  // for inference would hold 36 / 9 of the weights (~250 MB for DLA-34).
+  PooledFloats u(transformed_weight_floats(p.out_channels, p.in_channels));
+  transform_weights(weight, p.out_channels, p.in_channels, false, u.data);
   WinoConv w;
-  if (weight_id.id) {
-    w.u = weight_cache().get(p.out_channels, p.in_channels, weight_id, weight);
-  } else {
-    static thread_local Scratch u_buf;
-    float* u = u_buf.get(transformed_weight_floats(p.out_channels, p.in_channels));
-    transform_weights(weight, p.out_channels, p.in_channels, false, u);
-    w.u = u;
-  }
+  w.u = u.data;
   w.src = input;
   w.batch = p.batch;
   w.channels = p.in_channels;
@@ -431,11 +402,10 @@ bool conv2d_winograd_backward_input_applicable(const ConvGeometry& p) {
 
 void conv2d_winograd_backward_input(const ConvGeometry& p, const float* grad_out, const float* weight,
                                     float* grad_input) {
-  static thread_local Scratch u_buf;
-  float* u = u_buf.get(transformed_weight_floats(p.in_channels, p.out_channels));
-  transform_weights(weight, p.in_channels, p.out_channels, true, u);
+  PooledFloats u(transformed_weight_floats(p.in_channels, p.out_channels));
+  transform_weights(weight, p.in_channels, p.out_channels, true, u.data);
   WinoConv w;
-  w.u = u;
+  w.u = u.data;
   w.src = grad_out;
   w.batch = p.batch;
   w.channels = p.out_channels;
@@ -455,8 +425,7 @@ void conv2d_winograd_backward_input(const ConvGeometry& p, const float* grad_out
 bool conv2d_winograd_forward_applicable(const ConvGeometry&) {
   return false;
 }
-void conv2d_winograd_forward(const ConvGeometry&, const float*, const float*, const float*, float*, bool,
-                             const WeightIdentity&) {}
+void conv2d_winograd_forward(const ConvGeometry&, const float*, const float*, const float*, float*, bool) {}
 bool conv2d_winograd_backward_input_applicable(const ConvGeometry&) {
   return false;
 }

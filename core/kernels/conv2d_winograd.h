@@ -24,11 +24,11 @@ namespace depthmot::core::kernels {
 /// an output that fills at least 64 tile slots (4x4 tiles, rows of tiles padded to multiples of 4) with at
 /// least 6 output pixels per slot (e.g. 19 x 34 at batch 1, not 10 x 18 at batch 2).
 bool conv2d_winograd_forward_applicable(const ConvGeometry& p);
-/// out = conv(input, weight) + bias (bias may be null), then max(out, 0) when relu. Requires the geometry
-/// conditions of conv2d_winograd_forward_applicable (not its speed rule). With weight_id.id != 0 the
-/// transformed weights are cached across calls keyed by (id, version, offset) and the channel counts.
+/// out = conv(input, weight) + bias (bias may be null), then max(out, 0) when relu (NaN stays NaN).
+/// Requires the geometry conditions of conv2d_winograd_forward_applicable (not its speed rule). The
+/// weights are transformed on every call (into a block of the caching allocator).
 void conv2d_winograd_forward(const ConvGeometry& p, const float* input, const float* weight,
-                             const float* bias, float* out, bool relu, const WeightIdentity& weight_id);
+                             const float* bias, float* out, bool relu);
 /// True when conv2d_winograd_backward_input applies and is expected to be faster: the same rules on the
 /// transposed problem (grad_out's out_channels reduced, grad_input's in_h x in_w produced).
 bool conv2d_winograd_backward_input_applicable(const ConvGeometry& p);
