@@ -32,9 +32,9 @@ PoseParameters PoseDecoder::forward_pose(const Tensor& feature) {
     throw std::invalid_argument("[PoseDecoder] expected feature [B, " +
                                 std::to_string(squeeze->weight.size(1)) + ", h, w], got " +
                                 core::shape_str(feature.sizes()));
-  Tensor out = core::relu(squeeze->forward(feature));
-  out = core::relu(pose_0->forward(out));
-  out = core::relu(pose_1->forward(out));
+  Tensor out = squeeze->forward_relu(feature);
+  out = pose_0->forward_relu(out);
+  out = pose_1->forward_relu(out);
   out = pose_2->forward(out);
   out = core::mean(core::mean(out, {3}), {2});  // PyTorch: out.mean(3).mean(2)
   out = 0.01 * out.view({-1, num_frames, 1, 6});

@@ -68,13 +68,17 @@ Tensor elu(const Tensor& x, double alpha) {
     using V = decltype(v);
     return vec::select(v > V(0.0f), v, V(alpha) * vec::expm1(v));
   });
-  return record("elu", out, {x}, [xd = save(x), od = save(out), alpha](const Tensor& g) {
-    Tensor gx = detail::map3("elu_backward", xd, g, od, [alpha](auto v, auto gv, auto y) {
-      using T = decltype(v);
-      return v > 0 ? gv : gv * (y + T(alpha));
-    });
-    return std::vector<Tensor>{gx};
-  });
+  // With alpha > 0, y > 0 exactly where x > 0, so only the output is kept (not the input as well).
+  const bool from_output = alpha > 0;
+  return record("elu", out, {x},
+                [xd = from_output ? SavedTensor() : save(x), od = save(out), alpha](const Tensor& g) {
+                  const Tensor& sign = xd.defined() ? xd.get() : od.get();
+                  Tensor gx = detail::map3("elu_backward", sign, g, od, [alpha](auto v, auto gv, auto y) {
+                    using T = decltype(v);
+                    return v > 0 ? gv : gv * (y + T(alpha));
+                  });
+                  return std::vector<Tensor>{gx};
+                });
 }
 
 Tensor log_sigmoid(const Tensor& x) {
