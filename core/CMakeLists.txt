@@ -32,6 +32,7 @@ add_library(core STATIC
   kernels/conv2d_winograd.cpp
   kernels/conv_transpose2d.cpp
   kernels/deform_conv2d.cpp
+  kernels/deform_conv2d_ref.cpp
   kernels/batch_norm.cpp
   kernels/pool2d.cpp
   kernels/upsample.cpp
