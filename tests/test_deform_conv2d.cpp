@@ -1,7 +1,10 @@
+#include <omp.h>
+
 #include <catch2/catch.hpp>
 
 #include <algorithm>
 #include <cmath>
+#include <type_traits>
 #include <vector>
 
 #include "core/core.h"
@@ -69,6 +72,22 @@ void require_close(const std::vector<float>& a, const std::vector<float>& b, con
   }
   INFO(what << ": max |a - b| = " << diff << ", max |b| = " << scale);
   REQUIRE(diff <= rtol * scale + atol);
+}
+
+template <class T>
+void require_close_t(const std::vector<T>& a, const std::vector<T>& b, const char* what) {
+  if constexpr (std::is_same_v<T, float>) {
+    require_close(a, b, what);
+  } else {
+    REQUIRE(a.size() == b.size());
+    double diff = 0, scale = 0;
+    for (size_t i = 0; i < a.size(); ++i) {
+      diff = std::max(diff, std::abs(a[i] - b[i]));
+      scale = std::max(scale, std::abs(b[i]));
+    }
+    INFO(what << ": max |a - b| = " << diff << ", max |b| = " << scale);
+    REQUIRE(diff <= 1e-12 * scale + 1e-14);
+  }
 }
 
 double max_abs_diff(const Tensor& a, const Tensor& b) {
@@ -141,6 +160,134 @@ TEST_CASE("deform_conv2d: fast kernels match the reference", "[deform_conv2d]") 
       REQUIRE(only == gw);
     }
   }
+}
+
+namespace {
+
+// Everything the fast kernels compute for one problem.
+template <class T>
+struct Results {
+  std::vector<T> y, gx, goff, gm, gw, gb;
+  bool operator==(const Results&) const = default;
+};
+
+template <class T>
+struct Problem {
+  ConvGeometry p;
+  std::vector<T> x, w, b, gy, off, m;
+  bool with_mask = true, relu = false;
+
+  Problem(const Case& c, bool mask, bool relu_, Generator& gen)
+      : p(geometry_of(c)), with_mask(mask), relu(relu_) {
+    const int64_t kk = c.kh * c.kw, np = p.out_h * p.out_w;
+    x = uniform<T>(c.n * c.c_in * c.h * c.w, -1, 1, gen);
+    w = uniform<T>(c.c_out * (c.c_in / c.groups) * kk, -1, 1, gen);
+    b = uniform<T>(c.c_out, -1, 1, gen);
+    gy = uniform<T>(c.n * c.c_out * np, -1, 1, gen);
+    off = offsets<T>(c.n * 2 * kk * np, c.reach, gen);
+    m = uniform<T>(c.n * kk * np, 0.05, 0.95, gen);
+  }
+  const T* mask() const { return with_mask ? m.data() : nullptr; }
+
+  Results<T> fast() const {
+    Results<T> r{std::vector<T>(gy.size(), T(NAN)),  std::vector<T>(x.size(), T(NAN)),
+                 std::vector<T>(off.size(), T(NAN)), std::vector<T>(m.size(), T(NAN)),
+                 std::vector<T>(w.size(), T(NAN)),   std::vector<T>(b.size(), T(NAN))};
+    kernels::deform_conv2d_forward<T>(p, x.data(), off.data(), mask(), w.data(), b.data(), r.y.data(), relu);
+    // The backward seed is masked like a ReLU's would be, so that relu changes what flows back too.
+    std::vector<T> g = gy;
+    if (relu)
+      for (size_t i = 0; i < g.size(); ++i) g[i] = r.y[i] > 0 ? g[i] : T(0);
+    kernels::deform_conv2d_backward<T>(p, x.data(), off.data(), mask(), w.data(), g.data(), r.gx.data(),
+                                       r.goff.data(), with_mask ? r.gm.data() : nullptr, r.gw.data(),
+                                       r.gb.data());
+    if (!with_mask) r.gm.clear();  // not written
+    return r;
+  }
+
+  Results<T> ref(const std::vector<T>& fast_y) const {
+    Results<T> r{std::vector<T>(gy.size()), std::vector<T>(x.size()), std::vector<T>(off.size()),
+                 std::vector<T>(m.size()),  std::vector<T>(w.size()), std::vector<T>(b.size())};
+    kernels::deform_conv2d_forward_ref<T>(p, x.data(), off.data(), mask(), w.data(), b.data(), r.y.data());
+    std::vector<T> g = gy;
+    if (relu) {
+      for (auto& v : r.y) v = std::max(v, T(0));
+      // Seed from the fast output, so that both see the same ReLU pattern even for outputs near 0.
+      for (size_t i = 0; i < g.size(); ++i) g[i] = fast_y[i] > 0 ? g[i] : T(0);
+    }
+    kernels::deform_conv2d_backward_ref<T>(p, x.data(), off.data(), mask(), w.data(), g.data(), r.gx.data(),
+                                           r.goff.data(), with_mask ? r.gm.data() : nullptr, r.gw.data(),
+                                           r.gb.data());
+    return r;
+  }
+};
+
+// Channel counts 1, 3, 17, 33, 64 and 136 (> one 128-column reduction block), output channels across 64
+// (two weight panels) and not multiples of 16, groups, strides 1-2, dilation, offsets reaching far outside.
+const std::vector<Case> kRandomCases = {
+    // n cin cout g  h  w kh kw sh sw ph pw dh dw reach
+    {1, 1, 1, 1, 7, 9, 3, 3, 1, 1, 1, 1, 1, 1, 2.0},    {2, 3, 5, 1, 8, 6, 3, 3, 2, 2, 1, 1, 1, 1, 3.0},
+    {1, 17, 19, 1, 9, 11, 3, 3, 1, 1, 2, 2, 2, 2, 1.5}, {2, 33, 27, 1, 6, 7, 3, 3, 1, 1, 1, 1, 1, 1, 8.0},
+    {1, 64, 70, 1, 10, 9, 3, 3, 1, 1, 1, 1, 1, 1, 2.0}, {1, 64, 64, 2, 9, 8, 3, 3, 2, 1, 1, 1, 1, 2, 2.5},
+    {2, 34, 6, 2, 5, 8, 3, 2, 1, 2, 1, 0, 2, 1, 6.0},   {1, 136, 20, 1, 5, 6, 3, 3, 1, 1, 1, 1, 1, 1, 1.0},
+    {1, 3, 3, 3, 6, 6, 3, 3, 1, 1, 1, 1, 1, 1, 1.0},    {1, 17, 33, 1, 13, 12, 1, 1, 2, 2, 0, 0, 1, 1, 1.5},
+};
+
+template <class T>
+void check_random_cases(uint64_t seed) {
+  Generator gen(seed);
+  for (const Case& c : kRandomCases)
+    for (bool with_mask : {true, false})
+      for (bool relu : {false, true}) {
+        CAPTURE(c.n, c.c_in, c.c_out, c.groups, c.h, c.w, c.kh, c.kw, c.sh, c.sw, c.dh, c.dw, with_mask,
+                relu);
+        const Problem<T> pr(c, with_mask, relu, gen);
+        const Results<T> f = pr.fast(), r = pr.ref(f.y);
+        require_close_t(f.y, r.y, "output");
+        require_close_t(f.gx, r.gx, "grad_input");
+        require_close_t(f.goff, r.goff, "grad_offset");
+        if (with_mask) require_close_t(f.gm, r.gm, "grad_mask");
+        require_close_t(f.gw, r.gw, "grad_weight");
+        require_close_t(f.gb, r.gb, "grad_bias");
+        if (relu) REQUIRE(*std::min_element(f.y.begin(), f.y.end()) == T(0));
+      }
+}
+
+}  // namespace
+
+TEST_CASE("deform_conv2d: randomized shapes, groups and ReLU match the reference", "[deform_conv2d]") {
+  check_random_cases<float>(41);
+}
+
+TEST_CASE("deform_conv2d: randomized float64 shapes match the reference", "[deform_conv2d]") {
+  check_random_cases<double>(43);
+}
+
+TEST_CASE("deform_conv2d: results are bit-identical at 1 and 2 threads", "[deform_conv2d]") {
+  // Large enough for several forward tiles and all the backward slices, so that 2 threads really split it.
+  const std::vector<Case> cases = {
+      {2, 17, 33, 1, 30, 21, 3, 3, 1, 1, 1, 1, 1, 1, 3.0},
+      {1, 64, 64, 2, 24, 30, 3, 3, 1, 1, 1, 1, 1, 1, 12.0},
+  };
+  const int threads = omp_get_max_threads();
+  Generator gen(5);
+  for (const Case& c : cases)
+    for (bool relu : {false, true}) {
+      CAPTURE(c.c_in, c.groups, relu);
+      const Problem<float> pf(c, true, relu, gen);
+      const Problem<double> pd(c, false, relu, gen);
+      omp_set_num_threads(1);
+      const Results<float> f1 = pf.fast();
+      const Results<double> d1 = pd.fast();
+      omp_set_num_threads(2);
+      const Results<float> f2 = pf.fast(), f3 = pf.fast();
+      const Results<double> d2 = pd.fast();
+      omp_set_num_threads(threads);
+      REQUIRE(f1 == f2);
+      REQUIRE(f2 == f3);
+      REQUIRE(d1 == d2);
+      require_close_t(f1.y, pf.ref(f1.y).y, "output");
+    }
 }
 
 TEST_CASE("deform_conv2d: samples outside the image are 0", "[deform_conv2d]") {

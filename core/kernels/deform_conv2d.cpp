@@ -4,72 +4,290 @@
 
 #include <algorithm>
 #include <cmath>
+#include <type_traits>
 #include <vector>
 
-#include "core/kernels/gemm.h"
 #include "core/kernels/loops.h"
+#include "core/kernels/simd.h"
 
 namespace depthmot::core::kernels {
 namespace {
 
-constexpr int64_t kTileForward = 256;   // output pixels per tile
-constexpr int64_t kTileBackward = 128;  // two column buffers live at once: keep them in L2
+// The AVX-512 paths are float only; float64 (and float without AVX-512) runs the same loops in plain C++.
+template <class T>
+constexpr bool kVec =
+#if defined(__AVX512F__)
+    std::is_same_v<T, float>;
+#else
+    false;
+#endif
+
+constexpr int64_t kTileForward = 240;   // output pixels per tile (a multiple of the micro-kernel's 6 rows)
+constexpr int64_t kTileBackward = 120;  // col, gcol and the tile's grad_output stay in L2
+constexpr int64_t kBlock = 128;         // reduction block: a 128 x 64 weight panel fills 2/3 of L1
+constexpr int64_t kSlices = 4;          // backward partial sums (fixed, so results ignore the thread count)
 constexpr int64_t kParallelWork = 1 << 16;
 
-// The fast kernels sample zero-bordered copies of the input planes: pixel (y, x) sits at (y + 2, x + 2) of an
-// (H + 3) x (W + 3) plane. Every neighbour of a point with -1 < y < H, -1 < x < W then lies inside the plane,
-// and those outside the image read 0, so the inner loops need no bounds checks; a point outside that range
-// gets weights 0 and index 0, whose 2 x 2 neighbourhood is all border.
+// The fast kernels sample a zero-bordered channels-last copy of the input: pixel (y, x) sits at (y + 2, x +
+// 2) of an (H + 3) x (W + 3) x C image. Every neighbour of a point with -1 < y < H, -1 < x < W then lies
+// inside it and those outside the image read 0, so the inner loops need no bounds checks; a point outside
+// that range gets weights 0 and pixel index 0, whose 2 x 2 neighbourhood is all border. The four neighbours
+// of a point are contiguous vectors over the channels.
 struct Padded {
-  int64_t wp, plane;
-  explicit Padded(const ConvGeometry& p) : wp(p.in_w + 3), plane((p.in_h + 3) * (p.in_w + 3)) {}
+  int64_t wp, hp, c;  // padded width and height, channels (the pixel stride)
+  explicit Padded(const ConvGeometry& p) : wp(p.in_w + 3), hp(p.in_h + 3), c(p.in_channels) {}
+  int64_t row() const { return wp * c; }
+  int64_t size() const { return hp * wp * c; }
 };
 
-template <class T>
-void pad_image(const ConvGeometry& p, const Padded& g, const T* src, T* dst) {
-  parallel_for(p.in_channels, kParallelWork / std::max<int64_t>(1, g.plane), [&](int64_t begin, int64_t end) {
-    for (int64_t c = begin; c < end; ++c) {
-      T* d = dst + c * g.plane;
-      std::fill(d, d + 2 * g.wp, T(0));
-      for (int64_t y = 0; y < p.in_h; ++y) {
-        T* row = d + (y + 2) * g.wp;
-        row[0] = row[1] = T(0);
-        std::copy(src + (c * p.in_h + y) * p.in_w, src + (c * p.in_h + y + 1) * p.in_w, row + 2);
-        row[g.wp - 1] = T(0);
-      }
-      std::fill(d + (p.in_h + 2) * g.wp, d + g.plane, T(0));
-    }
-  });
-}
-
-// Per-thread buffers reused across calls. Slots: 0 columns, 1 column gradient, 2 padded input, 3 padded
-// grad_input, 4 tile data, 5 tile accumulators.
+// Per-thread buffers reused across calls. Slots: 0 columns, 1 column gradient / output tile, 2 padded
+// input, 3 row sums, 4 tile data, 5 tile accumulators; 6.. the backward's grad_input slices.
 template <class T>
 T* scratch(size_t n, int slot) {
-  thread_local std::vector<T> buf[6];
+  thread_local std::vector<T> buf[6 + kSlices];
   if (buf[slot].size() < n) buf[slot].resize(n);
   return buf[slot].data();
 }
 
-// The column buffers are pixel-major: row l of a tile holds its kk C_in samples ordered (group, tap, channel
-// of the group), so that the channel loop of the sampling writes contiguously. The weights are permuted to
-// match: wp[co][k][ci] = weight[co][ci][k].
+// dst[j ds + i] = src[i ss + j] (+ bias[j], then max(0, .) with relu) for i < rows, j < cols.
 template <class T>
-std::vector<T> permute_weight(const ConvGeometry& p, const T* weight) {
-  const int64_t cig = p.in_per_group(), kk = p.kernel_h * p.kernel_w;
-  std::vector<T> out(size_t(p.out_channels * cig * kk));
-  for (int64_t co = 0; co < p.out_channels; ++co)
-    for (int64_t c = 0; c < cig; ++c)
-      for (int64_t k = 0; k < kk; ++k) out[size_t((co * kk + k) * cig + c)] = weight[(co * cig + c) * kk + k];
+void transpose(int64_t rows, int64_t cols, const T* src, int64_t ss, T* dst, int64_t ds,
+               const T* bias = nullptr, bool relu = false) {
+#if defined(__AVX512F__)
+  if constexpr (kVec<T>) {
+    for (int64_t i0 = 0; i0 < rows; i0 += 16) {
+      const int64_t ni = std::min<int64_t>(16, rows - i0);
+      const __mmask16 mi = simd::lanes(ni);
+      for (int64_t j0 = 0; j0 < cols; j0 += 16) {
+        const int64_t nj = std::min<int64_t>(16, cols - j0);
+        const __mmask16 mj = simd::lanes(nj);
+        __m512 r[16];
+        for (int64_t i = 0; i < 16; ++i)
+          r[i] = i < ni ? _mm512_maskz_loadu_ps(mj, src + (i0 + i) * ss + j0) : _mm512_setzero_ps();
+        simd::transpose16(r);
+        for (int64_t j = 0; j < nj; ++j) {
+          __m512 v = r[j];
+          if (bias) v = _mm512_add_ps(v, _mm512_set1_ps(bias[j0 + j]));
+          if (relu) v = _mm512_max_ps(v, _mm512_setzero_ps());
+          _mm512_mask_storeu_ps(dst + (j0 + j) * ds + i0, mi, v);
+        }
+      }
+    }
+    return;
+  }
+#endif
+  for (int64_t j0 = 0; j0 < cols; j0 += 16)
+    for (int64_t i = 0; i < rows; ++i)
+      for (int64_t j = j0; j < std::min(cols, j0 + 16); ++j) {
+        T v = src[i * ss + j] + (bias ? bias[j] : T(0));
+        dst[j * ds + i] = relu && !(v > T(0)) ? T(0) : v;
+      }
+}
+
+// NCHW image -> the padded channels-last layout above.
+template <class T>
+void pad_image(const ConvGeometry& p, const Padded& g, const T* src, T* dst) {
+  parallel_for(g.hp, std::max<int64_t>(1, kParallelWork / g.row()), [&](int64_t begin, int64_t end) {
+    for (int64_t yp = begin; yp < end; ++yp) {
+      T* d = dst + yp * g.row();
+      const int64_t y = yp - 2;
+      if (y < 0 || y >= p.in_h) {
+        std::fill(d, d + g.row(), T(0));
+        continue;
+      }
+      std::fill(d, d + 2 * g.c, T(0));
+      std::fill(d + (p.in_w + 2) * g.c, d + g.row(), T(0));
+      transpose(g.c, p.in_w, src + y * p.in_w, p.in_h * p.in_w, d + 2 * g.c, g.c);
+    }
+  });
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Small GEMM: the three products of the kernels, on a 6 x 64 register-blocked micro-kernel.
+
+#if defined(__AVX512F__)
+// C[r ldc + j] (+)= sum_q A(r, q) B(q, j) for r < rows <= 6, j < 16 NV (the last vector masked by `last`),
+// with A(r, q) = a[r ars + q acs] (broadcast, any strides) and B(q, j) = b[q ldb + j].
+template <int NV>
+void ukernel(int64_t kc, const float* a, int64_t ars, int64_t acs, const float* b, int64_t ldb, float* c,
+             int64_t ldc, int64_t rows, __mmask16 last, bool accumulate) {
+  constexpr int MR = 6;
+  __m512 acc[MR][NV];
+#pragma GCC unroll 6
+  for (int r = 0; r < MR; ++r)
+#pragma GCC unroll 4
+    for (int v = 0; v < NV; ++v) acc[r][v] = _mm512_setzero_ps();
+  const float* ar[MR];
+  for (int r = 0; r < MR; ++r) ar[r] = a + (r < rows ? r : 0) * ars;
+  int64_t off = 0;
+  for (int64_t q = 0; q < kc; ++q, off += acs, b += ldb) {
+    __m512 bv[NV];
+#pragma GCC unroll 4
+    for (int v = 0; v < NV; ++v)
+      bv[v] = v + 1 < NV ? _mm512_loadu_ps(b + 16 * v) : _mm512_maskz_loadu_ps(last, b + 16 * v);
+#pragma GCC unroll 6
+    for (int r = 0; r < MR; ++r) {
+      const __m512 av = _mm512_set1_ps(ar[r][off]);
+#pragma GCC unroll 4
+      for (int v = 0; v < NV; ++v) acc[r][v] = _mm512_fmadd_ps(av, bv[v], acc[r][v]);
+    }
+  }
+#pragma GCC unroll 6
+  for (int r = 0; r < MR; ++r) {
+    if (r >= rows) break;
+#pragma GCC unroll 4
+    for (int v = 0; v < NV; ++v) {
+      const __mmask16 m = v + 1 < NV ? __mmask16(0xFFFF) : last;
+      float* d = c + r * ldc + 16 * v;
+      __m512 x = acc[r][v];
+      if (accumulate) x = _mm512_add_ps(x, _mm512_maskz_loadu_ps(m, d));
+      _mm512_mask_storeu_ps(d, m, x);
+    }
+  }
+}
+#endif
+
+// C (+)= A B for C m x n (row stride ldc), A(i, q) = a[i ars + q acs] and B(q, j) = b[(j / 64) bps + q ldb +
+// j % 64] (panels of 64 columns). Each element is summed in q order by one fixed code path.
+template <class T>
+void mm(int64_t m, int64_t n, int64_t k, const T* a, int64_t ars, int64_t acs, const T* b, int64_t ldb,
+        int64_t bps, T* c, int64_t ldc, bool accumulate) {
+#if defined(__AVX512F__)
+  if constexpr (kVec<T>) {
+    for (int64_t j0 = 0; j0 < n; j0 += 64) {
+      const int64_t nb = std::min<int64_t>(64, n - j0), nv = (nb + 15) / 16;
+      const __mmask16 last = simd::lanes(nb - 16 * (nv - 1));
+      const float* bp = b + (j0 / 64) * bps;
+      for (int64_t i0 = 0; i0 < m; i0 += 6) {
+        const int64_t rows = std::min<int64_t>(6, m - i0);
+        const float* ap = a + i0 * ars;
+        float* cp = c + i0 * ldc + j0;
+        switch (nv) {
+          case 4:
+            ukernel<4>(k, ap, ars, acs, bp, ldb, cp, ldc, rows, last, accumulate);
+            break;
+          case 3:
+            ukernel<3>(k, ap, ars, acs, bp, ldb, cp, ldc, rows, last, accumulate);
+            break;
+          case 2:
+            ukernel<2>(k, ap, ars, acs, bp, ldb, cp, ldc, rows, last, accumulate);
+            break;
+          default:
+            ukernel<1>(k, ap, ars, acs, bp, ldb, cp, ldc, rows, last, accumulate);
+            break;
+        }
+      }
+    }
+    return;
+  }
+#endif
+  for (int64_t i = 0; i < m; ++i) {
+    T* ci = c + i * ldc;
+    if (!accumulate) std::fill(ci, ci + n, T(0));
+    for (int64_t q = 0; q < k; ++q) {
+      const T av = a[i * ars + q * acs];
+      for (int64_t j0 = 0; j0 < n; j0 += 64) {
+        const T* bq = b + (j0 / 64) * bps + q * ldb;
+        for (int64_t j = 0; j < std::min<int64_t>(64, n - j0); ++j) ci[j0 + j] += av * bq[j];
+      }
+    }
+  }
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Reduction blocks and weights.
+
+// The reduction index of one group is q = tap * cig + channel (the column order of the column buffers).
+// It is cut into blocks of at most kBlock columns (whole taps, or 16-aligned channel chunks of one tap) that
+// are sampled and multiplied one at a time, so that the column buffer of a tile stays small whatever C_in.
+struct Blocks {
+  std::vector<int64_t> start;  // block b is [start[b], start[b + 1])
+  std::vector<int64_t> panel;  // panels of 64 columns before block b
+  int64_t ld = 0;              // row stride of a block's column buffer
+  int64_t count() const { return int64_t(start.size()) - 1; }
+  int64_t len(int64_t b) const { return start[size_t(b + 1)] - start[size_t(b)]; }
+
+  Blocks(int64_t cig, int64_t kk) {
+    if (cig >= kBlock) {
+      const int64_t parts = (cig + kBlock - 1) / kBlock;
+      const int64_t chunk = ((cig + parts - 1) / parts + 15) / 16 * 16;
+      for (int64_t k = 0; k < kk; ++k)
+        for (int64_t c = 0; c < cig; c += chunk) start.push_back(k * cig + c);
+    } else if (cig > 0) {
+      const int64_t taps = kBlock / cig;
+      for (int64_t k = 0; k < kk; k += taps) start.push_back(k * cig);
+    }
+    start.push_back(cig * kk);
+    int64_t width = 0, panels = 0;
+    for (int64_t b = 0; b < count(); ++b) {
+      panel.push_back(panels);
+      panels += (len(b) + 63) / 64;
+      width = std::max(width, len(b));
+    }
+    panel.push_back(panels);
+    // An odd number of 64-byte lines per row, so that a panel's rows spread over the L1 sets.
+    ld = (width + 15) / 16 * 16;
+    if ((ld / 16) % 2 == 0) ld += 16;
+  }
+};
+
+// Weight packing is split across threads only when the weight is large (a parallel region costs ~3 us).
+int64_t pack_grain(const ConvGeometry& p, const Blocks& bl) {
+  const int64_t items = p.groups * bl.count(), size = p.out_channels * p.in_per_group() * p.taps();
+  return size < 4 * kParallelWork ? items : 1;
+}
+
+// Forward weight panels: block b of group gr holds B(q, j) = weight[gr cog + j][ci][k] for its columns q =
+// k cig + ci, as panels of 64 output channels (zero past cog) of len(b) rows each.
+template <class T>
+std::vector<T> pack_forward_weight(const ConvGeometry& p, const Blocks& bl, const T* weight) {
+  const int64_t cig = p.in_per_group(), cog = p.out_per_group(), kk = p.taps(), kg = cig * kk;
+  const int64_t np64 = (cog + 63) / 64;
+  std::vector<T> out(size_t(p.groups * kg * np64 * 64));
+  parallel_for(p.groups * bl.count(), pack_grain(p, bl), [&](int64_t begin, int64_t end) {
+    for (int64_t gb = begin; gb < end; ++gb) {
+      const int64_t gr = gb / bl.count(), b = gb % bl.count(), q0 = bl.start[size_t(b)], len = bl.len(b);
+      T* base = out.data() + (gr * kg + q0) * np64 * 64;
+      for (int64_t j = 0; j < cog; ++j) {
+        const T* w = weight + (gr * cog + j) * kg;
+        T* col = base + (j / 64) * len * 64 + j % 64;
+        for (int64_t q = 0; q < len; ++q) col[q * 64] = w[((q0 + q) % cig) * kk + (q0 + q) / cig];
+      }
+    }
+  });
   return out;
 }
+
+// Backward weight panels (the column gradient's B): block b of group gr holds B(co, j) = weight[gr cog +
+// co][ci][k] for its columns j = k cig + ci - start, as panels of 64 columns and cog rows.
+template <class T>
+std::vector<T> pack_backward_weight(const ConvGeometry& p, const Blocks& bl, const T* weight) {
+  const int64_t cig = p.in_per_group(), cog = p.out_per_group(), kk = p.taps(), kg = cig * kk;
+  const int64_t panels = bl.panel.back();
+  std::vector<T> out(size_t(p.groups * panels * cog * 64));
+  parallel_for(p.groups * bl.count(), pack_grain(p, bl), [&](int64_t begin, int64_t end) {
+    for (int64_t gb = begin; gb < end; ++gb) {
+      const int64_t gr = gb / bl.count(), b = gb % bl.count(), q0 = bl.start[size_t(b)], len = bl.len(b);
+      T* base = out.data() + (gr * panels + bl.panel[size_t(b)]) * cog * 64;
+      for (int64_t co = 0; co < cog; ++co) {
+        const T* w = weight + (gr * cog + co) * kg;
+        for (int64_t j = 0; j < len; ++j)
+          base[(j / 64) * cog * 64 + co * 64 + j % 64] = w[((q0 + j) % cig) * kk + (q0 + j) / cig];
+      }
+    }
+  });
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Sampling.
 
 // Sampling data of one tile of output pixels, for every tap, shared by all input channels; arrays are
 // [kk][cap] (w: [kk][4][cap]).
 template <class T>
 struct Tile {
   int64_t p0 = 0, size = 0, cap = 0;
-  int32_t* idx = nullptr;  // padded-plane index of the (y0, x0) neighbour
+  int32_t* idx = nullptr;  // padded pixel index of the (y0, x0) neighbour, 0 outside
   T* w = nullptr;          // bilinear weights (times the mask when `masked`), 0 outside
   T* lh = nullptr;         // fractional parts and mask (backward only)
   T* lw = nullptr;
@@ -96,7 +314,7 @@ Tile<T> tile_buffers(int64_t kk, int64_t cap, bool backward) {
 template <class T>
 void make_tile(const ConvGeometry& p, const Padded& g, int64_t n, const T* offset, const T* mask, bool masked,
                Tile<T>& t) {
-  const int64_t wo = p.out_w, np = p.out_h * wo, kk = p.kernel_h * p.kernel_w, cap = t.cap;
+  const int64_t wo = p.out_w, np = p.out_h * wo, kk = p.taps(), cap = t.cap;
   for (int64_t k = 0; k < kk; ++k) {
     const int64_t dy = (k / p.kernel_w) * p.dil_h - p.pad_h, dx = (k % p.kernel_w) * p.dil_w - p.pad_w;
     const T* oy = offset + (n * 2 * kk + 2 * k) * np + t.p0;
@@ -137,87 +355,155 @@ void make_tile(const ConvGeometry& p, const Padded& g, int64_t n, const T* offse
   }
 }
 
-// col[l ldc + (g kk + k) cig + c] = mask * sample of channel g cig + c at tap k for pixel l. The pixel's
-// weights and index stay in registers while the channels are walked (scalar loads beat AVX-512 gathers on
-// this machine).
-template <class T>
-void sample_tile(const ConvGeometry& p, const Padded& g, const T* xp, const Tile<T>& t, T* col) {
-  const int64_t kk = p.kernel_h * p.kernel_w, cig = p.in_per_group(), ldc = p.in_channels * kk, cap = t.cap,
-                wp = g.wp;
-  for (int64_t k = 0; k < kk; ++k)
-    for (int64_t l = 0; l < t.size; ++l) {
-      const T* w = t.w + k * 4 * cap + l;
-      const T w0 = w[0], w1 = w[cap], w2 = w[2 * cap], w3 = w[3 * cap];
-      const T* a = xp + t.idx[k * cap + l];
-      for (int64_t gr = 0; gr < p.groups; ++gr) {
-        T* dst = col + l * ldc + (gr * kk + k) * cig;
-        for (int64_t c = 0; c < cig; ++c, a += g.plane)
-          dst[c] = (w0 * a[0] + w1 * a[1]) + (w2 * a[wp] + w3 * a[wp + 1]);
-      }
-    }
+// Calls fn(k, c0, c1, j) for the taps k of block [q0, q1): channels [c0, c1) of the group, at column j of
+// the block.
+template <class Fn>
+void for_block_taps(int64_t cig, int64_t q0, int64_t q1, Fn&& fn) {
+  for (int64_t k = q0 / cig; k * cig < q1; ++k) {
+    const int64_t c0 = std::max<int64_t>(q0 - k * cig, 0), c1 = std::min<int64_t>(q1 - k * cig, cig);
+    fn(k, c0, c1, k * cig + c0 - q0);
+  }
 }
 
-// The backward sampling pass over a tile. Refills col (mask * samples, when not null); from gcol (same
-// layout, when not null) it sums the mask and offset gradients over the channels into acc ([3][kk][cap]:
-// mask, y, x) and adds mask * gcol * weight into the four neighbours in gin (a padded image, when not null).
-// With S_q = sum over channels of gcol * (neighbour q), the mask gradient is sum_q w_q S_q and the offset
-// gradients are m ((1 - lw)(S_2 - S_0) + lw (S_3 - S_1)) and m ((1 - lh)(S_1 - S_0) + lh (S_3 - S_2)).
+// col[l ld + j] = mask * sample of channel ch + j at tap k for j < nc and the tile's pixels l: four
+// contiguous neighbour vectors times four broadcast weights.
 template <class T>
-void sample_tile_backward(const ConvGeometry& p, const Padded& g, const T* xp, const Tile<T>& t,
-                          const T* gcol, T* col, T* gin, T* acc) {
-  const int64_t kk = p.kernel_h * p.kernel_w, cig = p.in_per_group(), ldc = p.in_channels * kk, cap = t.cap,
-                wp = g.wp;
-  for (int64_t l = 0; l < t.size; ++l)
-    for (int64_t k = 0; k < kk; ++k) {
-      const int64_t at = k * cap + l;
-      const T* w = t.w + k * 4 * cap + l;
-      const T m = t.m[at];
-      const T w0 = w[0], w1 = w[cap], w2 = w[2 * cap], w3 = w[3 * cap];
-      const T m0 = m * w0, m1 = m * w1, m2 = m * w2, m3 = m * w3;
-      const T* a = xp + t.idx[at];
-      T* b = gin ? gin + t.idx[at] : nullptr;
-      // Two sets of partial sums, so that the channel loop is not bound by the latency of one add chain.
-      T s0[2] = {0, 0}, s1[2] = {0, 0}, s2[2] = {0, 0}, s3[2] = {0, 0};
-      for (int64_t gr = 0; gr < p.groups; ++gr) {
-        const int64_t row = l * ldc + (gr * kk + k) * cig;
-        if (!gcol) {
-          for (int64_t c = 0; c < cig; ++c, a += g.plane)
-            col[row + c] = (m0 * a[0] + m1 * a[1]) + (m2 * a[wp] + m3 * a[wp + 1]);
-          continue;
+void sample_forward(const Padded& g, const T* xp, const Tile<T>& t, int64_t k, int64_t ch, int64_t nc, T* col,
+                    int64_t ld) {
+  const int64_t cap = t.cap, c = g.c, down = g.row();
+  const T* w = t.w + k * 4 * cap;
+  const int32_t* idx = t.idx + k * cap;
+  for (int64_t l = 0; l < t.size; ++l) {
+    const T* a = xp + int64_t(idx[l]) * c + ch;
+    T* d = col + l * ld;
+    const T w0 = w[l], w1 = w[cap + l], w2 = w[2 * cap + l], w3 = w[3 * cap + l];
+#if defined(__AVX512F__)
+    if constexpr (kVec<T>) {
+      const __m512 v0 = _mm512_set1_ps(w0), v1 = _mm512_set1_ps(w1), v2 = _mm512_set1_ps(w2),
+                   v3 = _mm512_set1_ps(w3);
+      for (int64_t j = 0; j < nc; j += 16) {
+        const __mmask16 mk = simd::lanes(nc - j);
+        __m512 s = _mm512_mul_ps(v0, _mm512_maskz_loadu_ps(mk, a + j));
+        s = _mm512_fmadd_ps(v1, _mm512_maskz_loadu_ps(mk, a + c + j), s);
+        s = _mm512_fmadd_ps(v2, _mm512_maskz_loadu_ps(mk, a + down + j), s);
+        s = _mm512_fmadd_ps(v3, _mm512_maskz_loadu_ps(mk, a + down + c + j), s);
+        _mm512_mask_storeu_ps(d + j, mk, s);
+      }
+      continue;
+    }
+#endif
+    for (int64_t j = 0; j < nc; ++j)
+      d[j] = (w0 * a[j] + w1 * a[c + j]) + (w2 * a[down + j] + w3 * a[down + c + j]);
+  }
+}
+
+// The backward sampling of tap k, channels [ch, ch + nc), over a tile. From gcol (column gradient, row
+// stride ld, when kGrad) it adds S_q = sum over the channels of gcol * (neighbour q) into acc ([4][kk][cap])
+// and, when kGin, mask * weight_q * gcol into the four neighbours in gin (a padded image); when kCol it
+// writes mask * sample into col (row stride ld). The mask and offset gradients follow from the S_q.
+template <class T, bool kGrad, bool kCol, bool kGin>
+void sample_backward(const Padded& g, const T* xp, const Tile<T>& t, int64_t kk, int64_t k, int64_t ch,
+                     int64_t nc, const T* gcol, T* col, int64_t ld, T* gin, T* acc) {
+  const int64_t cap = t.cap, c = g.c, down = g.row();
+  for (int64_t l = 0; l < t.size; ++l) {
+    const int64_t at = k * cap + l;
+    if (t.idx[at] == 0) {  // outside: the sample and all its gradients are 0
+      if (kCol) std::fill(col + l * ld, col + l * ld + nc, T(0));
+      continue;
+    }
+    const int64_t base = int64_t(t.idx[at]) * c + ch;
+    const T* a = xp + base;
+    T* b = kGin ? gin + base : nullptr;
+    const T* gv = kGrad ? gcol + l * ld : nullptr;
+    T* d = kCol ? col + l * ld : nullptr;
+    const T* w = t.w + k * 4 * cap + l;
+    const T m = t.m[at];
+    const T m0 = m * w[0], m1 = m * w[cap], m2 = m * w[2 * cap], m3 = m * w[3 * cap];
+    T s[4] = {0, 0, 0, 0};
+#if defined(__AVX512F__)
+    if constexpr (kVec<T>) {
+      const __m512 u0 = _mm512_set1_ps(m0), u1 = _mm512_set1_ps(m1), u2 = _mm512_set1_ps(m2),
+                   u3 = _mm512_set1_ps(m3);
+      __m512 s0 = _mm512_setzero_ps(), s1 = s0, s2 = s0, s3 = s0;
+      for (int64_t j = 0; j < nc; j += 16) {
+        const __mmask16 mk = simd::lanes(nc - j);
+        const __m512 v0 = _mm512_maskz_loadu_ps(mk, a + j), v1 = _mm512_maskz_loadu_ps(mk, a + c + j),
+                     v2 = _mm512_maskz_loadu_ps(mk, a + down + j),
+                     v3 = _mm512_maskz_loadu_ps(mk, a + down + c + j);
+        if (kCol) {
+          __m512 v = _mm512_mul_ps(u0, v0);
+          v = _mm512_fmadd_ps(u1, v1, v);
+          v = _mm512_fmadd_ps(u2, v2, v);
+          _mm512_mask_storeu_ps(d + j, mk, _mm512_fmadd_ps(u3, v3, v));
         }
-        auto step = [&](int64_t c, int j) {
-          const T v0 = a[0], v1 = a[1], v2 = a[wp], v3 = a[wp + 1];
-          const T gv = gcol[row + c];
-          s0[j] += gv * v0;
-          s1[j] += gv * v1;
-          s2[j] += gv * v2;
-          s3[j] += gv * v3;
-          if (col) col[row + c] = (m0 * v0 + m1 * v1) + (m2 * v2 + m3 * v3);
-          if (b) {
-            b[0] += gv * m0;
-            b[1] += gv * m1;
-            b[wp] += gv * m2;
-            b[wp + 1] += gv * m3;
-            b += g.plane;
+        if (kGrad) {
+          const __m512 gj = _mm512_maskz_loadu_ps(mk, gv + j);
+          s0 = _mm512_fmadd_ps(gj, v0, s0);
+          s1 = _mm512_fmadd_ps(gj, v1, s1);
+          s2 = _mm512_fmadd_ps(gj, v2, s2);
+          s3 = _mm512_fmadd_ps(gj, v3, s3);
+          if (kGin) {
+            float* b0 = b + j;
+            _mm512_mask_storeu_ps(b0, mk, _mm512_fmadd_ps(gj, u0, _mm512_maskz_loadu_ps(mk, b0)));
+            _mm512_mask_storeu_ps(b0 + c, mk, _mm512_fmadd_ps(gj, u1, _mm512_maskz_loadu_ps(mk, b0 + c)));
+            _mm512_mask_storeu_ps(b0 + down, mk,
+                                  _mm512_fmadd_ps(gj, u2, _mm512_maskz_loadu_ps(mk, b0 + down)));
+            _mm512_mask_storeu_ps(b0 + down + c, mk,
+                                  _mm512_fmadd_ps(gj, u3, _mm512_maskz_loadu_ps(mk, b0 + down + c)));
           }
-          a += g.plane;
-        };
-        int64_t c = 0;
-        for (; c + 2 <= cig; c += 2) {
-          step(c, 0);
-          step(c + 1, 1);
         }
-        if (c < cig) step(c, 0);
       }
-      const T S0 = s0[0] + s0[1], S1 = s1[0] + s1[1], S2 = s2[0] + s2[1], S3 = s3[0] + s3[1];
-      const T lh = t.lh[at], lw = t.lw[at];
-      acc[at] = (w0 * S0 + w1 * S1) + (w2 * S2 + w3 * S3);
-      acc[kk * cap + at] = (1 - lw) * (S2 - S0) + lw * (S3 - S1);
-      acc[2 * kk * cap + at] = (1 - lh) * (S1 - S0) + lh * (S3 - S2);
+      if (kGrad) {
+        s[0] = _mm512_reduce_add_ps(s0);
+        s[1] = _mm512_reduce_add_ps(s1);
+        s[2] = _mm512_reduce_add_ps(s2);
+        s[3] = _mm512_reduce_add_ps(s3);
+      }
+    } else
+#endif
+    {
+      for (int64_t j = 0; j < nc; ++j) {
+        const T v0 = a[j], v1 = a[c + j], v2 = a[down + j], v3 = a[down + c + j];
+        if (kCol) d[j] = (m0 * v0 + m1 * v1) + (m2 * v2 + m3 * v3);
+        if (kGrad) {
+          const T gj = gv[j];
+          s[0] += gj * v0;
+          s[1] += gj * v1;
+          s[2] += gj * v2;
+          s[3] += gj * v3;
+          if (kGin) {
+            b[j] += gj * m0;
+            b[c + j] += gj * m1;
+            b[down + j] += gj * m2;
+            b[down + c + j] += gj * m3;
+          }
+        }
+      }
     }
+    if (kGrad)
+      for (int q = 0; q < 4; ++q) acc[q * kk * cap + at] += s[q];
+  }
 }
 
-// Threads for `tasks` tiles of `work` multiply-adds each: 1 when small or already inside a parallel region.
+template <class T>
+void sample_backward(const Padded& g, const T* xp, const Tile<T>& t, int64_t kk, int64_t k, int64_t ch,
+                     int64_t nc, const T* gcol, T* col, int64_t ld, T* gin, T* acc) {
+  if (!gcol) {
+    if (col) sample_backward<T, false, true, false>(g, xp, t, kk, k, ch, nc, gcol, col, ld, gin, acc);
+  } else if (col) {
+    if (gin) {
+      sample_backward<T, true, true, true>(g, xp, t, kk, k, ch, nc, gcol, col, ld, gin, acc);
+    } else {
+      sample_backward<T, true, true, false>(g, xp, t, kk, k, ch, nc, gcol, col, ld, gin, acc);
+    }
+  } else if (gin) {
+    sample_backward<T, true, false, true>(g, xp, t, kk, k, ch, nc, gcol, col, ld, gin, acc);
+  } else {
+    sample_backward<T, true, false, false>(g, xp, t, kk, k, ch, nc, gcol, col, ld, gin, acc);
+  }
+}
+
+// Threads for `tasks` tasks of `work` multiply-adds each: 1 when small or already inside a parallel region.
 int team_size(int64_t tasks, int64_t work) {
   if (omp_in_parallel() || tasks * work < kParallelWork) return 1;
   return int(std::min<int64_t>(omp_get_max_threads(), tasks));
@@ -227,47 +513,43 @@ int team_size(int64_t tasks, int64_t work) {
 
 template <class T>
 void deform_conv2d_forward(const ConvGeometry& p, const T* input, const T* offset, const T* mask,
-                           const T* weight, const T* bias, T* output) {
-  const int64_t np = p.out_h * p.out_w, kk = p.kernel_h * p.kernel_w, plane = p.in_h * p.in_w;
-  const int64_t cig = p.in_per_group(), cog = p.out_per_group(), kg = cig * kk, ldc = p.in_channels * kk;
+                           const T* weight, const T* bias, T* output, bool relu) {
+  const int64_t np = p.out_h * p.out_w, kk = p.taps(), plane = p.in_h * p.in_w;
+  const int64_t cig = p.in_per_group(), cog = p.out_per_group(), kg = cig * kk, np64 = (cog + 63) / 64;
   if (p.batch == 0 || np == 0 || p.out_channels == 0) return;
   const Padded g(p);
-  const std::vector<T> wperm = permute_weight(p, weight);
-  T* xp = scratch<T>(size_t(p.in_channels * g.plane), 2);
-  const int64_t tiles = (np + kTileForward - 1) / kTileForward;
-  const int nt = team_size(tiles, p.out_channels * kg * kTileForward);
+  const Blocks bl(cig, kk);
+  const std::vector<T> wt = pack_forward_weight(p, bl, weight);
+  T* xp = scratch<T>(size_t(g.size()), 2);
+  const int64_t cap = kTileForward, tiles = (np + cap - 1) / cap;
+  const int nt = team_size(tiles, p.out_channels * kg * cap);
   for (int64_t n = 0; n < p.batch; ++n) {
     pad_image(p, g, input + n * p.in_channels * plane, xp);
 #pragma omp parallel num_threads(nt) if (nt > 1)
     {
-      T* col = scratch<T>(size_t(ldc * kTileForward), 0);
-      Tile<T> tile = tile_buffers<T>(kk, kTileForward, false);
+      T* col = scratch<T>(size_t(cap * bl.ld), 0);
+      T* ct = scratch<T>(size_t(cap * p.out_channels), 1);  // the output tile, pixel-major
+      Tile<T> tile = tile_buffers<T>(kk, cap, false);
       // Tiles write disjoint outputs and nothing is reduced across them, so any assignment to threads gives
       // the same result: balance dynamically.
 #pragma omp for schedule(dynamic, 1)
       for (int64_t ti = 0; ti < tiles; ++ti) {
-        tile.p0 = ti * kTileForward;
-        tile.size = std::min(kTileForward, np - tile.p0);
+        tile.p0 = ti * cap;
+        tile.size = std::min(cap, np - tile.p0);
         make_tile(p, g, n, offset, mask, true, tile);
-        sample_tile(p, g, xp, tile, col);
-        GemmParams gp;  // out_g [cog, tile] = wperm_g [cog, kg] x col_g^T
-        gp.m = cog;
-        gp.n = tile.size;
-        gp.k = kg;
-        gp.a_row_stride = kg;
-        gp.a_col_stride = 1;
-        gp.b_row_stride = 1;
-        gp.b_col_stride = ldc;
-        gp.c_row_stride = np;
-        gp.c_col_stride = 1;
+        if (bl.count() == 0) std::fill_n(ct, tile.size * p.out_channels, T(0));
         for (int64_t gr = 0; gr < p.groups; ++gr)
-          gemm<T>(gp, wperm.data() + gr * cog * kg, col + gr * kg,
-                  output + (n * p.out_channels + gr * cog) * np + tile.p0);
-        if (bias)
-          for (int64_t co = 0; co < p.out_channels; ++co) {
-            T* o = output + (n * p.out_channels + co) * np + tile.p0;
-            for (int64_t l = 0; l < tile.size; ++l) o[l] += bias[co];
+          for (int64_t b = 0; b < bl.count(); ++b) {
+            const int64_t q0 = bl.start[size_t(b)], len = bl.len(b);
+            for_block_taps(cig, q0, q0 + len, [&](int64_t k, int64_t c0, int64_t c1, int64_t j) {
+              sample_forward(g, xp, tile, k, gr * cig + c0, c1 - c0, col + j, bl.ld);
+            });
+            // ct[:, group] (+)= col [tile, len] x weight panels [len, cog]
+            mm<T>(tile.size, cog, len, col, bl.ld, 1, wt.data() + (gr * kg + q0) * np64 * 64, 64, len * 64,
+                  ct + gr * cog, p.out_channels, b > 0);
           }
+        transpose(tile.size, p.out_channels, ct, p.out_channels, output + n * p.out_channels * np + tile.p0,
+                  np, bias, relu);
       }
     }
   }
@@ -277,8 +559,8 @@ template <class T>
 void deform_conv2d_backward(const ConvGeometry& p, const T* input, const T* offset, const T* mask,
                             const T* weight, const T* grad_output, T* grad_input, T* grad_offset,
                             T* grad_mask, T* grad_weight, T* grad_bias) {
-  const int64_t np = p.out_h * p.out_w, kk = p.kernel_h * p.kernel_w, plane = p.in_h * p.in_w;
-  const int64_t cig = p.in_per_group(), cog = p.out_per_group(), kg = cig * kk, ldc = p.in_channels * kk;
+  const int64_t np = p.out_h * p.out_w, kk = p.taps(), plane = p.in_h * p.in_w;
+  const int64_t cig = p.in_per_group(), cog = p.out_per_group(), kg = cig * kk;
   const int64_t wsize = p.out_channels * kg;
   if (grad_bias)
     parallel_for(p.out_channels, kParallelWork / std::max<int64_t>(1, p.batch * np),
@@ -301,100 +583,130 @@ void deform_conv2d_backward(const ConvGeometry& p, const T* input, const T* offs
     return;
   }
   const Padded g(p);
-  const std::vector<T> wperm = permute_weight(p, weight);
-  T* xp = scratch<T>(size_t(p.in_channels * g.plane), 2);
-  const int64_t cap = kTileBackward, tiles = (np + cap - 1) / cap;
-  const int nt = team_size(tiles, p.out_channels * kg * cap * (need_gcol && grad_weight ? 2 : 1));
-  // Per-thread partial sums, reduced in thread order: grad_weight (permuted like wperm), and grad_input as
-  // padded images.
-  std::vector<std::vector<T>> gw_part(grad_weight ? size_t(nt) : 0, std::vector<T>(size_t(wsize)));
-  std::vector<T*> gin_part(size_t(nt), nullptr);
+  const Blocks bl(cig, kk);
+  const int64_t panels = bl.panel.back();
+  const std::vector<T> wb = need_gcol ? pack_backward_weight(p, bl, weight) : std::vector<T>();
+  T* xp = scratch<T>(size_t(g.size()), 2);
+  // Tiles are cut into kSlices fixed runs, each summed in order into its own grad_input image and
+  // grad_weight partial by one thread: the partial sums, and so the results, do not depend on the threads.
+  // Small images get smaller tiles, so that every slice has two.
+  const int64_t want = (np + 2 * kSlices - 1) / (2 * kSlices);
+  const int64_t cap = std::clamp<int64_t>((want + 5) / 6 * 6, 24, kTileBackward);
+  const int64_t tiles = (np + cap - 1) / cap, slices = std::min(kSlices, tiles);
+  const int nt = team_size(slices, p.out_channels * kg * cap * (need_gcol && grad_weight ? 2 : 1));
+  std::vector<T> gw_part(grad_weight ? size_t(slices * wsize) : 0);
+  T* gin[kSlices] = {};
+  if (grad_input)
+    for (int64_t s = 0; s < slices; ++s) gin[s] = scratch<T>(size_t(g.size()), 6 + int(s));
   for (int64_t n = 0; n < p.batch; ++n) {
     pad_image(p, g, input + n * p.in_channels * plane, xp);
+    // Rows [lo, hi) of each grad_input slice are zeroed when a tile first reaches them.
+    int64_t lo[kSlices], hi[kSlices];
+    std::fill_n(lo, kSlices, 0);
+    std::fill_n(hi, kSlices, 0);
 #pragma omp parallel num_threads(nt) if (nt > 1)
     {
-      const int t = omp_get_thread_num(), team = omp_get_num_threads();
-      T* col = grad_weight ? scratch<T>(size_t(ldc * cap), 0) : nullptr;
-      T* gcol = need_gcol ? scratch<T>(size_t(ldc * cap), 1) : nullptr;
-      T* gin = nullptr;
-      if (grad_input) {
-        gin = scratch<T>(size_t(p.in_channels * g.plane), 3);
-        std::fill_n(gin, p.in_channels * g.plane, T(0));
-        gin_part[size_t(t)] = gin;
-      }
+      T* col = grad_weight ? scratch<T>(size_t(cap * bl.ld), 0) : nullptr;
+      T* gcol = need_gcol ? scratch<T>(size_t(cap * bl.ld), 1) : nullptr;
       Tile<T> tile = tile_buffers<T>(kk, cap, true);
-      T* acc = scratch<T>(size_t(3 * kk * cap), 5);
-      for (int64_t ti = tiles * t / team; ti < tiles * (t + 1) / team; ++ti) {
-        tile.p0 = ti * cap;
-        tile.size = std::min(cap, np - tile.p0);
-        const T* gout = grad_output + n * p.out_channels * np + tile.p0;
-        if (need_gcol) {
-          GemmParams gp;  // gcol_g [tile, kg] = dY_g^T x wperm_g
-          gp.m = tile.size;
-          gp.n = kg;
-          gp.k = cog;
-          gp.a_row_stride = 1;
-          gp.a_col_stride = np;
-          gp.b_row_stride = kg;
-          gp.b_col_stride = 1;
-          gp.c_row_stride = ldc;
-          gp.c_col_stride = 1;
-          for (int64_t gr = 0; gr < p.groups; ++gr)
-            gemm<T>(gp, gout + gr * cog * np, wperm.data() + gr * cog * kg, gcol + gr * kg);
-        }
-        make_tile(p, g, n, offset, mask, false, tile);
-        sample_tile_backward(p, g, xp, tile, gcol, col, gin, acc);
-        if (need_gcol)
-          for (int64_t k = 0; k < kk; ++k)
-            for (int64_t l = 0; l < tile.size; ++l) {
-              const int64_t at = k * cap + l, pix = tile.p0 + l;
-              if (grad_offset) {
-                grad_offset[(n * 2 * kk + 2 * k) * np + pix] = acc[kk * cap + at] * tile.m[at];
-                grad_offset[(n * 2 * kk + 2 * k + 1) * np + pix] = acc[2 * kk * cap + at] * tile.m[at];
-              }
-              if (grad_mask) grad_mask[(n * kk + k) * np + pix] = acc[at];
+      T* acc = scratch<T>(size_t(4 * kk * cap), 5);
+#pragma omp for schedule(dynamic, 1)
+      for (int64_t s = 0; s < slices; ++s)
+        for (int64_t ti = tiles * s / slices; ti < tiles * (s + 1) / slices; ++ti) {
+          tile.p0 = ti * cap;
+          tile.size = std::min(cap, np - tile.p0);
+          const T* gout = grad_output + n * p.out_channels * np + tile.p0;
+          make_tile(p, g, n, offset, mask, false, tile);
+          if (grad_input) {
+            int64_t r0 = g.hp, r1 = 0;
+            for (int64_t k = 0; k < kk; ++k)
+              for (int64_t l = 0; l < tile.size; ++l)
+                if (const int64_t at = tile.idx[k * cap + l]; at != 0) {
+                  r0 = std::min(r0, at / g.wp);
+                  r1 = std::max(r1, at / g.wp + 2);
+                }
+            if (r0 < r1) {
+              if (lo[s] == hi[s]) lo[s] = hi[s] = r0;
+              if (r0 < lo[s]) std::fill(gin[s] + r0 * g.row(), gin[s] + lo[s] * g.row(), T(0));
+              if (r1 > hi[s]) std::fill(gin[s] + hi[s] * g.row(), gin[s] + r1 * g.row(), T(0));
+              lo[s] = std::min(lo[s], r0);
+              hi[s] = std::max(hi[s], r1);
             }
-        if (grad_weight) {
-          GemmParams gp;  // gw_g [cog, kg] += dY_g [cog, tile] x col_g [tile, kg]
-          gp.m = cog;
-          gp.n = kg;
-          gp.k = tile.size;
-          gp.a_row_stride = np;
-          gp.a_col_stride = 1;
-          gp.b_row_stride = ldc;
-          gp.b_col_stride = 1;
-          gp.c_row_stride = kg;
-          gp.c_col_stride = 1;
-          gp.beta = 1.0;
+          }
+          if (need_gcol) std::fill_n(acc, 4 * kk * cap, T(0));
           for (int64_t gr = 0; gr < p.groups; ++gr)
-            gemm<T>(gp, gout + gr * cog * np, col + gr * kg, gw_part[size_t(t)].data() + gr * cog * kg);
+            for (int64_t b = 0; b < bl.count(); ++b) {
+              const int64_t q0 = bl.start[size_t(b)], len = bl.len(b);
+              // gcol [tile, len] = dY_g^T [tile, cog] x weight panels [cog, len]
+              if (need_gcol)
+                mm<T>(tile.size, len, cog, gout + gr * cog * np, 1, np,
+                      wb.data() + (gr * panels + bl.panel[size_t(b)]) * cog * 64, 64, cog * 64, gcol, bl.ld,
+                      false);
+              for_block_taps(cig, q0, q0 + len, [&](int64_t k, int64_t c0, int64_t c1, int64_t j) {
+                sample_backward(g, xp, tile, kk, k, gr * cig + c0, c1 - c0, gcol ? gcol + j : nullptr,
+                                col ? col + j : nullptr, bl.ld, grad_input ? gin[s] : nullptr, acc);
+              });
+              // gw_g [cog, len] += dY_g [cog, tile] x col [tile, len]
+              if (grad_weight)
+                mm<T>(cog, len, tile.size, gout + gr * cog * np, np, 1, col, bl.ld, 64,
+                      gw_part.data() + s * wsize + gr * cog * kg + q0, kg, true);
+            }
+          if (need_gcol)
+            for (int64_t k = 0; k < kk; ++k)
+              for (int64_t l = 0; l < tile.size; ++l) {
+                const int64_t at = k * cap + l, pix = tile.p0 + l, kc = kk * cap;
+                const T* w = tile.w + k * 4 * cap + l;
+                const T s0 = acc[at], s1 = acc[kc + at], s2 = acc[2 * kc + at], s3 = acc[3 * kc + at];
+                const T lh = tile.lh[at], lw = tile.lw[at], m = tile.m[at];
+                if (grad_offset) {
+                  grad_offset[(n * 2 * kk + 2 * k) * np + pix] = m * ((1 - lw) * (s2 - s0) + lw * (s3 - s1));
+                  grad_offset[(n * 2 * kk + 2 * k + 1) * np + pix] =
+                      m * ((1 - lh) * (s1 - s0) + lh * (s3 - s2));
+                }
+                if (grad_mask)
+                  grad_mask[(n * kk + k) * np + pix] =
+                      (w[0] * s0 + w[cap] * s1) + (w[2 * cap] * s2 + w[3 * cap] * s3);
+              }
         }
-      }
-#pragma omp barrier
-      if (grad_input) {  // crop the padded partial images and sum them in thread order
+      if (grad_input) {  // sum the slices covering each row in slice order, crop, back to NCHW
+        T* sum = scratch<T>(size_t(g.row()), 3);
         T* gin_n = grad_input + n * p.in_channels * plane;
-        const int64_t rows = p.in_channels * p.in_h;
-        for (int64_t r = rows * t / team; r < rows * (t + 1) / team; ++r) {
-          const int64_t at = (r / p.in_h) * g.plane + (r % p.in_h + 2) * g.wp + 2;
-          T* dst = gin_n + r * p.in_w;
-          std::copy(gin_part[0] + at, gin_part[0] + at + p.in_w, dst);
-          for (int u = 1; u < team; ++u)
-            for (int64_t x = 0; x < p.in_w; ++x) dst[x] += gin_part[size_t(u)][at + x];
+#pragma omp for schedule(static)
+        for (int64_t y = 0; y < p.in_h; ++y) {
+          const int64_t yp = y + 2;
+          const T* src = nullptr;
+          for (int64_t s = 0; s < slices; ++s) {
+            if (yp < lo[s] || yp >= hi[s]) continue;
+            const T* row = gin[s] + yp * g.row();
+            if (!src) {
+              src = row;
+            } else {
+              if (src != sum) std::copy(src, src + g.row(), sum);
+              for (int64_t i = 0; i < g.row(); ++i) sum[i] += row[i];
+              src = sum;
+            }
+          }
+          if (!src) {
+            for (int64_t c = 0; c < p.in_channels; ++c)
+              std::fill_n(gin_n + c * plane + y * p.in_w, p.in_w, T(0));
+          } else {
+            transpose(p.in_w, p.in_channels, src + 2 * g.c, g.c, gin_n + y * p.in_w, plane);
+          }
         }
       }
     }
   }
   if (grad_weight)
-    for (const auto& part : gw_part)
+    for (int64_t s = 0; s < slices; ++s)
       for (int64_t co = 0; co < p.out_channels; ++co)
         for (int64_t k = 0; k < kk; ++k)
           for (int64_t c = 0; c < cig; ++c)
-            grad_weight[(co * cig + c) * kk + k] += part[size_t((co * kk + k) * cig + c)];
+            grad_weight[(co * cig + c) * kk + k] += gw_part[size_t(s * wsize + co * kg + k * cig + c)];
 }
 
 #define DM_INSTANTIATE(T)                                                                              \
   template void deform_conv2d_forward<T>(const ConvGeometry&, const T*, const T*, const T*, const T*,  \
-                                         const T*, T*);                                                \
+                                         const T*, T*, bool);                                          \
   template void deform_conv2d_backward<T>(const ConvGeometry&, const T*, const T*, const T*, const T*, \
                                           const T*, T*, T*, T*, T*, T*);
 DM_INSTANTIATE(float)

@@ -10,15 +10,18 @@
 // the image taken as 0, and 0 altogether unless -1 < y < H and -1 < x < W (DCNv2's rules). The sample is
 // multiplied by the mask, and output = sum over (ci in the group, k) of weight * sample, plus bias.
 //
-// The fast kernels work on tiles of output pixels of one image. Deformable im2col: the tile's bilinear
-// weights and neighbour indices are computed once per (pixel, tap) and shared by all channels, which are
-// read from a zero-bordered copy of the input (so the inner loop has no bounds checks), into a pixel-major
-// column buffer [tile, C_in kH kW]; then one GEMM per group with the weight. Backward: the column gradient
-// dY^T x W, one sampling pass that yields grad_offset and grad_mask (from four per-neighbour channel sums)
-// and scatters grad_input into per-thread padded images, and grad_weight = dY x col (per-thread partial
-// sums). Per-thread partials are reduced in thread order and backward tiles are split across threads in
-// fixed contiguous chunks, so results do not vary between runs. Float32 and float64 share the code; the
-// per-thread buffers (about two input-sized images for the backward) are kept between calls.
+// The fast kernels work on tiles of output pixels of one image. The input is first copied into a
+// zero-bordered channels-last image, so that a bilinear sample of all the channels of a group at one point
+// is four contiguous vector loads (no bounds checks) times four weights computed once per (pixel, tap).
+// Deformable im2col fills a pixel-major column buffer [tile, block of (tap, channel)] one reduction block at
+// a time, each multiplied at once with the weight on a register-blocked micro-kernel into a pixel-major
+// output tile, which is transposed into the output with the bias (and the ReLU) added. Backward, per block:
+// the column gradient dY^T x W, one sampling pass that yields grad_offset and grad_mask (from four
+// per-neighbour channel sums) and scatters grad_input into channels-last partial images, and grad_weight +=
+// dY x col. The tiles are cut into a fixed number of runs, each summed in order into its own partial images
+// and grad_weight by one thread, and the partials are added in run order: results depend neither on the run
+// nor on the thread count. Float32 runs on AVX-512 when compiled for it; float64 runs the same loops in
+// plain C++. The per-thread buffers (about five input-sized images for the backward) are kept between calls.
 
 #include <cstdint>
 
@@ -26,10 +29,11 @@
 
 namespace depthmot::core::kernels {
 
-/// output (overwritten) = deform_conv2d(input, offset, mask, weight) + bias; mask and bias may be null.
+/// output (overwritten) = deform_conv2d(input, offset, mask, weight) + bias, or max(0, that) with relu; mask
+/// and bias may be null.
 template <class T>
 void deform_conv2d_forward(const ConvGeometry& p, const T* input, const T* offset, const T* mask,
-                           const T* weight, const T* bias, T* output);
+                           const T* weight, const T* bias, T* output, bool relu = false);
 
 /// Gradients from grad_output [N, C_out, H_out, W_out], each overwritten and skipped when null: grad_input
 /// (like input), grad_offset (like offset), grad_mask (like mask; needs mask), grad_weight (like weight),
