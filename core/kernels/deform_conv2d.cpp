@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <type_traits>
 #include <vector>
 
@@ -22,9 +23,11 @@ constexpr bool kVec =
     false;
 #endif
 
-constexpr int64_t kTileForward = 240;   // output pixels per tile (a multiple of the micro-kernel's 6 rows)
+constexpr int64_t kTileForward =
+    144;  // output pixels per tile (multiple of the micro-kernel rows, 6, and of 16)
 constexpr int64_t kTileBackward = 120;  // col, gcol and the tile's grad_output stay in L2
 constexpr int64_t kBlock = 128;         // reduction block: a 128 x 64 weight panel fills 2/3 of L1
+constexpr int64_t kChunk = 576;         // reduction columns sampled at once
 constexpr int64_t kSlices = 4;          // backward partial sums (fixed, so results ignore the thread count)
 constexpr int64_t kParallelWork = 1 << 16;
 
@@ -40,13 +43,17 @@ struct Padded {
   int64_t size() const { return hp * wp * c; }
 };
 
-// Per-thread buffers reused across calls. Slots: 0 columns, 1 column gradient / output tile, 2 padded
-// input, 3 row sums, 4 tile data, 5 tile accumulators; 6.. the backward's grad_input slices.
+// Per-thread buffers reused across calls, 64-byte aligned (vectors that straddle two cache lines halve the
+// load bandwidth). Slots: 0 columns, 1 column gradient / output tile, 2 padded input, 3 row sums, 4 tile
+// data, 5 tile accumulators, 6 packed weights; 7.. the backward's grad_input slices.
+constexpr int kSlotSlices = 7;
 template <class T>
 T* scratch(size_t n, int slot) {
-  thread_local std::vector<T> buf[6 + kSlices];
-  if (buf[slot].size() < n) buf[slot].resize(n);
-  return buf[slot].data();
+  thread_local std::vector<T> buf[kSlotSlices + kSlices];
+  const size_t extra = 64 / sizeof(T);
+  if (buf[slot].size() < n + extra) buf[slot].resize(n + extra);
+  const auto at = reinterpret_cast<uintptr_t>(buf[slot].data());
+  return reinterpret_cast<T*>((at + 63) / 64 * 64);
 }
 
 // dst[j ds + i] = src[i ss + j] (+ bias[j], then max(0, .) with relu) for i < rows, j < cols.
@@ -198,12 +205,16 @@ void mm(int64_t m, int64_t n, int64_t k, const T* a, int64_t ars, int64_t acs, c
 // Reduction blocks and weights.
 
 // The reduction index of one group is q = tap * cig + channel (the column order of the column buffers).
-// It is cut into blocks of at most kBlock columns (whole taps, or 16-aligned channel chunks of one tap) that
-// are sampled and multiplied one at a time, so that the column buffer of a tile stays small whatever C_in.
+// It is cut into blocks of at most kBlock columns (whole taps, or 16-aligned channel chunks of one tap), each
+// multiplied on its own (its weight panel stays in L1), and runs of blocks of at most kChunk columns are
+// sampled at once (each pixel's taps in one go, so the neighbourhoods stay in L1), so that the column buffer
+// of a tile stays in L2 whatever C_in.
 struct Blocks {
   std::vector<int64_t> start;  // block b is [start[b], start[b + 1])
   std::vector<int64_t> panel;  // panels of 64 columns before block b
-  int64_t ld = 0;              // row stride of a block's column buffer
+  std::vector<int64_t> chunk;  // chunk i is blocks [chunk[i], chunk[i + 1])
+  int64_t ld = 0;              // row stride of a chunk's column buffer
+  int64_t chunks() const { return int64_t(chunk.size()) - 1; }
   int64_t count() const { return int64_t(start.size()) - 1; }
   int64_t len(int64_t b) const { return start[size_t(b + 1)] - start[size_t(b)]; }
 
@@ -225,6 +236,15 @@ struct Blocks {
       width = std::max(width, len(b));
     }
     panel.push_back(panels);
+    // Chunks: runs of blocks of at most kChunk columns (at least one block), sampled in one pass.
+    for (int64_t b = 0; b < count();) {
+      int64_t e = b + 1;
+      while (e < count() && start[size_t(e + 1)] - start[size_t(b)] <= kChunk) ++e;
+      chunk.push_back(b);
+      width = std::max(width, start[size_t(e)] - start[size_t(b)]);
+      b = e;
+    }
+    chunk.push_back(count());
     // An odd number of 64-byte lines per row, so that a panel's rows spread over the L1 sets.
     ld = (width + 15) / 16 * 16;
     if ((ld / 16) % 2 == 0) ld += 16;
@@ -240,14 +260,15 @@ int64_t pack_grain(const ConvGeometry& p, const Blocks& bl) {
 // Forward weight panels: block b of group gr holds B(q, j) = weight[gr cog + j][ci][k] for its columns q =
 // k cig + ci, as panels of 64 output channels (zero past cog) of len(b) rows each.
 template <class T>
-std::vector<T> pack_forward_weight(const ConvGeometry& p, const Blocks& bl, const T* weight) {
+const T* pack_forward_weight(const ConvGeometry& p, const Blocks& bl, const T* weight) {
   const int64_t cig = p.in_per_group(), cog = p.out_per_group(), kk = p.taps(), kg = cig * kk;
   const int64_t np64 = (cog + 63) / 64;
-  std::vector<T> out(size_t(p.groups * kg * np64 * 64));
+  T* out = scratch<T>(size_t(p.groups * kg * np64 * 64), 6);
+  std::fill_n(out, p.groups * kg * np64 * 64, T(0));
   parallel_for(p.groups * bl.count(), pack_grain(p, bl), [&](int64_t begin, int64_t end) {
     for (int64_t gb = begin; gb < end; ++gb) {
       const int64_t gr = gb / bl.count(), b = gb % bl.count(), q0 = bl.start[size_t(b)], len = bl.len(b);
-      T* base = out.data() + (gr * kg + q0) * np64 * 64;
+      T* base = out + (gr * kg + q0) * np64 * 64;
       for (int64_t j = 0; j < cog; ++j) {
         const T* w = weight + (gr * cog + j) * kg;
         T* col = base + (j / 64) * len * 64 + j % 64;
@@ -261,14 +282,15 @@ std::vector<T> pack_forward_weight(const ConvGeometry& p, const Blocks& bl, cons
 // Backward weight panels (the column gradient's B): block b of group gr holds B(co, j) = weight[gr cog +
 // co][ci][k] for its columns j = k cig + ci - start, as panels of 64 columns and cog rows.
 template <class T>
-std::vector<T> pack_backward_weight(const ConvGeometry& p, const Blocks& bl, const T* weight) {
+const T* pack_backward_weight(const ConvGeometry& p, const Blocks& bl, const T* weight) {
   const int64_t cig = p.in_per_group(), cog = p.out_per_group(), kk = p.taps(), kg = cig * kk;
   const int64_t panels = bl.panel.back();
-  std::vector<T> out(size_t(p.groups * panels * cog * 64));
+  T* out = scratch<T>(size_t(p.groups * panels * cog * 64), 6);
+  std::fill_n(out, p.groups * panels * cog * 64, T(0));
   parallel_for(p.groups * bl.count(), pack_grain(p, bl), [&](int64_t begin, int64_t end) {
     for (int64_t gb = begin; gb < end; ++gb) {
       const int64_t gr = gb / bl.count(), b = gb % bl.count(), q0 = bl.start[size_t(b)], len = bl.len(b);
-      T* base = out.data() + (gr * panels + bl.panel[size_t(b)]) * cog * 64;
+      T* base = out + (gr * panels + bl.panel[size_t(b)]) * cog * 64;
       for (int64_t co = 0; co < cog; ++co) {
         const T* w = weight + (gr * cog + co) * kg;
         for (int64_t j = 0; j < len; ++j)
@@ -365,36 +387,39 @@ void for_block_taps(int64_t cig, int64_t q0, int64_t q1, Fn&& fn) {
   }
 }
 
-// col[l ld + j] = mask * sample of channel ch + j at tap k for j < nc and the tile's pixels l: four
-// contiguous neighbour vectors times four broadcast weights.
+// col[l ld + q - q0] = mask * sample of column q in [q0, q1) (tap q / cig, channel gr cig + q % cig) for the
+// tile's pixels l: four contiguous neighbour vectors times four broadcast weights.
 template <class T>
-void sample_forward(const Padded& g, const T* xp, const Tile<T>& t, int64_t k, int64_t ch, int64_t nc, T* col,
-                    int64_t ld) {
+void sample_forward(const Padded& g, const T* xp, const Tile<T>& t, int64_t cig, int64_t gr, int64_t q0,
+                    int64_t q1, T* col, int64_t ld) {
   const int64_t cap = t.cap, c = g.c, down = g.row();
-  const T* w = t.w + k * 4 * cap;
-  const int32_t* idx = t.idx + k * cap;
-  for (int64_t l = 0; l < t.size; ++l) {
-    const T* a = xp + int64_t(idx[l]) * c + ch;
-    T* d = col + l * ld;
-    const T w0 = w[l], w1 = w[cap + l], w2 = w[2 * cap + l], w3 = w[3 * cap + l];
+  for (int64_t l = 0; l < t.size; ++l)
+    for_block_taps(cig, q0, q1, [&](int64_t k, int64_t c0, int64_t c1, int64_t j) {
+      const int64_t at = k * cap + l, nc = c1 - c0;
+      const T* a = xp + int64_t(t.idx[at]) * c + gr * cig + c0;
+      T* d = col + l * ld + j;
+      const T* w = t.w + k * 4 * cap + l;
+      const T w0 = w[0], w1 = w[cap], w2 = w[2 * cap], w3 = w[3 * cap];
 #if defined(__AVX512F__)
-    if constexpr (kVec<T>) {
-      const __m512 v0 = _mm512_set1_ps(w0), v1 = _mm512_set1_ps(w1), v2 = _mm512_set1_ps(w2),
-                   v3 = _mm512_set1_ps(w3);
-      for (int64_t j = 0; j < nc; j += 16) {
-        const __mmask16 mk = simd::lanes(nc - j);
-        __m512 s = _mm512_mul_ps(v0, _mm512_maskz_loadu_ps(mk, a + j));
-        s = _mm512_fmadd_ps(v1, _mm512_maskz_loadu_ps(mk, a + c + j), s);
-        s = _mm512_fmadd_ps(v2, _mm512_maskz_loadu_ps(mk, a + down + j), s);
-        s = _mm512_fmadd_ps(v3, _mm512_maskz_loadu_ps(mk, a + down + c + j), s);
-        _mm512_mask_storeu_ps(d + j, mk, s);
+      if constexpr (kVec<T>) {
+        const __m512 v0 = _mm512_set1_ps(w0), v1 = _mm512_set1_ps(w1), v2 = _mm512_set1_ps(w2),
+                     v3 = _mm512_set1_ps(w3);
+        auto step = [&](int64_t i, __mmask16 mk) {
+          __m512 s = _mm512_mul_ps(v0, _mm512_maskz_loadu_ps(mk, a + i));
+          s = _mm512_fmadd_ps(v1, _mm512_maskz_loadu_ps(mk, a + c + i), s);
+          s = _mm512_fmadd_ps(v2, _mm512_maskz_loadu_ps(mk, a + down + i), s);
+          s = _mm512_fmadd_ps(v3, _mm512_maskz_loadu_ps(mk, a + down + c + i), s);
+          _mm512_mask_storeu_ps(d + i, mk, s);
+        };
+        int64_t i = 0;
+        for (; i + 16 <= nc; i += 16) step(i, __mmask16(0xFFFF));
+        if (i < nc) step(i, simd::lanes(nc - i));
+        return;
       }
-      continue;
-    }
 #endif
-    for (int64_t j = 0; j < nc; ++j)
-      d[j] = (w0 * a[j] + w1 * a[c + j]) + (w2 * a[down + j] + w3 * a[down + c + j]);
-  }
+      for (int64_t i = 0; i < nc; ++i)
+        d[i] = (w0 * a[i] + w1 * a[c + i]) + (w2 * a[down + i] + w3 * a[down + c + i]);
+    });
 }
 
 // The backward sampling of tap k, channels [ch, ch + nc), over a tile. From gcol (column gradient, row
@@ -519,7 +544,7 @@ void deform_conv2d_forward(const ConvGeometry& p, const T* input, const T* offse
   if (p.batch == 0 || np == 0 || p.out_channels == 0) return;
   const Padded g(p);
   const Blocks bl(cig, kk);
-  const std::vector<T> wt = pack_forward_weight(p, bl, weight);
+  const T* wt = pack_forward_weight(p, bl, weight);
   T* xp = scratch<T>(size_t(g.size()), 2);
   const int64_t cap = kTileForward, tiles = (np + cap - 1) / cap;
   const int nt = team_size(tiles, p.out_channels * kg * cap);
@@ -539,14 +564,16 @@ void deform_conv2d_forward(const ConvGeometry& p, const T* input, const T* offse
         make_tile(p, g, n, offset, mask, true, tile);
         if (bl.count() == 0) std::fill_n(ct, tile.size * p.out_channels, T(0));
         for (int64_t gr = 0; gr < p.groups; ++gr)
-          for (int64_t b = 0; b < bl.count(); ++b) {
-            const int64_t q0 = bl.start[size_t(b)], len = bl.len(b);
-            for_block_taps(cig, q0, q0 + len, [&](int64_t k, int64_t c0, int64_t c1, int64_t j) {
-              sample_forward(g, xp, tile, k, gr * cig + c0, c1 - c0, col + j, bl.ld);
-            });
-            // ct[:, group] (+)= col [tile, len] x weight panels [len, cog]
-            mm<T>(tile.size, cog, len, col, bl.ld, 1, wt.data() + (gr * kg + q0) * np64 * 64, 64, len * 64,
-                  ct + gr * cog, p.out_channels, b > 0);
+          for (int64_t ch = 0; ch < bl.chunks(); ++ch) {
+            const int64_t b0 = bl.chunk[size_t(ch)], b1 = bl.chunk[size_t(ch + 1)];
+            const int64_t qc = bl.start[size_t(b0)];
+            sample_forward(g, xp, tile, cig, gr, qc, bl.start[size_t(b1)], col, bl.ld);
+            for (int64_t b = b0; b < b1; ++b) {
+              const int64_t q0 = bl.start[size_t(b)], len = bl.len(b);
+              // ct[:, group] (+)= col [tile, len] x weight panels [len, cog]
+              mm<T>(tile.size, cog, len, col + (q0 - qc), bl.ld, 1, wt + (gr * kg + q0) * np64 * 64, 64,
+                    len * 64, ct + gr * cog, p.out_channels, b > 0);
+            }
           }
         transpose(tile.size, p.out_channels, ct, p.out_channels, output + n * p.out_channels * np + tile.p0,
                   np, bias, relu);
@@ -585,7 +612,7 @@ void deform_conv2d_backward(const ConvGeometry& p, const T* input, const T* offs
   const Padded g(p);
   const Blocks bl(cig, kk);
   const int64_t panels = bl.panel.back();
-  const std::vector<T> wb = need_gcol ? pack_backward_weight(p, bl, weight) : std::vector<T>();
+  const T* wb = need_gcol ? pack_backward_weight(p, bl, weight) : nullptr;
   T* xp = scratch<T>(size_t(g.size()), 2);
   // Tiles are cut into kSlices fixed runs, each summed in order into its own grad_input image and
   // grad_weight partial by one thread: the partial sums, and so the results, do not depend on the threads.
@@ -597,7 +624,7 @@ void deform_conv2d_backward(const ConvGeometry& p, const T* input, const T* offs
   std::vector<T> gw_part(grad_weight ? size_t(slices * wsize) : 0);
   T* gin[kSlices] = {};
   if (grad_input)
-    for (int64_t s = 0; s < slices; ++s) gin[s] = scratch<T>(size_t(g.size()), 6 + int(s));
+    for (int64_t s = 0; s < slices; ++s) gin[s] = scratch<T>(size_t(g.size()), kSlotSlices + int(s));
   for (int64_t n = 0; n < p.batch; ++n) {
     pad_image(p, g, input + n * p.in_channels * plane, xp);
     // Rows [lo, hi) of each grad_input slice are zeroed when a tile first reaches them.
@@ -640,8 +667,7 @@ void deform_conv2d_backward(const ConvGeometry& p, const T* input, const T* offs
               // gcol [tile, len] = dY_g^T [tile, cog] x weight panels [cog, len]
               if (need_gcol)
                 mm<T>(tile.size, len, cog, gout + gr * cog * np, 1, np,
-                      wb.data() + (gr * panels + bl.panel[size_t(b)]) * cog * 64, 64, cog * 64, gcol, bl.ld,
-                      false);
+                      wb + (gr * panels + bl.panel[size_t(b)]) * cog * 64, 64, cog * 64, gcol, bl.ld, false);
               for_block_taps(cig, q0, q0 + len, [&](int64_t k, int64_t c0, int64_t c1, int64_t j) {
                 sample_backward(g, xp, tile, kk, k, gr * cig + c0, c1 - c0, gcol ? gcol + j : nullptr,
                                 col ? col + j : nullptr, bl.ld, grad_input ? gin[s] : nullptr, acc);
