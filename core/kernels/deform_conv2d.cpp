@@ -314,6 +314,8 @@ struct Tile {
   T* lh = nullptr;         // fractional parts and mask (backward only)
   T* lw = nullptr;
   T* m = nullptr;
+  T* by = nullptr;  // pixel row and column times the stride: [cap]
+  T* bx = nullptr;
 };
 
 template <class T>
@@ -321,8 +323,10 @@ Tile<T> tile_buffers(int64_t kk, int64_t cap, bool backward) {
   Tile<T> t;
   t.cap = cap;
   t.idx = scratch<int32_t>(size_t(kk * cap), 4);
-  T* f = scratch<T>(size_t(kk * cap * (backward ? 7 : 4)), 4);
+  T* f = scratch<T>(size_t(kk * cap * (backward ? 7 : 4) + 2 * cap), 4);
   t.w = f;
+  t.by = f + kk * cap * (backward ? 7 : 4);
+  t.bx = t.by + cap;
   if (backward) {
     t.lh = f + 4 * kk * cap;
     t.lw = f + 5 * kk * cap;
@@ -337,6 +341,14 @@ template <class T>
 void make_tile(const ConvGeometry& p, const Padded& g, int64_t n, const T* offset, const T* mask, bool masked,
                Tile<T>& t) {
   const int64_t wo = p.out_w, np = p.out_h * wo, kk = p.taps(), cap = t.cap;
+  for (int64_t l = 0, py = t.p0 / wo, px = t.p0 % wo; l < t.size; ++l) {
+    t.by[l] = T(py * p.stride_h);
+    t.bx[l] = T(px * p.stride_w);
+    if (++px == wo) {
+      px = 0;
+      ++py;
+    }
+  }
   for (int64_t k = 0; k < kk; ++k) {
     const int64_t dy = (k / p.kernel_w) * p.dil_h - p.pad_h, dx = (k % p.kernel_w) * p.dil_w - p.pad_w;
     const T* oy = offset + (n * 2 * kk + 2 * k) * np + t.p0;
@@ -344,14 +356,47 @@ void make_tile(const ConvGeometry& p, const Padded& g, int64_t n, const T* offse
     const T* mk = mask ? mask + (n * kk + k) * np + t.p0 : nullptr;
     int32_t* idx = t.idx + k * cap;
     T* w = t.w + k * 4 * cap;
-    int64_t py = t.p0 / wo, px = t.p0 % wo;
+#if defined(__AVX512F__)
+    if constexpr (kVec<T>) {
+      const __m512 one = _mm512_set1_ps(1), neg = _mm512_set1_ps(-1), fh = _mm512_set1_ps(float(p.in_h)),
+                   fw = _mm512_set1_ps(float(p.in_w)), fdy = _mm512_set1_ps(float(dy)),
+                   fdx = _mm512_set1_ps(float(dx));
+      const __m512i two = _mm512_set1_epi32(2), wp = _mm512_set1_epi32(int32_t(g.wp));
+      for (int64_t l = 0; l < t.size; l += 16) {
+        const __mmask16 lm = simd::lanes(t.size - l);
+        const __m512 y = _mm512_add_ps(_mm512_add_ps(_mm512_maskz_loadu_ps(lm, t.by + l), fdy),
+                                       _mm512_maskz_loadu_ps(lm, oy + l));
+        const __m512 x = _mm512_add_ps(_mm512_add_ps(_mm512_maskz_loadu_ps(lm, t.bx + l), fdx),
+                                       _mm512_maskz_loadu_ps(lm, ox + l));
+        const __m512 m = mk ? _mm512_maskz_loadu_ps(lm, mk + l) : one;
+        const __mmask16 in = lm & _mm512_cmp_ps_mask(y, neg, _CMP_GT_OQ) &
+                             _mm512_cmp_ps_mask(x, neg, _CMP_GT_OQ) & _mm512_cmp_ps_mask(y, fh, _CMP_LT_OQ) &
+                             _mm512_cmp_ps_mask(x, fw, _CMP_LT_OQ);
+        const __m512 yf = _mm512_roundscale_ps(y, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC),
+                     xf = _mm512_roundscale_ps(x, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
+        const __m512 lh = _mm512_maskz_sub_ps(in, y, yf), lw = _mm512_maskz_sub_ps(in, x, xf);
+        const __m512 s = _mm512_maskz_mov_ps(in, masked ? m : one);
+        const __m512i row = _mm512_add_epi32(_mm512_cvttps_epi32(yf), two);
+        const __m512i at =
+            _mm512_add_epi32(_mm512_mullo_epi32(row, wp), _mm512_add_epi32(_mm512_cvttps_epi32(xf), two));
+        _mm512_mask_storeu_epi32(idx + l, lm, _mm512_maskz_mov_epi32(in, at));
+        const __m512 hh = _mm512_sub_ps(one, lh), hw = _mm512_sub_ps(one, lw);
+        _mm512_mask_storeu_ps(w + l, lm, _mm512_mul_ps(_mm512_mul_ps(hh, hw), s));
+        _mm512_mask_storeu_ps(w + cap + l, lm, _mm512_mul_ps(_mm512_mul_ps(hh, lw), s));
+        _mm512_mask_storeu_ps(w + 2 * cap + l, lm, _mm512_mul_ps(_mm512_mul_ps(lh, hw), s));
+        _mm512_mask_storeu_ps(w + 3 * cap + l, lm, _mm512_mul_ps(_mm512_mul_ps(lh, lw), s));
+        if (!masked) {
+          _mm512_mask_storeu_ps(t.lh + k * cap + l, lm, lh);
+          _mm512_mask_storeu_ps(t.lw + k * cap + l, lm, lw);
+          _mm512_mask_storeu_ps(t.m + k * cap + l, lm, m);
+        }
+      }
+      continue;
+    }
+#endif
     for (int64_t l = 0; l < t.size; ++l) {
       const T m = mk ? mk[l] : T(1);
-      const T y = T(py * p.stride_h + dy) + oy[l], x = T(px * p.stride_w + dx) + ox[l];
-      if (++px == wo) {
-        px = 0;
-        ++py;
-      }
+      const T y = (t.by[l] + T(dy)) + oy[l], x = (t.bx[l] + T(dx)) + ox[l];
       // Each entry is stored once: a zero-fill followed by conditional overwrites is miscompiled by GCC 12's
       // loop distribution at -O3 -march=native.
       T lh = 0, lw = 0, s = 0;
