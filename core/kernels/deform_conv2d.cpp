@@ -449,16 +449,21 @@ void sample_forward(const Padded& g, const T* xp, const Tile<T>& t, int64_t cig,
       if constexpr (kVec<T>) {
         const __m512 v0 = _mm512_set1_ps(w0), v1 = _mm512_set1_ps(w1), v2 = _mm512_set1_ps(w2),
                      v3 = _mm512_set1_ps(w3);
-        auto step = [&](int64_t i, __mmask16 mk) {
+        int64_t i = 0;
+        for (; i + 16 <= nc; i += 16) {
+          __m512 s = _mm512_mul_ps(v0, _mm512_loadu_ps(a + i));
+          s = _mm512_fmadd_ps(v1, _mm512_loadu_ps(a + c + i), s);
+          s = _mm512_fmadd_ps(v2, _mm512_loadu_ps(a + down + i), s);
+          _mm512_storeu_ps(d + i, _mm512_fmadd_ps(v3, _mm512_loadu_ps(a + down + c + i), s));
+        }
+        if (i < nc) {
+          const __mmask16 mk = simd::lanes(nc - i);
           __m512 s = _mm512_mul_ps(v0, _mm512_maskz_loadu_ps(mk, a + i));
           s = _mm512_fmadd_ps(v1, _mm512_maskz_loadu_ps(mk, a + c + i), s);
           s = _mm512_fmadd_ps(v2, _mm512_maskz_loadu_ps(mk, a + down + i), s);
-          s = _mm512_fmadd_ps(v3, _mm512_maskz_loadu_ps(mk, a + down + c + i), s);
-          _mm512_mask_storeu_ps(d + i, mk, s);
-        };
-        int64_t i = 0;
-        for (; i + 16 <= nc; i += 16) step(i, __mmask16(0xFFFF));
-        if (i < nc) step(i, simd::lanes(nc - i));
+          _mm512_mask_storeu_ps(d + i, mk,
+                                _mm512_fmadd_ps(v3, _mm512_maskz_loadu_ps(mk, a + down + c + i), s));
+        }
         return;
       }
 #endif
@@ -467,110 +472,137 @@ void sample_forward(const Padded& g, const T* xp, const Tile<T>& t, int64_t cig,
     });
 }
 
-// The backward sampling of tap k, channels [ch, ch + nc), over a tile. From gcol (column gradient, row
-// stride ld, when kGrad) it adds S_q = sum over the channels of gcol * (neighbour q) into acc ([4][kk][cap])
-// and, when kGin, mask * weight_q * gcol into the four neighbours in gin (a padded image); when kCol it
-// writes mask * sample into col (row stride ld). The mask and offset gradients follow from the S_q.
+// The backward sampling of columns [q0, q1) of group gr over a tile (row l of gcol and col is pixel l, column
+// q - q0). From gcol (column gradient, when kGrad) it adds S_q = sum over the channels of gcol * (neighbour
+// q) into acc ([4][kk][cap]) and, when kGin, mask * weight_q * gcol into the four neighbours in gin (a padded
+// image); when kCol it writes mask * sample into col. The mask and offset gradients follow from the S_q.
 template <class T, bool kGrad, bool kCol, bool kGin>
-void sample_backward(const Padded& g, const T* xp, const Tile<T>& t, int64_t kk, int64_t k, int64_t ch,
-                     int64_t nc, const T* gcol, T* col, int64_t ld, T* gin, T* acc) {
+void sample_backward(const Padded& g, const T* xp, const Tile<T>& t, int64_t kk, int64_t cig, int64_t gr,
+                     int64_t q0, int64_t q1, const T* gcol, T* col, int64_t ld, T* gin, T* acc) {
   const int64_t cap = t.cap, c = g.c, down = g.row();
-  for (int64_t l = 0; l < t.size; ++l) {
-    const int64_t at = k * cap + l;
-    if (t.idx[at] == 0) {  // outside: the sample and all its gradients are 0
-      if (kCol) std::fill(col + l * ld, col + l * ld + nc, T(0));
-      continue;
-    }
-    const int64_t base = int64_t(t.idx[at]) * c + ch;
-    const T* a = xp + base;
-    T* b = kGin ? gin + base : nullptr;
-    const T* gv = kGrad ? gcol + l * ld : nullptr;
-    T* d = kCol ? col + l * ld : nullptr;
-    const T* w = t.w + k * 4 * cap + l;
-    const T m = t.m[at];
-    const T m0 = m * w[0], m1 = m * w[cap], m2 = m * w[2 * cap], m3 = m * w[3 * cap];
-    T s[4] = {0, 0, 0, 0};
+  for (int64_t l = 0; l < t.size; ++l)
+    for_block_taps(cig, q0, q1, [&](int64_t k, int64_t c0, int64_t c1, int64_t j) {
+      const int64_t at = k * cap + l, nc = c1 - c0;
+      T* d = kCol ? col + l * ld + j : nullptr;
+      if (t.idx[at] == 0) {  // outside: the sample and all its gradients are 0
+        if (kCol) std::fill(d, d + nc, T(0));
+        return;
+      }
+      const int64_t base = int64_t(t.idx[at]) * c + gr * cig + c0;
+      const T* a = xp + base;
+      T* b = kGin ? gin + base : nullptr;
+      const T* gv = kGrad ? gcol + l * ld + j : nullptr;
+      const T* w = t.w + k * 4 * cap + l;
+      const T m = t.m[at];
+      const T m0 = m * w[0], m1 = m * w[cap], m2 = m * w[2 * cap], m3 = m * w[3 * cap];
+      T s[4] = {0, 0, 0, 0};
 #if defined(__AVX512F__)
-    if constexpr (kVec<T>) {
-      const __m512 u0 = _mm512_set1_ps(m0), u1 = _mm512_set1_ps(m1), u2 = _mm512_set1_ps(m2),
-                   u3 = _mm512_set1_ps(m3);
-      __m512 s0 = _mm512_setzero_ps(), s1 = s0, s2 = s0, s3 = s0;
-      for (int64_t j = 0; j < nc; j += 16) {
-        const __mmask16 mk = simd::lanes(nc - j);
-        const __m512 v0 = _mm512_maskz_loadu_ps(mk, a + j), v1 = _mm512_maskz_loadu_ps(mk, a + c + j),
-                     v2 = _mm512_maskz_loadu_ps(mk, a + down + j),
-                     v3 = _mm512_maskz_loadu_ps(mk, a + down + c + j);
-        if (kCol) {
-          __m512 v = _mm512_mul_ps(u0, v0);
-          v = _mm512_fmadd_ps(u1, v1, v);
-          v = _mm512_fmadd_ps(u2, v2, v);
-          _mm512_mask_storeu_ps(d + j, mk, _mm512_fmadd_ps(u3, v3, v));
+      if constexpr (kVec<T>) {
+        const __m512 u0 = _mm512_set1_ps(m0), u1 = _mm512_set1_ps(m1), u2 = _mm512_set1_ps(m2),
+                     u3 = _mm512_set1_ps(m3);
+        __m512 s0 = _mm512_setzero_ps(), s1 = s0, s2 = s0, s3 = s0;
+        // Full vectors use plain loads and stores: AVX-512 masked stores do not forward to the loads of the
+        // next taps, which often read the same neighbours of gin.
+        auto step = [&](int64_t i, auto load, auto store) {
+          const __m512 v0 = load(a + i), v1 = load(a + c + i), v2 = load(a + down + i),
+                       v3 = load(a + down + c + i);
+          if (kCol) {
+            __m512 v = _mm512_mul_ps(u0, v0);
+            v = _mm512_fmadd_ps(u1, v1, v);
+            v = _mm512_fmadd_ps(u2, v2, v);
+            store(d + i, _mm512_fmadd_ps(u3, v3, v));
+          }
+          if (kGrad) {
+            const __m512 gi = load(gv + i);
+            s0 = _mm512_fmadd_ps(gi, v0, s0);
+            s1 = _mm512_fmadd_ps(gi, v1, s1);
+            s2 = _mm512_fmadd_ps(gi, v2, s2);
+            s3 = _mm512_fmadd_ps(gi, v3, s3);
+            if (kGin) {
+              float* e = b + i;
+              store(e, _mm512_fmadd_ps(gi, u0, load(e)));
+              store(e + c, _mm512_fmadd_ps(gi, u1, load(e + c)));
+              store(e + down, _mm512_fmadd_ps(gi, u2, load(e + down)));
+              store(e + down + c, _mm512_fmadd_ps(gi, u3, load(e + down + c)));
+            }
+          }
+        };
+        int64_t i = 0;
+        for (; i + 16 <= nc; i += 16)
+          step(
+              i, [](const float* x) { return _mm512_loadu_ps(x); },
+              [](float* x, __m512 v) { _mm512_storeu_ps(x, v); });
+        if (i < nc) {
+          const __mmask16 mk = simd::lanes(nc - i);
+          step(
+              i, [mk](const float* x) { return _mm512_maskz_loadu_ps(mk, x); },
+              [mk](float* x, __m512 v) { _mm512_mask_storeu_ps(x, mk, v); });
         }
         if (kGrad) {
-          const __m512 gj = _mm512_maskz_loadu_ps(mk, gv + j);
-          s0 = _mm512_fmadd_ps(gj, v0, s0);
-          s1 = _mm512_fmadd_ps(gj, v1, s1);
-          s2 = _mm512_fmadd_ps(gj, v2, s2);
-          s3 = _mm512_fmadd_ps(gj, v3, s3);
-          if (kGin) {
-            float* b0 = b + j;
-            _mm512_mask_storeu_ps(b0, mk, _mm512_fmadd_ps(gj, u0, _mm512_maskz_loadu_ps(mk, b0)));
-            _mm512_mask_storeu_ps(b0 + c, mk, _mm512_fmadd_ps(gj, u1, _mm512_maskz_loadu_ps(mk, b0 + c)));
-            _mm512_mask_storeu_ps(b0 + down, mk,
-                                  _mm512_fmadd_ps(gj, u2, _mm512_maskz_loadu_ps(mk, b0 + down)));
-            _mm512_mask_storeu_ps(b0 + down + c, mk,
-                                  _mm512_fmadd_ps(gj, u3, _mm512_maskz_loadu_ps(mk, b0 + down + c)));
-          }
+          s[0] = _mm512_reduce_add_ps(s0);
+          s[1] = _mm512_reduce_add_ps(s1);
+          s[2] = _mm512_reduce_add_ps(s2);
+          s[3] = _mm512_reduce_add_ps(s3);
         }
-      }
-      if (kGrad) {
-        s[0] = _mm512_reduce_add_ps(s0);
-        s[1] = _mm512_reduce_add_ps(s1);
-        s[2] = _mm512_reduce_add_ps(s2);
-        s[3] = _mm512_reduce_add_ps(s3);
-      }
-    } else
+      } else
 #endif
-    {
-      for (int64_t j = 0; j < nc; ++j) {
-        const T v0 = a[j], v1 = a[c + j], v2 = a[down + j], v3 = a[down + c + j];
-        if (kCol) d[j] = (m0 * v0 + m1 * v1) + (m2 * v2 + m3 * v3);
-        if (kGrad) {
-          const T gj = gv[j];
-          s[0] += gj * v0;
-          s[1] += gj * v1;
-          s[2] += gj * v2;
-          s[3] += gj * v3;
-          if (kGin) {
-            b[j] += gj * m0;
-            b[c + j] += gj * m1;
-            b[down + j] += gj * m2;
-            b[down + c + j] += gj * m3;
+      {
+        for (int64_t i = 0; i < nc; ++i) {
+          const T v0 = a[i], v1 = a[c + i], v2 = a[down + i], v3 = a[down + c + i];
+          if (kCol) d[i] = (m0 * v0 + m1 * v1) + (m2 * v2 + m3 * v3);
+          if (kGrad) {
+            const T gi = gv[i];
+            s[0] += gi * v0;
+            s[1] += gi * v1;
+            s[2] += gi * v2;
+            s[3] += gi * v3;
+            if (kGin) {
+              b[i] += gi * m0;
+              b[c + i] += gi * m1;
+              b[down + i] += gi * m2;
+              b[down + c + i] += gi * m3;
+            }
           }
         }
       }
-    }
-    if (kGrad)
-      for (int q = 0; q < 4; ++q) acc[q * kk * cap + at] += s[q];
-  }
+      if (kGrad)
+        for (int q = 0; q < 4; ++q) acc[q * kk * cap + at] += s[q];
+    });
 }
 
 template <class T>
-void sample_backward(const Padded& g, const T* xp, const Tile<T>& t, int64_t kk, int64_t k, int64_t ch,
-                     int64_t nc, const T* gcol, T* col, int64_t ld, T* gin, T* acc) {
+void sample_backward(const Padded& g, const T* xp, const Tile<T>& t, int64_t kk, int64_t cig, int64_t gr,
+                     int64_t q0, int64_t q1, const T* gcol, T* col, int64_t ld, T* gin, T* acc) {
+  auto run = [&](auto grad, auto with_col, auto with_gin) {
+    sample_backward<T, decltype(grad)::value, decltype(with_col)::value, decltype(with_gin)::value>(
+        g, xp, t, kk, cig, gr, q0, q1, gcol, col, ld, gin, acc);
+  };
+  using Y = std::true_type;
+  using N = std::false_type;
   if (!gcol) {
-    if (col) sample_backward<T, false, true, false>(g, xp, t, kk, k, ch, nc, gcol, col, ld, gin, acc);
+    if (col) run(N(), Y(), N());
   } else if (col) {
-    if (gin) {
-      sample_backward<T, true, true, true>(g, xp, t, kk, k, ch, nc, gcol, col, ld, gin, acc);
-    } else {
-      sample_backward<T, true, true, false>(g, xp, t, kk, k, ch, nc, gcol, col, ld, gin, acc);
-    }
-  } else if (gin) {
-    sample_backward<T, true, false, true>(g, xp, t, kk, k, ch, nc, gcol, col, ld, gin, acc);
+    gin ? run(Y(), Y(), Y()) : run(Y(), Y(), N());
   } else {
-    sample_backward<T, true, false, false>(g, xp, t, kk, k, ch, nc, gcol, col, ld, gin, acc);
+    gin ? run(Y(), N(), Y()) : run(Y(), N(), N());
   }
+}
+
+// grad_offset (gy, gx) and grad_mask (gm) of one tap over a tile from the channel sums s0..s3 (w: the four
+// bilinear weights at stride cap). Separate restrict pointers, so that the loops vectorize.
+template <class T>
+void offset_mask_gradients(int64_t size, int64_t cap, const T* __restrict s0, const T* __restrict s1,
+                           const T* __restrict s2, const T* __restrict s3, const T* __restrict w,
+                           const T* __restrict lh, const T* __restrict lw, const T* __restrict m,
+                           T* __restrict gy, T* __restrict gx, T* __restrict gm) {
+  if (gy)
+    for (int64_t l = 0; l < size; ++l) {
+      gy[l] = m[l] * ((1 - lw[l]) * (s2[l] - s0[l]) + lw[l] * (s3[l] - s1[l]));
+      gx[l] = m[l] * ((1 - lh[l]) * (s1[l] - s0[l]) + lh[l] * (s3[l] - s2[l]));
+    }
+  if (gm)
+    for (int64_t l = 0; l < size; ++l)
+      gm[l] = (w[l] * s0[l] + w[cap + l] * s1[l]) + (w[2 * cap + l] * s2[l] + w[3 * cap + l] * s3[l]);
 }
 
 // Threads for `tasks` tasks of `work` multiply-adds each: 1 when small or already inside a parallel region.
@@ -638,11 +670,16 @@ void deform_conv2d_backward(const ConvGeometry& p, const T* input, const T* offs
     parallel_for(p.out_channels, kParallelWork / std::max<int64_t>(1, p.batch * np),
                  [&](int64_t begin, int64_t end) {
                    for (int64_t co = begin; co < end; ++co) {
-                     double acc = 0;
-                     for (int64_t n = 0; n < p.batch; ++n)
-                       for (int64_t i = 0; i < np; ++i)
-                         acc += grad_output[(n * p.out_channels + co) * np + i];
-                     grad_bias[co] = T(acc);
+                     double acc[8] = {};  // independent chains, summed in a fixed order
+                     for (int64_t n = 0; n < p.batch; ++n) {
+                       const T* src = grad_output + (n * p.out_channels + co) * np;
+                       int64_t i = 0;
+                       for (; i + 8 <= np; i += 8)
+                         for (int j = 0; j < 8; ++j) acc[j] += double(src[i + j]);
+                       for (; i < np; ++i) acc[0] += double(src[i]);
+                     }
+                     grad_bias[co] =
+                         T(((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7])));
                    }
                  });
   const bool need_gcol = grad_input || grad_offset || grad_mask;
@@ -707,37 +744,35 @@ void deform_conv2d_backward(const ConvGeometry& p, const T* input, const T* offs
           }
           if (need_gcol) std::fill_n(acc, 4 * kk * cap, T(0));
           for (int64_t gr = 0; gr < p.groups; ++gr)
-            for (int64_t b = 0; b < bl.count(); ++b) {
-              const int64_t q0 = bl.start[size_t(b)], len = bl.len(b);
-              // gcol [tile, len] = dY_g^T [tile, cog] x weight panels [cog, len]
+            for (int64_t ch = 0; ch < bl.chunks(); ++ch) {
+              const int64_t b0 = bl.chunk[size_t(ch)], b1 = bl.chunk[size_t(ch + 1)];
+              const int64_t qc = bl.start[size_t(b0)];
+              // gcol [tile, len] = dY_g^T [tile, cog] x weight panels [cog, len], block by block
               if (need_gcol)
-                mm<T>(tile.size, len, cog, gout + gr * cog * np, 1, np,
-                      wb + (gr * panels + bl.panel[size_t(b)]) * cog * 64, 64, cog * 64, gcol, bl.ld, false);
-              for_block_taps(cig, q0, q0 + len, [&](int64_t k, int64_t c0, int64_t c1, int64_t j) {
-                sample_backward(g, xp, tile, kk, k, gr * cig + c0, c1 - c0, gcol ? gcol + j : nullptr,
-                                col ? col + j : nullptr, bl.ld, grad_input ? gin[s] : nullptr, acc);
-              });
+                for (int64_t b = b0; b < b1; ++b)
+                  mm<T>(tile.size, bl.len(b), cog, gout + gr * cog * np, 1, np,
+                        wb + (gr * panels + bl.panel[size_t(b)]) * cog * 64, 64, cog * 64,
+                        gcol + (bl.start[size_t(b)] - qc), bl.ld, false);
+              sample_backward(g, xp, tile, kk, cig, gr, qc, bl.start[size_t(b1)], gcol, col, bl.ld,
+                              grad_input ? gin[s] : nullptr, acc);
               // gw_g [cog, len] += dY_g [cog, tile] x col [tile, len]
               if (grad_weight)
-                mm<T>(cog, len, tile.size, gout + gr * cog * np, np, 1, col, bl.ld, 64,
-                      gw_part.data() + s * wsize + gr * cog * kg + q0, kg, true);
+                for (int64_t b = b0; b < b1; ++b) {
+                  const int64_t q0 = bl.start[size_t(b)];
+                  mm<T>(cog, bl.len(b), tile.size, gout + gr * cog * np, np, 1, col + (q0 - qc), bl.ld, 64,
+                        gw_part.data() + s * wsize + gr * cog * kg + q0, kg, true);
+                }
             }
           if (need_gcol)
-            for (int64_t k = 0; k < kk; ++k)
-              for (int64_t l = 0; l < tile.size; ++l) {
-                const int64_t at = k * cap + l, pix = tile.p0 + l, kc = kk * cap;
-                const T* w = tile.w + k * 4 * cap + l;
-                const T s0 = acc[at], s1 = acc[kc + at], s2 = acc[2 * kc + at], s3 = acc[3 * kc + at];
-                const T lh = tile.lh[at], lw = tile.lw[at], m = tile.m[at];
-                if (grad_offset) {
-                  grad_offset[(n * 2 * kk + 2 * k) * np + pix] = m * ((1 - lw) * (s2 - s0) + lw * (s3 - s1));
-                  grad_offset[(n * 2 * kk + 2 * k + 1) * np + pix] =
-                      m * ((1 - lh) * (s1 - s0) + lh * (s3 - s2));
-                }
-                if (grad_mask)
-                  grad_mask[(n * kk + k) * np + pix] =
-                      (w[0] * s0 + w[cap] * s1) + (w[2 * cap] * s2 + w[3 * cap] * s3);
-              }
+            for (int64_t k = 0; k < kk; ++k) {
+              const int64_t at = k * cap, pix = tile.p0;
+              offset_mask_gradients(tile.size, cap, acc + at, acc + kk * cap + at, acc + 2 * kk * cap + at,
+                                    acc + 3 * kk * cap + at, tile.w + 4 * at, tile.lh + at, tile.lw + at,
+                                    tile.m + at,
+                                    grad_offset ? grad_offset + (n * 2 * kk + 2 * k) * np + pix : nullptr,
+                                    grad_offset ? grad_offset + (n * 2 * kk + 2 * k + 1) * np + pix : nullptr,
+                                    grad_mask ? grad_mask + (n * kk + k) * np + pix : nullptr);
+            }
         }
       if (grad_input) {  // sum the slices covering each row in slice order, crop, back to NCHW
         T* sum = scratch<T>(size_t(g.row()), 3);
