@@ -472,6 +472,22 @@ void sample_forward(const Padded& g, const T* xp, const Tile<T>& t, int64_t cig,
     });
 }
 
+#if defined(__AVX512F__)
+// out[q] = the sum of the lanes of s_q, the four at once (a fixed order of adds).
+inline void reduce4(__m512 s0, __m512 s1, __m512 s2, __m512 s3, float out[4]) {
+  const __m512 a = _mm512_add_ps(_mm512_shuffle_f32x4(s0, s1, 0x44), _mm512_shuffle_f32x4(s0, s1, 0xEE));
+  const __m512 b = _mm512_add_ps(_mm512_shuffle_f32x4(s2, s3, 0x44), _mm512_shuffle_f32x4(s2, s3, 0xEE));
+  // 128-bit lane i of c holds four partial sums of s_i.
+  const __m512 c = _mm512_add_ps(_mm512_shuffle_f32x4(a, b, 0x88), _mm512_shuffle_f32x4(a, b, 0xDD));
+  const __m512 d = _mm512_add_ps(c, _mm512_permute_ps(c, 0x4E));
+  const __m512 e = _mm512_add_ps(d, _mm512_permute_ps(d, 0xB1));
+  // Lane 4 i of e is the sum of s_i.
+  const __m128 r = _mm512_castps512_ps128(
+      _mm512_permutexvar_ps(_mm512_setr_epi32(0, 4, 8, 12, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0), e));
+  _mm_storeu_ps(out, r);
+}
+#endif
+
 // The backward sampling of columns [q0, q1) of group gr over a tile (row l of gcol and col is pixel l, column
 // q - q0). From gcol (column gradient, when kGrad) it adds S_q = sum over the channels of gcol * (neighbour
 // q) into acc ([4][kk][cap]) and, when kGin, mask * weight_q * gcol into the four neighbours in gin (a padded
@@ -538,12 +554,7 @@ void sample_backward(const Padded& g, const T* xp, const Tile<T>& t, int64_t kk,
               i, [mk](const float* x) { return _mm512_maskz_loadu_ps(mk, x); },
               [mk](float* x, __m512 v) { _mm512_mask_storeu_ps(x, mk, v); });
         }
-        if (kGrad) {
-          s[0] = _mm512_reduce_add_ps(s0);
-          s[1] = _mm512_reduce_add_ps(s1);
-          s[2] = _mm512_reduce_add_ps(s2);
-          s[3] = _mm512_reduce_add_ps(s3);
-        }
+        if (kGrad) reduce4(s0, s1, s2, s3, s);
       } else
 #endif
       {
@@ -623,7 +634,10 @@ void deform_conv2d_forward(const ConvGeometry& p, const T* input, const T* offse
   const Blocks bl(cig, kk);
   const T* wt = pack_forward_weight(p, bl, weight);
   T* xp = scratch<T>(size_t(g.size()), 2);
-  const int64_t cap = kTileForward, tiles = (np + cap - 1) / cap;
+  // Small images get smaller tiles (at least 16 of them, to balance the threads); the tiling does not change
+  // the sums.
+  const int64_t cap = std::clamp<int64_t>((np + 16 * 48 - 1) / (16 * 48) * 48, 48, kTileForward);
+  const int64_t tiles = (np + cap - 1) / cap;
   const int nt = team_size(tiles, p.out_channels * kg * cap);
   for (int64_t n = 0; n < p.batch; ++n) {
     pad_image(p, g, input + n * p.in_channels * plane, xp);
