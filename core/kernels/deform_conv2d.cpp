@@ -23,8 +23,8 @@ constexpr bool kVec =
     false;
 #endif
 
-constexpr int64_t kTileForward =
-    144;  // output pixels per tile (multiple of the micro-kernel rows, 6, and of 16)
+// Output pixels per tile at most: a multiple of the micro-kernel's 6 rows and of the transposes' 16.
+constexpr int64_t kTileForward = 144;
 constexpr int64_t kTileBackward = 120;  // col, gcol and the tile's grad_output stay in L2
 constexpr int64_t kBlock = 128;         // reduction block: a 128 x 64 weight panel fills 2/3 of L1
 constexpr int64_t kChunk = 576;         // reduction columns sampled at once
