@@ -30,6 +30,7 @@ constexpr int64_t kBlock = 128;         // reduction block: a 128 x 64 weight pa
 constexpr int64_t kChunk = 576;         // reduction columns sampled at once
 constexpr int64_t kSlices = 4;          // backward partial sums (fixed, so results ignore the thread count)
 constexpr int64_t kParallelWork = 1 << 16;
+constexpr int64_t kLargeWeight = 1 << 18;  // elements
 
 // The fast kernels sample a zero-bordered channels-last copy of the input: pixel (y, x) sits at (y + 2, x +
 // 2) of an (H + 3) x (W + 3) x C image. Every neighbour of a point with -1 < y < H, -1 < x < W then lies
@@ -45,8 +46,9 @@ struct Padded {
 
 // Per-thread buffers reused across calls, 64-byte aligned (vectors that straddle two cache lines halve the
 // load bandwidth). Slots: 0 columns, 1 column gradient / output tile, 2 padded input, 3 row sums, 4 tile
-// data, 5 tile accumulators, 6 packed weights; 7.. the backward's grad_input slices.
-constexpr int kSlotSlices = 7;
+// data, 5 tile accumulators, 6 packed weights, 7 permuted weights, 8 grad_weight partials; 9.. the
+// backward's grad_input slices.
+constexpr int kSlotSlices = 9;
 template <class T>
 T* scratch(size_t n, int slot) {
   thread_local std::vector<T> buf[kSlotSlices + kSlices];
@@ -251,6 +253,16 @@ struct Blocks {
   }
 };
 
+// Calls fn(k, c0, c1, j) for the taps k of block [q0, q1): channels [c0, c1) of the group, at column j of
+// the block.
+template <class Fn>
+void for_block_taps(int64_t cig, int64_t q0, int64_t q1, Fn&& fn) {
+  for (int64_t k = q0 / cig; k * cig < q1; ++k) {
+    const int64_t c0 = std::max<int64_t>(q0 - k * cig, 0), c1 = std::min<int64_t>(q1 - k * cig, cig);
+    fn(k, c0, c1, k * cig + c0 - q0);
+  }
+}
+
 // Weight packing is split across threads only when the weight is large (a parallel region costs ~3 us).
 int64_t pack_grain(const ConvGeometry& p, const Blocks& bl) {
   const int64_t items = p.groups * bl.count(), size = p.out_channels * p.in_per_group() * p.taps();
@@ -264,15 +276,25 @@ const T* pack_forward_weight(const ConvGeometry& p, const Blocks& bl, const T* w
   const int64_t cig = p.in_per_group(), cog = p.out_per_group(), kk = p.taps(), kg = cig * kk;
   const int64_t np64 = (cog + 63) / 64;
   T* out = scratch<T>(size_t(p.groups * kg * np64 * 64), 6);
-  std::fill_n(out, p.groups * kg * np64 * 64, T(0));
+  // First the weight with its columns in q order ([C_out][kk][cig], row by row), then 64 x len transposes
+  // into the panels (writing a panel a column at a time would miss the cache on every element).
+  T* perm = scratch<T>(size_t(p.out_channels * kg), 7);
+  const int64_t grain = p.out_channels * kg < 4 * kParallelWork ? p.out_channels : 1;
+  parallel_for(p.out_channels, grain, [&](int64_t begin, int64_t end) {
+    for (int64_t co = begin; co < end; ++co)
+      for (int64_t c = 0; c < cig; ++c)
+        for (int64_t k = 0; k < kk; ++k) perm[co * kg + k * cig + c] = weight[(co * cig + c) * kk + k];
+  });
   parallel_for(p.groups * bl.count(), pack_grain(p, bl), [&](int64_t begin, int64_t end) {
     for (int64_t gb = begin; gb < end; ++gb) {
       const int64_t gr = gb / bl.count(), b = gb % bl.count(), q0 = bl.start[size_t(b)], len = bl.len(b);
       T* base = out + (gr * kg + q0) * np64 * 64;
-      for (int64_t j = 0; j < cog; ++j) {
-        const T* w = weight + (gr * cog + j) * kg;
-        T* col = base + (j / 64) * len * 64 + j % 64;
-        for (int64_t q = 0; q < len; ++q) col[q * 64] = w[((q0 + q) % cig) * kk + (q0 + q) / cig];
+      for (int64_t j0 = 0; j0 < cog; j0 += 64) {
+        const int64_t nj = std::min<int64_t>(64, cog - j0);
+        T* panel = base + (j0 / 64) * len * 64;
+        transpose(nj, len, perm + (gr * cog + j0) * kg + q0, kg, panel, 64);
+        if (nj < 64)
+          for (int64_t q = 0; q < len; ++q) std::fill(panel + q * 64 + nj, panel + q * 64 + 64, T(0));
       }
     }
   });
@@ -285,16 +307,21 @@ template <class T>
 const T* pack_backward_weight(const ConvGeometry& p, const Blocks& bl, const T* weight) {
   const int64_t cig = p.in_per_group(), cog = p.out_per_group(), kk = p.taps(), kg = cig * kk;
   const int64_t panels = bl.panel.back();
+  // Columns past a block's length are never read (the micro-kernel masks them): no zero fill. Row by row of
+  // the weight, which then stays in L1.
   T* out = scratch<T>(size_t(p.groups * panels * cog * 64), 6);
-  std::fill_n(out, p.groups * panels * cog * 64, T(0));
-  parallel_for(p.groups * bl.count(), pack_grain(p, bl), [&](int64_t begin, int64_t end) {
-    for (int64_t gb = begin; gb < end; ++gb) {
-      const int64_t gr = gb / bl.count(), b = gb % bl.count(), q0 = bl.start[size_t(b)], len = bl.len(b);
-      T* base = out + (gr * panels + bl.panel[size_t(b)]) * cog * 64;
-      for (int64_t co = 0; co < cog; ++co) {
-        const T* w = weight + (gr * cog + co) * kg;
-        for (int64_t j = 0; j < len; ++j)
-          base[(j / 64) * cog * 64 + co * 64 + j % 64] = w[((q0 + j) % cig) * kk + (q0 + j) / cig];
+  const int64_t grain = p.out_channels * kg < 4 * kParallelWork ? p.out_channels : 1;
+  parallel_for(p.out_channels, grain, [&](int64_t begin, int64_t end) {
+    for (int64_t o = begin; o < end; ++o) {
+      const int64_t gr = o / cog, co = o % cog;
+      const T* w = weight + o * kg;
+      for (int64_t b = 0; b < bl.count(); ++b) {
+        T* base = out + (gr * panels + bl.panel[size_t(b)]) * cog * 64 + co * 64;
+        const int64_t q0 = bl.start[size_t(b)];
+        for_block_taps(cig, q0, q0 + bl.len(b), [&](int64_t k, int64_t c0, int64_t c1, int64_t at) {
+          for (int64_t j = at; j < at + c1 - c0; ++j)
+            base[(j / 64) * cog * 64 + j % 64] = w[(c0 + j - at) * kk + k];
+        });
       }
     }
   });
@@ -419,16 +446,6 @@ void make_tile(const ConvGeometry& p, const Padded& g, int64_t n, const T* offse
         t.m[k * cap + l] = m;
       }
     }
-  }
-}
-
-// Calls fn(k, c0, c1, j) for the taps k of block [q0, q1): channels [c0, c1) of the group, at column j of
-// the block.
-template <class Fn>
-void for_block_taps(int64_t cig, int64_t q0, int64_t q1, Fn&& fn) {
-  for (int64_t k = q0 / cig; k * cig < q1; ++k) {
-    const int64_t c0 = std::max<int64_t>(q0 - k * cig, 0), c1 = std::min<int64_t>(q1 - k * cig, cig);
-    fn(k, c0, c1, k * cig + c0 - q0);
   }
 }
 
@@ -634,9 +651,10 @@ void deform_conv2d_forward(const ConvGeometry& p, const T* input, const T* offse
   const Blocks bl(cig, kk);
   const T* wt = pack_forward_weight(p, bl, weight);
   T* xp = scratch<T>(size_t(g.size()), 2);
-  // Small images get smaller tiles (at least 16 of them, to balance the threads); the tiling does not change
-  // the sums.
-  const int64_t cap = std::clamp<int64_t>((np + 16 * 48 - 1) / (16 * 48) * 48, 48, kTileForward);
+  // Small images get smaller tiles (at least 16 of them, to balance the threads) unless the weight is larger
+  // than L2 (it is streamed once per tile; then 2 per thread). The tiling does not change the sums.
+  const int64_t want = p.out_channels * kg > kLargeWeight ? 2 * omp_get_max_threads() : 16;
+  const int64_t cap = std::clamp<int64_t>((np + want * 48 - 1) / (want * 48) * 48, 48, kTileForward);
   const int64_t tiles = (np + cap - 1) / cap;
   const int nt = team_size(tiles, p.out_channels * kg * cap);
   for (int64_t n = 0; n < p.batch; ++n) {
@@ -697,9 +715,9 @@ void deform_conv2d_backward(const ConvGeometry& p, const T* input, const T* offs
                    }
                  });
   const bool need_gcol = grad_input || grad_offset || grad_mask;
-  if (grad_weight) std::fill_n(grad_weight, wsize, T(0));
   if (!need_gcol && !grad_weight) return;
   if (p.batch == 0 || np == 0) {
+    if (grad_weight) std::fill_n(grad_weight, wsize, T(0));
     if (grad_input) std::fill_n(grad_input, p.batch * p.in_channels * plane, T(0));
     if (grad_offset) std::fill_n(grad_offset, p.batch * 2 * kk * np, T(0));
     if (grad_mask) std::fill_n(grad_mask, p.batch * kk * np, T(0));
@@ -712,12 +730,15 @@ void deform_conv2d_backward(const ConvGeometry& p, const T* input, const T* offs
   T* xp = scratch<T>(size_t(g.size()), 2);
   // Tiles are cut into kSlices fixed runs, each summed in order into its own grad_input image and
   // grad_weight partial by one thread: the partial sums, and so the results, do not depend on the threads.
-  // Small images get smaller tiles, so that every slice has two.
-  const int64_t want = (np + 2 * kSlices - 1) / (2 * kSlices);
+  // Small images get smaller tiles, so that every slice has two. A weight larger than L2 makes each slice's
+  // grad_weight partial (and each tile's update of it) expensive: then 2 slices of one tile.
+  const bool large = wsize > kLargeWeight;
+  const int64_t per = large ? 2 : 2 * kSlices, want = (np + per - 1) / per;
   const int64_t cap = std::clamp<int64_t>((want + 5) / 6 * 6, 24, kTileBackward);
-  const int64_t tiles = (np + cap - 1) / cap, slices = std::min(kSlices, tiles);
+  const int64_t tiles = (np + cap - 1) / cap, slices = std::min(large ? 2 : kSlices, tiles);
   const int nt = team_size(slices, p.out_channels * kg * cap * (need_gcol && grad_weight ? 2 : 1));
-  std::vector<T> gw_part(grad_weight ? size_t(slices * wsize) : 0);
+  // Each slice's first tile overwrites its partial, so that it needs no zeroing.
+  T* gw_part = grad_weight ? scratch<T>(size_t(slices * wsize), 8) : nullptr;
   T* gin[kSlices] = {};
   if (grad_input)
     for (int64_t s = 0; s < slices; ++s) gin[s] = scratch<T>(size_t(g.size()), kSlotSlices + int(s));
@@ -774,7 +795,7 @@ void deform_conv2d_backward(const ConvGeometry& p, const T* input, const T* offs
                 for (int64_t b = b0; b < b1; ++b) {
                   const int64_t q0 = bl.start[size_t(b)];
                   mm<T>(cog, bl.len(b), tile.size, gout + gr * cog * np, np, 1, col + (q0 - qc), bl.ld, 64,
-                        gw_part.data() + s * wsize + gr * cog * kg + q0, kg, true);
+                        gw_part + s * wsize + gr * cog * kg + q0, kg, n > 0 || ti > tiles * s / slices);
                 }
             }
           if (need_gcol)
@@ -816,12 +837,17 @@ void deform_conv2d_backward(const ConvGeometry& p, const T* input, const T* offs
       }
     }
   }
-  if (grad_weight)
-    for (int64_t s = 0; s < slices; ++s)
-      for (int64_t co = 0; co < p.out_channels; ++co)
-        for (int64_t k = 0; k < kk; ++k)
-          for (int64_t c = 0; c < cig; ++c)
-            grad_weight[(co * cig + c) * kk + k] += gw_part[size_t(s * wsize + co * kg + k * cig + c)];
+  if (grad_weight)  // the slices' sum in slice order, back to the weight's layout
+    parallel_for(p.out_channels, std::max<int64_t>(1, kParallelWork / std::max<int64_t>(1, kg)),
+                 [&](int64_t begin, int64_t end) {
+                   for (int64_t co = begin; co < end; ++co)
+                     for (int64_t k = 0; k < kk; ++k)
+                       for (int64_t c = 0; c < cig; ++c) {
+                         T v = gw_part[co * kg + k * cig + c];
+                         for (int64_t s = 1; s < slices; ++s) v += gw_part[s * wsize + co * kg + k * cig + c];
+                         grad_weight[(co * cig + c) * kk + k] = v;
+                       }
+                 });
 }
 
 #define DM_INSTANTIATE(T)                                                                              \
