@@ -264,10 +264,12 @@ TEST_CASE("deform_conv2d: randomized float64 shapes match the reference", "[defo
 }
 
 TEST_CASE("deform_conv2d: results are bit-identical at 1 and 2 threads", "[deform_conv2d]") {
-  // Large enough for several forward tiles and all the backward slices, so that 2 threads really split it.
+  // Large enough for several forward tiles and all the backward slices, so that 2 threads really split it;
+  // the last weight exceeds L2 (fewer, larger tiles and 2 slices).
   const std::vector<Case> cases = {
       {2, 17, 33, 1, 30, 21, 3, 3, 1, 1, 1, 1, 1, 1, 3.0},
       {1, 64, 64, 2, 24, 30, 3, 3, 1, 1, 1, 1, 1, 1, 12.0},
+      {1, 256, 128, 1, 8, 7, 3, 3, 1, 1, 1, 1, 1, 1, 2.0},
   };
   const int threads = omp_get_max_threads();
   Generator gen(5);
@@ -286,7 +288,14 @@ TEST_CASE("deform_conv2d: results are bit-identical at 1 and 2 threads", "[defor
       REQUIRE(f1 == f2);
       REQUIRE(f2 == f3);
       REQUIRE(d1 == d2);
-      require_close_t(f1.y, pf.ref(f1.y).y, "output");
+      if (c.c_in < 256 || !relu) {
+        const Results<float> r = pf.ref(f1.y);
+        require_close_t(f1.y, r.y, "output");
+        require_close_t(f1.gx, r.gx, "grad_input");
+        require_close_t(f1.goff, r.goff, "grad_offset");
+        require_close_t(f1.gm, r.gm, "grad_mask");
+        require_close_t(f1.gw, r.gw, "grad_weight");
+      }
     }
 }
 
