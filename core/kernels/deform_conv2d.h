@@ -13,15 +13,16 @@
 // The fast kernels work on tiles of output pixels of one image. The input is first copied into a
 // zero-bordered channels-last image, so that a bilinear sample of all the channels of a group at one point
 // is four contiguous vector loads (no bounds checks) times four weights computed once per (pixel, tap).
-// Deformable im2col fills a pixel-major column buffer [tile, block of (tap, channel)] one reduction block at
-// a time, each multiplied at once with the weight on a register-blocked micro-kernel into a pixel-major
-// output tile, which is transposed into the output with the bias (and the ReLU) added. Backward, per block:
-// the column gradient dY^T x W, one sampling pass that yields grad_offset and grad_mask (from four
-// per-neighbour channel sums) and scatters grad_input into channels-last partial images, and grad_weight +=
-// dY x col. The tiles are cut into a fixed number of runs, each summed in order into its own partial images
-// and grad_weight by one thread, and the partials are added in run order: results depend neither on the run
-// nor on the thread count. Float32 runs on AVX-512 when compiled for it; float64 runs the same loops in
-// plain C++. The per-thread buffers (about five input-sized images for the backward) are kept between calls.
+// Deformable im2col fills a pixel-major column buffer [tile, run of (tap, channel) columns] (up to 576 at a
+// time, all the taps of a pixel in one go), whose blocks of 128 columns are multiplied with the weight on a
+// register-blocked 6 x 64 micro-kernel into a pixel-major output tile, which is transposed into the output
+// with the bias (and the ReLU) added. Backward, per run of columns: the column gradient dY^T x W, one
+// sampling pass that yields grad_offset and grad_mask (from four per-neighbour channel sums) and scatters
+// grad_input into channels-last partial images, and grad_weight += dY x col. The tiles are cut into a fixed
+// number of slices (4, or 2 for a weight larger than L2), each summed in order into its own partial images
+// and grad_weight by one thread, and the partials are added in slice order: results depend neither on the
+// run nor on the thread count. Float32 runs on AVX-512 when compiled for it; float64 runs the same loops in
+// plain C++. The per-thread buffers (up to five input-sized images for the backward) are kept between calls.
 
 #include <cstdint>
 
