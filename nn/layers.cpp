@@ -196,8 +196,9 @@ Tensor DCN::forward_with(const Tensor& x, const Tensor& w, const Tensor& b, bool
   const std::vector<Tensor> parts = core::chunk(out, 3, 1);
   const Tensor offset = core::cat({parts[0], parts[1]}, 1);
   const Tensor mask = core::sigmoid(parts[2]);
-  const Tensor y = core::deform_conv2d(x, offset, mask, w, b, conv_options(stride, padding, dilation));
-  return relu ? core::relu(y) : y;
+  const core::Conv2dOptions o = conv_options(stride, padding, dilation);
+  return relu ? core::deform_conv2d_relu(x, offset, mask, w, b, o)
+              : core::deform_conv2d(x, offset, mask, w, b, o);
 }
 
 // ---- Linear --------------------------------------------------------------------------------------------

@@ -512,3 +512,39 @@ TEST_CASE("deform_conv2d: errors name the shapes", "[deform_conv2d][errors]") {
                       "[deform_conv2d] expected an output of at least 1x1, got 0x0 from input [1, 4, 1, 1] "
                       "with weight [6, 4, 3, 3], padding [0, 0] and dilation [1, 1]");
 }
+
+TEST_CASE("gradcheck: deform_conv2d_relu", "[gradcheck][deform_conv2d]") {
+  const std::vector<double> integers = {-3, -2, -1, 0, 1, 2, 3};
+  const Case c{1, 2, 3, 1, 4, 5, 3, 3, 1, 1, 1, 1, 1, 1, 2.0};
+  const ConvGeometry p = geometry_of(c);
+  Tensor off = rand_leaf_away({1, 18, p.out_h, p.out_w}, integers, 0.1, -c.reach, c.reach, 3);
+  Tensor m = rand_leaf({1, 9, p.out_h, p.out_w}, 0.1, 0.9, 4);
+  auto f = [&](const std::vector<Tensor>& t) {
+    return deform_conv2d_relu(t[0], t[1], t[3], t[2], t[4], options_of(c));
+  };
+  REQUIRE_GRADCHECK(f, {rand_leaf({1, 2, 4, 5}, -1, 1, 1), off, rand_leaf({3, 2, 3, 3}, -1, 1, 2), m,
+                        rand_leaf({3}, -1, 1, 5)});
+}
+
+TEST_CASE("deform_conv2d_relu equals relu(deform_conv2d) in float32, forward and backward",
+          "[deform_conv2d]") {
+  Generator gen(12);
+  const Tensor x0 = randn({2, 8, 9, 11}, DType::Float32, &gen);
+  const Tensor off0 = randn({2, 18, 9, 11}, DType::Float32, &gen);
+  const Tensor m0 = rand({2, 9, 9, 11}, DType::Float32, &gen);
+  const Tensor w0 = randn({16, 8, 3, 3}, DType::Float32, &gen) * 0.2, b0 = randn({16}, DType::Float32, &gen);
+  Conv2dOptions o;
+  o.padding = {1, 1};
+  std::vector<Tensor> a, b;
+  for (const Tensor& t : {x0, off0, m0, w0, b0}) {
+    a.push_back(t.clone().set_requires_grad());
+    b.push_back(t.clone().set_requires_grad());
+  }
+  const Tensor fused = deform_conv2d_relu(a[0], a[1], a[2], a[3], a[4], o);
+  const Tensor chain = relu(deform_conv2d(b[0], b[1], b[2], b[3], b[4], o));
+  REQUIRE(max(abs(fused - chain)).item() == 0.0);
+  const Tensor g = randn(fused.sizes(), DType::Float32, &gen);
+  sum(mul(fused, g)).backward();
+  sum(mul(chain, g)).backward();
+  for (size_t i = 0; i < a.size(); ++i) CHECK(max(abs(a[i].grad() - b[i].grad())).item() == 0.0);
+}

@@ -77,7 +77,7 @@ void transpose(int64_t rows, int64_t cols, const T* src, int64_t ss, T* dst, int
         for (int64_t j = 0; j < nj; ++j) {
           __m512 v = r[j];
           if (bias) v = _mm512_add_ps(v, _mm512_set1_ps(bias[j0 + j]));
-          if (relu) v = _mm512_max_ps(v, _mm512_setzero_ps());
+          if (relu) v = _mm512_max_ps(_mm512_setzero_ps(), v);  // NaN stays NaN, as torch.relu
           _mm512_mask_storeu_ps(dst + (j0 + j) * ds + i0, mi, v);
         }
       }
@@ -89,7 +89,7 @@ void transpose(int64_t rows, int64_t cols, const T* src, int64_t ss, T* dst, int
     for (int64_t i = 0; i < rows; ++i)
       for (int64_t j = j0; j < std::min(cols, j0 + 16); ++j) {
         T v = src[i * ss + j] + (bias ? bias[j] : T(0));
-        dst[j * ds + i] = relu && !(v > T(0)) ? T(0) : v;
+        dst[j * ds + i] = relu && v <= T(0) ? T(0) : v;
       }
 }
 

@@ -3,6 +3,7 @@
 #include "core/autograd/node.h"
 #include "core/check.h"
 #include "core/kernels/deform_conv2d.h"
+#include "core/ops/activation.h"
 #include "core/ops/conv_geometry.h"
 #include "core/profiler.h"
 
@@ -51,9 +52,11 @@ T* out_ptr(const Tensor& t) {
 
 }  // namespace
 
-Tensor deform_conv2d(const Tensor& input, const Tensor& offset, const Tensor& mask, const Tensor& weight,
-                     const Tensor& bias, const Conv2dOptions& options) {
-  DM_PROFILE_OP("deform_conv2d");
+namespace {
+
+Tensor deform_impl(const char* op, const Tensor& input, const Tensor& offset, const Tensor& mask,
+                   const Tensor& weight, const Tensor& bias, const Conv2dOptions& options, bool relu) {
+  DM_PROFILE_OP(op);
   const kernels::ConvGeometry p = check_deform(input, offset, mask, weight, bias, options);
   profiler::add_flops(2 * p.macs());
   const Tensor x = plain(input), off = plain(offset), m = plain(mask), w = plain(weight), b = plain(bias);
@@ -61,7 +64,7 @@ Tensor deform_conv2d(const Tensor& input, const Tensor& offset, const Tensor& ma
   dispatch_floating(input.dtype(), kOp, [&](auto tag) {
     using T = decltype(tag);
     kernels::deform_conv2d_forward<T>(p, x.data<T>(), off.data<T>(), ptr<T>(m), w.data<T>(), ptr<T>(b),
-                                      out.data<T>());
+                                      out.data<T>(), relu);
   });
   struct Needs {
     bool x, off, m, w, b;
@@ -70,10 +73,12 @@ Tensor deform_conv2d(const Tensor& input, const Tensor& offset, const Tensor& ma
                    weight.requires_grad(), bias.defined() && bias.requires_grad()};
   const bool need_samples = need.x || need.off || need.m || need.w;
   auto keep = [&](const Tensor& t) { return need_samples ? save(t) : SavedTensor(); };
-  return record(kOp, out, {input, offset, mask, weight, bias},
-                [p, need, xs = keep(x), offs = keep(off), ms = keep(m), ws = keep(w)](const Tensor& grad) {
+  const bool track = needs_grad({input, offset, mask, weight, bias});
+  return record(op, out, {input, offset, mask, weight, bias},
+                [p, need, xs = keep(x), offs = keep(off), ms = keep(m), ws = keep(w),
+                 ys = relu && track ? save(out) : SavedTensor()](const Tensor& grad) {
                   profiler::add_flops(2 * p.macs() * (int(need.x) + int(need.w)));
-                  const Tensor g = grad.contiguous();
+                  const Tensor g = ys.defined() ? relu_backward(grad, ys.get()) : grad.contiguous();
                   auto make = [&](bool needed, const Shape& sizes) {
                     return needed ? empty(sizes, g.dtype()) : Tensor();
                   };
@@ -92,6 +97,18 @@ Tensor deform_conv2d(const Tensor& input, const Tensor& offset, const Tensor& ma
                   });
                   return std::vector<Tensor>{gx, goff, gm, gw, gb};
                 });
+}
+
+}  // namespace
+
+Tensor deform_conv2d(const Tensor& input, const Tensor& offset, const Tensor& mask, const Tensor& weight,
+                     const Tensor& bias, const Conv2dOptions& options) {
+  return deform_impl(kOp, input, offset, mask, weight, bias, options, false);
+}
+
+Tensor deform_conv2d_relu(const Tensor& input, const Tensor& offset, const Tensor& mask, const Tensor& weight,
+                          const Tensor& bias, const Conv2dOptions& options) {
+  return deform_impl("deform_conv2d_relu", input, offset, mask, weight, bias, options, true);
 }
 
 }  // namespace depthmot::core

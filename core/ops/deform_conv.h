@@ -18,5 +18,8 @@ namespace depthmot::core {
 /// o1, o2, m = chunk(conv_offset_mask(x), 3, dim=1).
 Tensor deform_conv2d(const Tensor& input, const Tensor& offset, const Tensor& mask, const Tensor& weight,
                      const Tensor& bias = Tensor(), const Conv2dOptions& options = {});
+/// relu(deform_conv2d(...)) with the ReLU fused into the kernel's output pass; same gradients as the two ops.
+Tensor deform_conv2d_relu(const Tensor& input, const Tensor& offset, const Tensor& mask, const Tensor& weight,
+                          const Tensor& bias, const Conv2dOptions& options);
 
 }  // namespace depthmot::core
