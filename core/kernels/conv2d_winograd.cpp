@@ -15,56 +15,27 @@
 #include <new>
 #include <vector>
 
+#include "core/kernels/conv2d_winograd_internal.h"
 #include "core/kernels/loops.h"
 #include "core/kernels/sgemm.h"
 #include "core/kernels/simd.h"
+
+// GCC 12 reports a false -Wmaybe-uninitialized inside its own AVX-512 intrinsics as inlined from
+// conv2d_winograd_internal.h (GCC bug 105593).
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 
 namespace depthmot::core::kernels {
 
 #if defined(__AVX512F__)
 namespace {
 
+using namespace winograd;
+
 constexpr int64_t kRows = 6;       // output channels of a GEMM micro-tile (6 x 64 tiles: 24 accumulators)
-constexpr int64_t kLanes = 16;     // tiles per group (4 quads of 4)
 constexpr int64_t kMaxGroups = 4;  // groups per block
-constexpr int64_t kPad = 16;       // floats added to the transform strides: 36 rows 16 KB apart share L1 sets
-constexpr int64_t kPrefetch = 2;   // channels ahead that the input transform prefetches
-
-// One correlation on the Winograd path: out[n][o][y][x] = bias[o] + sum_{c, i, j} w[o][c][i][j]
-// src[n][c][y - pad_h + i][x - pad_w + j] (zero outside the image), then max(., 0) when relu, with the
-// transformed weights u of w.
-struct WinoConv {
-  const float* src = nullptr;
-  int64_t batch = 1, channels = 1, src_h = 1, src_w = 1, pad_h = 1, pad_w = 1;
-  const float* u = nullptr;
-  const float* bias = nullptr;
-  bool relu = false;
-  float* out = nullptr;
-  int64_t m = 1, out_h = 1, out_w = 1;
-  // Derived: tile rows per image, quads per tile row, quads in all.
-  int64_t tiles_h = 0, quads_w = 0, quads = 0;
-};
-
 // Output-channel blocks of kRows in the packed weights (the last one zero-padded).
 inline int64_t row_blocks(int64_t m) {
   return (m + kRows - 1) / kRows;
-}
-
-inline __m512 pd_lo(__m512 a, __m512 b) {
-  return _mm512_castpd_ps(_mm512_unpacklo_pd(_mm512_castps_pd(a), _mm512_castps_pd(b)));
-}
-inline __m512 pd_hi(__m512 a, __m512 b) {
-  return _mm512_castpd_ps(_mm512_unpackhi_pd(_mm512_castps_pd(a), _mm512_castps_pd(b)));
-}
-
-// r[c] lane 4 j + i = z[i] lane 4 j + c: 4x4 transposes inside each 128-bit lane (an involution).
-inline void transpose4(const __m512 z[4], __m512 r[4]) {
-  const __m512 t0 = _mm512_unpacklo_ps(z[0], z[1]), t1 = _mm512_unpackhi_ps(z[0], z[1]);
-  const __m512 t2 = _mm512_unpacklo_ps(z[2], z[3]), t3 = _mm512_unpackhi_ps(z[2], z[3]);
-  r[0] = pd_lo(t0, t2);
-  r[1] = pd_hi(t0, t2);
-  r[2] = pd_lo(t1, t3);
-  r[3] = pd_hi(t1, t3);
 }
 
 // o = B^T d.
@@ -88,81 +59,6 @@ inline void at6(const __m512 m[6], __m512 y[4]) {
   y[1] = _mm512_fmadd_ps(_mm512_set1_ps(2.0f), t, q);
   y[2] = _mm512_fmadd_ps(_mm512_set1_ps(4.0f), s, p);
   y[3] = _mm512_add_ps(_mm512_fmadd_ps(_mm512_set1_ps(8.0f), t, q), m[5]);
-}
-
-// Lanes [lo, hi) of 16 (clipped).
-inline __mmask16 lane_range(int64_t lo, int64_t hi) {
-  return __mmask16(simd::lanes(hi) & ~simd::lanes(lo));
-}
-
-// Where quad q lies: image n, tile row ty, quad column qx.
-struct Quad {
-  int64_t n, ty, qx;
-};
-inline Quad quad_at(const WinoConv& w, int64_t q) {
-  const int64_t per_image = w.tiles_h * w.quads_w, r = q % per_image;
-  return {q / per_image, r / w.quads_w, r % w.quads_w};
-}
-
-// V of the group whose first quad is q0: v[xi * ldx + c * ldv + lane] for the 36 positions xi and
-// channels c. Quads past the end give zeros.
-void input_transform_group(const WinoConv& w, int64_t q0, float* v, int64_t ldv, int64_t ldx) {
-  const int64_t plane = w.src_h * w.src_w;
-  int64_t off[4];
-  unsigned rows_in[4];  // bit r: window row r inside the image
-  __mmask16 m0[4], m1[4];
-  for (int i = 0; i < 4; ++i) {
-    off[i] = 0;
-    rows_in[i] = 0;
-    m0[i] = m1[i] = 0;
-    if (q0 + i >= w.quads) continue;
-    const Quad qd = quad_at(w, q0 + i);
-    const int64_t y0 = 4 * qd.ty - w.pad_h, x0 = 16 * qd.qx - w.pad_w;
-    off[i] = qd.n * w.channels * plane + y0 * w.src_w + x0;
-    for (int r = 0; r < 6; ++r) rows_in[i] |= unsigned(y0 + r >= 0 && y0 + r < w.src_h) << r;
-    m0[i] = lane_range(-x0, w.src_w - x0);
-    m1[i] = lane_range(-x0 - 4, w.src_w - x0 - 4);
-  }
-  alignas(64) float h[36 * kLanes];  // h[r][l]: row r of the window after the horizontal transform
-  for (int64_t c = 0; c < w.channels; ++c) {
-    const float* s = w.src + c * plane;
-    // The windows of a channel a few planes on: the loads jump a plane per channel, which the hardware
-    // prefetchers do not follow (the loads' cache misses measured 2/3 of the transform's time).
-    if (c + kPrefetch < w.channels)
-      for (int i = 0; i < 4; ++i)
-        for (int r = 0; r < 6; ++r)
-          if (rows_in[i] >> r & 1) {
-            const char* p = reinterpret_cast<const char*>(s + kPrefetch * plane + off[i] + r * w.src_w);
-            _mm_prefetch(p, _MM_HINT_T0);
-            _mm_prefetch(p + 76, _MM_HINT_T0);
-          }
-    for (int r = 0; r < 6; ++r) {
-      __m512 z[4], zs[4], d[6];
-      for (int i = 0; i < 4; ++i) {
-        if (rows_in[i] >> r & 1) {
-          const float* p = s + off[i] + r * w.src_w;
-          z[i] = _mm512_maskz_loadu_ps(m0[i], p);
-          zs[i] = _mm512_maskz_loadu_ps(m1[i], p + 4);
-        } else {
-          z[i] = zs[i] = _mm512_setzero_ps();
-        }
-      }
-      transpose4(z, d);
-      // Columns 4 and 5 of tile j are columns 0 and 1 of the window 4 columns on.
-      const __m512 s0 = _mm512_unpacklo_ps(zs[0], zs[1]), s2 = _mm512_unpacklo_ps(zs[2], zs[3]);
-      d[4] = pd_lo(s0, s2);
-      d[5] = pd_hi(s0, s2);
-      __m512 o[6];
-      bt6(d, o);
-      for (int l = 0; l < 6; ++l) _mm512_store_ps(h + (r * 6 + l) * kLanes, o[l]);
-    }
-    for (int l = 0; l < 6; ++l) {
-      __m512 d[6], o[6];
-      for (int r = 0; r < 6; ++r) d[r] = _mm512_load_ps(h + (r * 6 + l) * kLanes);
-      bt6(d, o);
-      for (int k = 0; k < 6; ++k) _mm512_store_ps(v + (6 * k + l) * ldx + c * ldv, o[k]);
-    }
-  }
 }
 
 // m[r * ldm + 16 j + lane] = sum_c u[r * k + c] v[c * ldv + 16 j + lane] for r < kRows, j < NV.
@@ -337,10 +233,7 @@ TransformedWeightCache& weight_cache() {
 // Runs one correlation: work items (block of groups, chunk of output-channel row blocks), split over the
 // threads in contiguous runs; a thread transforms a block's input once for its consecutive items.
 void run(WinoConv w) {
-  const int64_t tiles_w = (w.out_w + 3) / 4;
-  w.tiles_h = (w.out_h + 3) / 4;
-  w.quads_w = (tiles_w + 3) / 4;
-  w.quads = w.batch * w.tiles_h * w.quads_w;
+  set_tiling(w);
   const int64_t groups = (w.quads + 3) / 4, k = w.channels;
   const int64_t gpb = std::min(kMaxGroups, groups), slots = gpb * kLanes;
   const int64_t blocks = (groups + gpb - 1) / gpb, nb = row_blocks(w.m);
@@ -358,7 +251,8 @@ void run(WinoConv w) {
       const int64_t blk = item / chunks, ch = item % chunks;
       const int64_t g0 = blk * gpb, ng = std::min(gpb, groups - g0);
       if (have != blk) {
-        for (int64_t g = 0; g < ng; ++g) input_transform_group(w, 4 * (g0 + g), v + g * kLanes, ldv, v_xi);
+        for (int64_t g = 0; g < ng; ++g)
+          input_transform_group(w, 4 * (g0 + g), 0, k, v + g * kLanes, ldv, v_xi);
         for (int64_t i = 0; i < 4 * ng; ++i) qo[i] = quad_out(w, 4 * g0 + i);
         have = blk;
       }
@@ -375,12 +269,6 @@ void run(WinoConv w) {
   });
 }
 
-bool geometry_ok(const ConvGeometry& p) {
-  return p.kernel_h == 3 && p.kernel_w == 3 && p.stride_h == 1 && p.stride_w == 1 && p.dil_h == 1 &&
-         p.dil_w == 1 && p.groups == 1 && p.pad_h >= 0 && p.pad_h <= 2 && p.pad_w >= 0 && p.pad_w <= 2 &&
-         p.out_h > 0 && p.out_w > 0 && p.batch > 0;
-}
-
 // The speed rule, for a correlation with k reduction channels producing a batch of h x w images. From
 // measurements against the direct kernels (1 thread, Zen 5; the uncached weight transform included):
 // below one full block of 64 tile slots the weight transform (36 k m floats) is not amortised, below
@@ -393,6 +281,66 @@ bool faster(int64_t batch, int64_t h, int64_t w, int64_t k) {
 }
 
 }  // namespace
+
+void winograd::input_transform_group(const WinoConv& w, int64_t q0, int64_t c_begin, int64_t c_end, float* v,
+                                     int64_t ldv, int64_t ldx) {
+  const int64_t plane = w.src_h * w.src_w;
+  int64_t off[4];
+  unsigned rows_in[4];  // bit r: window row r inside the image
+  __mmask16 m0[4], m1[4];
+  for (int i = 0; i < 4; ++i) {
+    off[i] = 0;
+    rows_in[i] = 0;
+    m0[i] = m1[i] = 0;
+    if (q0 + i >= w.quads) continue;
+    const Quad qd = quad_at(w, q0 + i);
+    const int64_t y0 = 4 * qd.ty - w.pad_h, x0 = 16 * qd.qx - w.pad_w;
+    off[i] = qd.n * w.channels * plane + y0 * w.src_w + x0;
+    for (int r = 0; r < 6; ++r) rows_in[i] |= unsigned(y0 + r >= 0 && y0 + r < w.src_h) << r;
+    m0[i] = lane_range(-x0, w.src_w - x0);
+    m1[i] = lane_range(-x0 - 4, w.src_w - x0 - 4);
+  }
+  alignas(64) float h[36 * kLanes];  // h[r][l]: row r of the window after the horizontal transform
+  for (int64_t c = c_begin; c < c_end; ++c) {
+    const float* s = w.src + c * plane;
+    // The windows of a channel a few planes on: the loads jump a plane per channel, which the hardware
+    // prefetchers do not follow (the loads' cache misses measured 2/3 of the transform's time).
+    if (c + kPrefetch < w.channels)
+      for (int i = 0; i < 4; ++i)
+        for (int r = 0; r < 6; ++r)
+          if (rows_in[i] >> r & 1) {
+            const char* p = reinterpret_cast<const char*>(s + kPrefetch * plane + off[i] + r * w.src_w);
+            _mm_prefetch(p, _MM_HINT_T0);
+            _mm_prefetch(p + 76, _MM_HINT_T0);
+          }
+    for (int r = 0; r < 6; ++r) {
+      __m512 z[4], zs[4], d[6];
+      for (int i = 0; i < 4; ++i) {
+        if (rows_in[i] >> r & 1) {
+          const float* p = s + off[i] + r * w.src_w;
+          z[i] = _mm512_maskz_loadu_ps(m0[i], p);
+          zs[i] = _mm512_maskz_loadu_ps(m1[i], p + 4);
+        } else {
+          z[i] = zs[i] = _mm512_setzero_ps();
+        }
+      }
+      transpose4(z, d);
+      // Columns 4 and 5 of tile j are columns 0 and 1 of the window 4 columns on.
+      const __m512 s0 = _mm512_unpacklo_ps(zs[0], zs[1]), s2 = _mm512_unpacklo_ps(zs[2], zs[3]);
+      d[4] = pd_lo(s0, s2);
+      d[5] = pd_hi(s0, s2);
+      __m512 o[6];
+      bt6(d, o);
+      for (int l = 0; l < 6; ++l) _mm512_store_ps(h + (r * 6 + l) * kLanes, o[l]);
+    }
+    for (int l = 0; l < 6; ++l) {
+      __m512 d[6], o[6];
+      for (int r = 0; r < 6; ++r) d[r] = _mm512_load_ps(h + (r * 6 + l) * kLanes);
+      bt6(d, o);
+      for (int k = 0; k < 6; ++k) _mm512_store_ps(v + (6 * k + l) * ldx + (c - c_begin) * ldv, o[k]);
+    }
+  }
+}
 
 bool conv2d_winograd_forward_applicable(const ConvGeometry& p) {
   return geometry_ok(p) && faster(p.batch, p.out_h, p.out_w, p.in_channels);
