@@ -30,6 +30,7 @@ add_library(core STATIC
   kernels/conv2d_cv.cpp
   kernels/conv2d_cv_bwdw.cpp
   kernels/conv2d_winograd.cpp
+  kernels/conv2d_winograd_bwdw.cpp
   kernels/conv_transpose2d.cpp
   kernels/deform_conv2d.cpp
   kernels/batch_norm.cpp

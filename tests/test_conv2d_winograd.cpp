@@ -147,6 +147,52 @@ TEST_CASE("conv2d winograd: 1 and 2 threads give the same bits", "[conv2d][winog
   }
 }
 
+// The weight gradient sums over every tile in the transformed domain, so its bound is relative to the
+// gradient's scale as the forward's: max |got - want| <= 1e-4 max |want| + 1e-6 (measured <= 1.1e-5 on the
+// DLA-34 shapes).
+TEST_CASE("conv2d winograd: backward-weight matches the float64 reference", "[conv2d][winograd]") {
+  uint64_t seed = 200;
+  std::vector<Case> cases(std::begin(kCases), std::end(kCases));
+  // Channel counts on every register-tile shape (16, 32, 48+ input channels; 64+ in column chunks).
+  cases.insert(cases.end(), {{1, 33, 17, 13, 6, 2, 0}, {2, 17, 3, 7, 9, 0, 1}, {1, 70, 27, 9, 11, 1, 1},
+                             {2, 32, 9, 5, 18, 1, 2}, {1, 1, 33, 3, 5, 2, 2}});
+  for (const Case& c : cases) {
+    INFO(describe(c));
+    const ConvGeometry p = geometry(c);
+    const auto x = uniform_floats(size_t(c.n * c.cin * c.h * c.w), seed++);
+    const auto gy = uniform_floats(size_t(p.batch * p.out_channels * p.out_h * p.out_w), seed++);
+    std::vector<double> want(size_t(c.cout * c.cin * 9));
+    const auto xd = to_double(x), gyd = to_double(gy);
+    kernels::conv2d_backward_weight_ref<double>(p, xd.data(), gyd.data(), want.data(), nullptr);
+    std::vector<float> got(want.size(), NAN);
+    kernels::conv2d_winograd_backward_weight(p, x.data(), gy.data(), got.data());
+    require_close(got, want);
+  }
+}
+
+TEST_CASE("conv2d winograd: backward-weight gives the same bits at 1 and 2 threads", "[conv2d][winograd]") {
+  // Several superblocks of tiles (16 channels at 96 x 160) and one superblock split over many items.
+  const Case cases[] = {{2, 16, 16, 96, 160, 1, 1}, {1, 96, 40, 21, 30, 1, 1}};
+  for (const Case& c : cases) {
+    INFO(describe(c));
+    const ConvGeometry p = geometry(c);
+    const auto x = uniform_floats(size_t(c.n * c.cin * c.h * c.w), 30);
+    const auto gy = uniform_floats(size_t(p.batch * p.out_channels * p.out_h * p.out_w), 31);
+    auto run = [&] {
+      std::vector<float> gw(size_t(c.cout * c.cin * 9));
+      kernels::conv2d_winograd_backward_weight(p, x.data(), gy.data(), gw.data());
+      return gw;
+    };
+    const int threads = omp_get_max_threads();
+    omp_set_num_threads(1);
+    const std::vector<float> one = run();
+    omp_set_num_threads(std::max(2, threads));
+    const std::vector<float> two = run();
+    omp_set_num_threads(threads);
+    REQUIRE(one == two);
+  }
+}
+
 TEST_CASE("conv2d winograd: cached weights are reused only for the same identity", "[conv2d][winograd]") {
   const Case c{1, 17, 33, 13, 6, 1, 1};
   const ConvGeometry p = geometry(c);

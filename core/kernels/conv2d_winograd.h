@@ -36,5 +36,14 @@ bool conv2d_winograd_backward_input_applicable(const ConvGeometry& p);
 /// flipped and its channels swapped, padded by 2 - pad.
 void conv2d_winograd_backward_input(const ConvGeometry& p, const float* grad_out, const float* weight,
                                     float* grad_input);
+/// True when conv2d_winograd_backward_weight applies and is expected to be clearly (> 10%) faster than
+/// conv2d_backward_weight's direct path: the forward's geometry rules and TODO.
+bool conv2d_winograd_backward_weight_applicable(const ConvGeometry& p);
+/// grad_weight [C_out, C_in, 3, 3] (overwritten) of <conv(input, weight), grad_out>, no bias gradient:
+/// input [N, C_in, H, W], grad_out [N, C_out, H_out, W_out]. Requires the geometry conditions of
+/// conv2d_winograd_forward_applicable. dU = sum over tiles of (A dY A^T) * (B^T d B) per position of the
+/// 6x6 transformed tile (36 GEMMs reducing over tiles), then grad_weight = G^T dU G.
+void conv2d_winograd_backward_weight(const ConvGeometry& p, const float* input, const float* grad_out,
+                                     float* grad_weight);
 
 }  // namespace depthmot::core::kernels

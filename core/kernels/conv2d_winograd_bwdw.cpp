@@ -1,0 +1,350 @@
+// Winograd F(4x4, 3x3) weight gradient: see conv2d_winograd.h. With V = B^T d B (the forward's input
+// transform) and dM = A dY A^T per 4x4 tile of grad_out (zero outside the output),
+//   dU[xi][o][c] = sum over tiles of dM[xi][o][t] V[xi][c][t],   grad_weight[o][c] = G^T dU[.][o][c] G,
+// where A, B and G are those of conv2d_winograd.cpp.
+//
+// Tiles are taken in "superblocks" of whole groups (16 tile slots), sized so that their transforms stay
+// cached. Per superblock, in one parallel region:
+//   1. transforms: V^T[xi][t][c] (the forward's V, transposed 16 x 16 so that channels are contiguous) and
+//      dM[xi][o][t], keeping only the slots that hold a tile (quads pad each tile row to 16 columns);
+//   2. 36 GEMMs dU[xi] += dM[xi] V^T[xi], each (position, row block, column chunk) of dU owned by one work
+//      item, whose tiles are summed in a register tile before being added to dU (two-level sums: the error
+//      grows with the superblock and the superblock count, not with all the tiles).
+// The split of tiles into superblocks and of dU into items depends on the geometry only, so every output
+// element is computed by one fixed sequence of operations whatever the thread count.
+
+#include <omp.h>
+
+#include <algorithm>
+#include <vector>
+
+#include "core/kernels/conv2d_winograd.h"
+#include "core/kernels/conv2d_winograd_internal.h"
+#include "core/kernels/sgemm.h"
+#include "core/kernels/simd.h"
+
+// GCC 12 reports a false -Wmaybe-uninitialized inside its own AVX-512 intrinsics (GCC bug 105593).
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
+
+namespace depthmot::core::kernels {
+
+#if defined(__AVX512F__)
+namespace {
+
+using namespace winograd;
+
+// Bytes of V^T + dM per superblock: about the L2 of one core (measured: 2-6 MB within a few percent).
+constexpr int64_t kSuperblockBytes = int64_t(3) << 20;
+
+// m = A y (4 values along a tile's row or column to their 6 transformed ones), A = (A^T)^T.
+inline void a4(const __m512 y[4], __m512 m[6]) {
+  const __m512 p = _mm512_add_ps(y[0], y[2]), q = _mm512_add_ps(y[1], y[3]);
+  const __m512 r = _mm512_fmadd_ps(_mm512_set1_ps(4.0f), y[2], y[0]);
+  const __m512 s = _mm512_fmadd_ps(_mm512_set1_ps(8.0f), y[3], _mm512_add_ps(y[1], y[1]));
+  m[0] = y[0];
+  m[1] = _mm512_add_ps(p, q);
+  m[2] = _mm512_sub_ps(p, q);
+  m[3] = _mm512_add_ps(r, s);
+  m[4] = _mm512_sub_ps(r, s);
+  m[5] = y[3];
+}
+
+// y = G^T x (6 transformed values back to 3 taps).
+inline void gt6(const __m512 x[6], __m512 y[3]) {
+  const __m512 s12 = _mm512_add_ps(x[1], x[2]), d12 = _mm512_sub_ps(x[2], x[1]);
+  const __m512 s34 = _mm512_add_ps(x[3], x[4]), d34 = _mm512_sub_ps(x[3], x[4]);
+  const __m512 sixth = _mm512_set1_ps(1.0f / 6);
+  y[0] = _mm512_fmadd_ps(x[0], _mm512_set1_ps(0.25f),
+                         _mm512_fmsub_ps(s34, _mm512_set1_ps(1.0f / 24), _mm512_mul_ps(s12, sixth)));
+  y[1] = _mm512_fmadd_ps(d12, sixth, _mm512_mul_ps(d34, _mm512_set1_ps(1.0f / 12)));
+  y[2] = _mm512_fmadd_ps(_mm512_sub_ps(s34, s12), sixth, x[5]);
+}
+
+// r[l] lane c = r[c] lane l (in place).
+inline void transpose16(__m512 r[16]) {
+  __m512 t[16], u[16];
+  for (int i = 0; i < 8; ++i) {
+    t[2 * i] = _mm512_unpacklo_ps(r[2 * i], r[2 * i + 1]);
+    t[2 * i + 1] = _mm512_unpackhi_ps(r[2 * i], r[2 * i + 1]);
+  }
+  for (int i = 0; i < 4; ++i) {
+    u[4 * i] = pd_lo(t[4 * i], t[4 * i + 2]);
+    u[4 * i + 1] = pd_hi(t[4 * i], t[4 * i + 2]);
+    u[4 * i + 2] = pd_lo(t[4 * i + 1], t[4 * i + 3]);
+    u[4 * i + 3] = pd_hi(t[4 * i + 1], t[4 * i + 3]);
+  }
+  // u[4 i + c] holds rows 4 i.. 4 i + 3 at columns 4 j + c in its 128-bit lane j: transpose the lanes.
+  for (int c = 0; c < 4; ++c) {
+    const __m512 a = _mm512_shuffle_f32x4(u[c], u[4 + c], 0x44),
+                 b = _mm512_shuffle_f32x4(u[c], u[4 + c], 0xEE);
+    const __m512 e = _mm512_shuffle_f32x4(u[8 + c], u[12 + c], 0x44);
+    const __m512 f = _mm512_shuffle_f32x4(u[8 + c], u[12 + c], 0xEE);
+    r[c] = _mm512_shuffle_f32x4(a, e, 0x88);
+    r[4 + c] = _mm512_shuffle_f32x4(a, e, 0xDD);
+    r[8 + c] = _mm512_shuffle_f32x4(b, f, 0x88);
+    r[12 + c] = _mm512_shuffle_f32x4(b, f, 0xDD);
+  }
+}
+
+// The problem, its tiling and the scratch layouts of one superblock.
+struct Plan {
+  WinoConv w;  // the forward correlation (src = input, out_* = grad_out's sizes)
+  const float* grad_out = nullptr;
+  int64_t groups = 0;                          // groups of 4 quads
+  std::vector<__mmask16> valid;                // per group: the lanes that hold a tile
+  std::vector<int64_t> first;                  // per group (and one past the end): index of its first tile
+  int64_t rows = 6, row_pad = 0;               // GEMM row block (output channels), C_out rounded up to it
+  int64_t ldc = 16;                            // C_in rounded up to 16: row stride of V^T and dU
+  int64_t gps = 1, superblocks = 1, kmax = 0;  // groups per superblock, their count, most tiles in one
+  int64_t vt_xi = 0, dm_xi = 0, du_xi = 0;     // strides between positions xi
+};
+
+Plan make_plan(const ConvGeometry& p, const float* input, const float* grad_out) {
+  Plan pl;
+  WinoConv& w = pl.w;
+  w.src = input;
+  w.batch = p.batch;
+  w.channels = p.in_channels;
+  w.src_h = p.in_h;
+  w.src_w = p.in_w;
+  w.pad_h = p.pad_h;
+  w.pad_w = p.pad_w;
+  w.m = p.out_channels;
+  w.out_h = p.out_h;
+  w.out_w = p.out_w;
+  set_tiling(w);
+  pl.grad_out = grad_out;
+  pl.groups = (w.quads + 3) / 4;
+  const int64_t tiles_w = (w.out_w + 3) / 4;
+  pl.valid.resize(size_t(pl.groups));
+  pl.first.resize(size_t(pl.groups + 1));
+  for (int64_t g = 0; g < pl.groups; ++g) {
+    unsigned mask = 0;
+    for (int64_t i = 0; i < 4 && 4 * g + i < w.quads; ++i) {
+      const int64_t tiles = std::min<int64_t>(4, tiles_w - 4 * quad_at(w, 4 * g + i).qx);
+      for (int64_t j = 0; j < tiles; ++j) mask |= 1u << (4 * j + i);
+    }
+    pl.valid[size_t(g)] = __mmask16(mask);
+    pl.first[size_t(g + 1)] = pl.first[size_t(g)] + __builtin_popcount(mask);
+  }
+  pl.ldc = (p.in_channels + 15) / 16 * 16;
+  // Register tiles of 16-24 accumulators: 6 rows x 4 vectors, 8 x 2, or 16 x 1 for narrow inputs.
+  pl.rows = pl.ldc >= 48 ? 6 : pl.ldc == 32 ? 8 : 16;
+  pl.row_pad = (p.out_channels + pl.rows - 1) / pl.rows * pl.rows;
+  const int64_t tile_bytes = 36 * 4 * (pl.ldc + pl.row_pad);
+  pl.gps = std::clamp<int64_t>(kSuperblockBytes / (kLanes * tile_bytes), 1, pl.groups);
+  pl.superblocks = (pl.groups + pl.gps - 1) / pl.gps;
+  pl.gps = (pl.groups + pl.superblocks - 1) / pl.superblocks;  // even superblocks
+  pl.superblocks = (pl.groups + pl.gps - 1) / pl.gps;
+  for (int64_t g0 = 0; g0 < pl.groups; g0 += pl.gps)
+    pl.kmax = std::max(pl.kmax, pl.first[size_t(std::min(pl.groups, g0 + pl.gps))] - pl.first[size_t(g0)]);
+  pl.vt_xi = pl.kmax * pl.ldc + kPad;
+  pl.dm_xi = pl.row_pad * pl.kmax + kPad;
+  pl.du_xi = pl.row_pad * pl.ldc + kPad;
+  return pl;
+}
+
+// V^T[xi * vt_xi + t * ldc + c] for channels [c0, c0 + 16) of group g, t counted from the superblock's
+// first tile; channels past C_in are zeros. buf: 36 x 16 x 16 floats of scratch.
+void input_item(const Plan& pl, int64_t g, int64_t t0, int64_t c0, float* buf, float* vt) {
+  const int64_t c1 = std::min(pl.w.channels, c0 + 16);
+  input_transform_group(pl.w, 4 * g, c0, c1, buf, kLanes, 16 * kLanes);
+  if (c1 - c0 < 16)
+    for (int64_t xi = 0; xi < 36; ++xi)
+      std::fill(buf + (xi * 16 + c1 - c0) * kLanes, buf + (xi + 1) * 256, 0.0f);
+  const unsigned valid = pl.valid[size_t(g)];
+  float* dst = vt + (pl.first[size_t(g)] - t0) * pl.ldc + c0;
+  for (int64_t xi = 0; xi < 36; ++xi) {
+    __m512 r[16];
+    for (int c = 0; c < 16; ++c) r[c] = _mm512_load_ps(buf + (xi * 16 + c) * kLanes);
+    transpose16(r);
+    float* d = dst + xi * pl.vt_xi;
+    for (int l = 0; l < 16; ++l)
+      if (valid >> l & 1) {
+        _mm512_store_ps(d, r[l]);
+        d += pl.ldc;
+      }
+  }
+}
+
+// dM[xi * dm_xi + o * kmax + t] for output channels [o0, o1) of group g, t counted from the superblock's
+// first tile (the group's tiles only, in lane order, as input_item).
+void grad_item(const Plan& pl, int64_t g, int64_t t0, int64_t o0, int64_t o1, float* dm) {
+  const WinoConv& w = pl.w;
+  const int64_t plane = w.out_h * w.out_w;
+  int64_t off[4], rows[4];
+  __mmask16 cols[4];
+  for (int i = 0; i < 4; ++i) {
+    off[i] = rows[i] = 0;
+    cols[i] = 0;
+    if (4 * g + i >= w.quads) continue;
+    const Quad qd = quad_at(w, 4 * g + i);
+    off[i] = qd.n * w.m * plane + 4 * qd.ty * w.out_w + 16 * qd.qx;
+    rows[i] = std::min<int64_t>(4, w.out_h - 4 * qd.ty);
+    cols[i] = simd::lanes(w.out_w - 16 * qd.qx);
+  }
+  const __mmask16 valid = pl.valid[size_t(g)];
+  const __mmask16 store = simd::lanes(__builtin_popcount(valid));
+  float* const base = dm + pl.first[size_t(g)] - t0;
+  for (int64_t o = o0; o < o1; ++o) {
+    const float* s = pl.grad_out + o * plane;
+    if (o + kPrefetch < o1)  // the loads jump a plane per channel, which the hardware does not follow
+      for (int i = 0; i < 4; ++i)
+        for (int64_t a = 0; a < rows[i]; ++a)
+          _mm_prefetch(reinterpret_cast<const char*>(s + kPrefetch * plane + off[i] + a * w.out_w),
+                       _MM_HINT_T0);
+    __m512 h[4][6];  // h[a][l]: row a of the tiles after the horizontal transform
+    for (int a = 0; a < 4; ++a) {
+      __m512 z[4], d[4];
+      for (int i = 0; i < 4; ++i)
+        z[i] = a < rows[i] ? _mm512_maskz_loadu_ps(cols[i], s + off[i] + a * w.out_w) : _mm512_setzero_ps();
+      transpose4(z, d);
+      a4(d, h[a]);
+    }
+    float* const out = base + o * pl.kmax;
+    for (int l = 0; l < 6; ++l) {
+      const __m512 col[4] = {h[0][l], h[1][l], h[2][l], h[3][l]};
+      __m512 m[6];
+      a4(col, m);
+      for (int k = 0; k < 6; ++k)
+        _mm512_mask_storeu_ps(out + (6 * k + l) * pl.dm_xi, store, _mm512_maskz_compress_ps(valid, m[k]));
+    }
+  }
+}
+
+// c[r * ldc + 16 j + lane] (+)= sum_{t < k} a[r * lda + t] b[t * ldb + 16 j + lane], r < R, j < NV.
+template <int R, int NV>
+__attribute__((noinline)) void gemm_tile(int64_t k, const float* a, int64_t lda, const float* b, int64_t ldb,
+                                         float* c, int64_t ldc, bool accumulate) {
+  __m512 acc[R][NV];
+  for (auto& row : acc)
+    for (auto& x : row) x = _mm512_setzero_ps();
+  for (int64_t t = 0; t < k; ++t, b += ldb) {
+    __m512 v[NV];
+    for (int j = 0; j < NV; ++j) v[j] = _mm512_load_ps(b + 16 * j);
+    for (int r = 0; r < R; ++r) {
+      const __m512 s = _mm512_set1_ps(a[r * lda + t]);
+      for (int j = 0; j < NV; ++j) acc[r][j] = _mm512_fmadd_ps(s, v[j], acc[r][j]);
+    }
+  }
+  for (int r = 0; r < R; ++r)
+    for (int j = 0; j < NV; ++j) {
+      float* dst = c + r * ldc + 16 * j;
+      _mm512_store_ps(dst, accumulate ? _mm512_add_ps(_mm512_load_ps(dst), acc[r][j]) : acc[r][j]);
+    }
+}
+
+void gemm_tile_n(int64_t rows, int64_t nv, int64_t k, const float* a, int64_t lda, const float* b,
+                 int64_t ldb, float* c, int64_t ldc, bool accumulate) {
+  if (rows == 16) return gemm_tile<16, 1>(k, a, lda, b, ldb, c, ldc, accumulate);
+  if (rows == 8) return gemm_tile<8, 2>(k, a, lda, b, ldb, c, ldc, accumulate);
+  switch (nv) {
+    case 1:
+      return gemm_tile<6, 1>(k, a, lda, b, ldb, c, ldc, accumulate);
+    case 2:
+      return gemm_tile<6, 2>(k, a, lda, b, ldb, c, ldc, accumulate);
+    case 3:
+      return gemm_tile<6, 3>(k, a, lda, b, ldb, c, ldc, accumulate);
+    default:
+      return gemm_tile<6, 4>(k, a, lda, b, ldb, c, ldc, accumulate);
+  }
+}
+
+// grad_weight[o][c][3 i + j] = (G^T dU[.][o][c] G)[i][j] for channels [c0, c0 + 16) of o.
+void weight_item(const Plan& pl, const float* du, int64_t o, int64_t c0, float* grad_weight) {
+  __m512 t[3][6];  // t[i][l] = (G^T dU)[i][l]
+  for (int l = 0; l < 6; ++l) {
+    __m512 x[6], y[3];
+    for (int k = 0; k < 6; ++k) x[k] = _mm512_load_ps(du + (6 * k + l) * pl.du_xi + o * pl.ldc + c0);
+    gt6(x, y);
+    for (int i = 0; i < 3; ++i) t[i][l] = y[i];
+  }
+  alignas(64) float res[9][16];
+  for (int i = 0; i < 3; ++i) {
+    __m512 y[3];
+    gt6(t[i], y);
+    for (int j = 0; j < 3; ++j) _mm512_store_ps(res[3 * i + j], y[j]);
+  }
+  const int64_t cin = pl.w.channels, n = std::min<int64_t>(16, cin - c0);
+  float* dst = grad_weight + (o * cin + c0) * 9;
+  for (int64_t c = 0; c < n; ++c)
+    for (int q = 0; q < 9; ++q) dst[c * 9 + q] = res[q][c];
+}
+
+// Items [n t / nt, n (t + 1) / nt) of thread t.
+inline void split(int64_t n, int t, int nt, int64_t& begin, int64_t& end) {
+  begin = n * t / nt;
+  end = n * (t + 1) / nt;
+}
+
+void run_backward_weight(const Plan& pl, float* grad_weight) {
+  const int64_t cout = pl.w.m, nv = pl.ldc / 16;
+  const int64_t in_chunks = nv, out_chunks = (cout + 15) / 16;
+  const int64_t row_blocks = pl.row_pad / pl.rows, col_chunks = pl.rows == 6 ? (nv + 3) / 4 : 1;
+  const int64_t col_width = pl.rows == 6 ? 4 : nv;  // vectors per column chunk (the last may be narrower)
+  static thread_local Scratch vt_buf, dm_buf, du_buf;
+  float* const vt = vt_buf.get(size_t(36 * pl.vt_xi));
+  float* const dm = dm_buf.get(size_t(36 * pl.dm_xi));
+  float* const du = du_buf.get(size_t(36 * pl.du_xi));
+  const int nt = omp_in_parallel() ? 1 : omp_get_max_threads();
+#pragma omp parallel num_threads(nt)
+  {
+    const int t = omp_get_thread_num(), nth = omp_get_num_threads();
+    static thread_local Scratch item_buf;
+    float* const buf = item_buf.get(36 * 16 * kLanes);
+    int64_t begin, end;
+    // The GEMMs read row blocks past C_out, which no transform writes.
+    split(36, t, nth, begin, end);
+    for (int64_t xi = begin; xi < end; ++xi)
+      std::fill(dm + xi * pl.dm_xi + cout * pl.kmax, dm + xi * pl.dm_xi + pl.row_pad * pl.kmax, 0.0f);
+    for (int64_t sb = 0; sb < pl.superblocks; ++sb) {
+      const int64_t g0 = sb * pl.gps, ng = std::min(pl.gps, pl.groups - g0);
+      const int64_t t0 = pl.first[size_t(g0)], k = pl.first[size_t(g0 + ng)] - t0;
+      split(ng * (in_chunks + out_chunks), t, nth, begin, end);
+      for (int64_t item = begin; item < end; ++item) {
+        if (item < ng * in_chunks) {
+          input_item(pl, g0 + item / in_chunks, t0, item % in_chunks * 16, buf, vt);
+        } else {
+          const int64_t r = item - ng * in_chunks, o0 = r % out_chunks * 16;
+          grad_item(pl, g0 + r / out_chunks, t0, o0, std::min(cout, o0 + 16), dm);
+        }
+      }
+#pragma omp barrier
+      split(36 * row_blocks * col_chunks, t, nth, begin, end);
+      for (int64_t item = begin; item < end; ++item) {
+        const int64_t xi = item / (row_blocks * col_chunks), rb = item / col_chunks % row_blocks;
+        const int64_t j0 = item % col_chunks * col_width, nj = std::min(col_width, nv - j0);
+        gemm_tile_n(pl.rows, nj, k, dm + xi * pl.dm_xi + rb * pl.rows * pl.kmax, pl.kmax,
+                    vt + xi * pl.vt_xi + 16 * j0, pl.ldc,
+                    du + xi * pl.du_xi + rb * pl.rows * pl.ldc + 16 * j0, pl.ldc, sb > 0);
+      }
+#pragma omp barrier
+    }
+    split(cout * in_chunks, t, nth, begin, end);
+    for (int64_t item = begin; item < end; ++item)
+      weight_item(pl, du, item / in_chunks, item % in_chunks * 16, grad_weight);
+  }
+}
+
+}  // namespace
+
+bool conv2d_winograd_backward_weight_applicable(const ConvGeometry& p) {
+  return winograd::geometry_ok(p);
+}
+
+void conv2d_winograd_backward_weight(const ConvGeometry& p, const float* input, const float* grad_out,
+                                     float* grad_weight) {
+  run_backward_weight(make_plan(p, input, grad_out), grad_weight);
+}
+
+#else  // no AVX-512: never applicable
+
+bool conv2d_winograd_backward_weight_applicable(const ConvGeometry&) {
+  return false;
+}
+void conv2d_winograd_backward_weight(const ConvGeometry&, const float*, const float*, float*) {}
+
+#endif
+
+}  // namespace depthmot::core::kernels
