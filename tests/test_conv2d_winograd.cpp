@@ -153,9 +153,14 @@ TEST_CASE("conv2d winograd: 1 and 2 threads give the same bits", "[conv2d][winog
 TEST_CASE("conv2d winograd: backward-weight matches the float64 reference", "[conv2d][winograd]") {
   uint64_t seed = 200;
   std::vector<Case> cases(std::begin(kCases), std::end(kCases));
-  // Channel counts on every register-tile shape (16, 32, 48+ input channels; 64+ in column chunks).
-  cases.insert(cases.end(), {{1, 33, 17, 13, 6, 2, 0}, {2, 17, 3, 7, 9, 0, 1}, {1, 70, 27, 9, 11, 1, 1},
-                             {2, 32, 9, 5, 18, 1, 2}, {1, 1, 33, 3, 5, 2, 2}});
+  // Channel counts on every register-tile shape (16, 32, 48+ input channels; 64+ in column chunks), and
+  // tiles in two superblocks (the last case).
+  cases.insert(cases.end(), {{1, 33, 17, 13, 6, 2, 0},
+                             {2, 17, 3, 7, 9, 0, 1},
+                             {1, 70, 27, 9, 11, 1, 1},
+                             {2, 32, 9, 5, 18, 1, 2},
+                             {1, 1, 33, 3, 5, 2, 2},
+                             {1, 40, 100, 40, 72, 1, 1}});
   for (const Case& c : cases) {
     INFO(describe(c));
     const ConvGeometry p = geometry(c);
@@ -244,10 +249,23 @@ TEST_CASE("conv2d winograd: applies only to 3x3 stride-1 ungrouped convolutions 
   REQUIRE(!kernels::conv2d_winograd_forward_applicable(geometry({1, 4, 16, 152, 272, 1, 1})));
   REQUIRE(kernels::conv2d_winograd_backward_input_applicable(geometry({1, 4, 16, 152, 272, 1, 1})));
   REQUIRE(!kernels::conv2d_winograd_backward_input_applicable(geometry({1, 16, 4, 152, 272, 1, 1})));
+  // Backward-weight: enough tiles (10 x 18 at batch 2, not batch 1), 12 input and 8 output channels, and
+  // images more than a couple of pixels wide.
+  for (const Case& c : {Case{2, 64, 64, 80, 144, 1, 1}, Case{2, 512, 512, 10, 18, 1, 1},
+                        Case{2, 64, 27, 80, 144, 1, 1}, Case{1, 16, 8, 80, 144, 1, 1}}) {
+    INFO(describe(c));
+    REQUIRE(kernels::conv2d_winograd_backward_weight_applicable(geometry(c)));
+  }
+  for (const Case& c : {Case{1, 512, 512, 10, 18, 1, 1}, Case{1, 8, 16, 80, 144, 1, 1},
+                        Case{1, 16, 4, 80, 144, 1, 1}, Case{1, 64, 64, 200, 1, 1, 1}}) {
+    INFO(describe(c));
+    REQUIRE(!kernels::conv2d_winograd_backward_weight_applicable(geometry(c)));
+  }
 #endif
   auto rejected = [](ConvGeometry q) {
     return !kernels::conv2d_winograd_forward_applicable(q) &&
-           !kernels::conv2d_winograd_backward_input_applicable(q);
+           !kernels::conv2d_winograd_backward_input_applicable(q) &&
+           !kernels::conv2d_winograd_backward_weight_applicable(q);
   };
   ConvGeometry q = p;
   q.stride_h = q.stride_w = 2;

@@ -37,12 +37,16 @@ bool conv2d_winograd_backward_input_applicable(const ConvGeometry& p);
 void conv2d_winograd_backward_input(const ConvGeometry& p, const float* grad_out, const float* weight,
                                     float* grad_input);
 /// True when conv2d_winograd_backward_weight applies and is expected to be clearly (> 10%) faster than
-/// conv2d_backward_weight's direct path: the forward's geometry rules and TODO.
+/// conv2d_backward_weight's direct path: the forward's geometry rules, at least 12 input and 8 output
+/// channels, and at least 16 4x4 output tiles (over the batch) with at least 8 output pixels per tile
+/// (e.g. 16 x 16 at batch 1, not 10 x 18).
 bool conv2d_winograd_backward_weight_applicable(const ConvGeometry& p);
 /// grad_weight [C_out, C_in, 3, 3] (overwritten) of <conv(input, weight), grad_out>, no bias gradient:
 /// input [N, C_in, H, W], grad_out [N, C_out, H_out, W_out]. Requires the geometry conditions of
 /// conv2d_winograd_forward_applicable. dU = sum over tiles of (A dY A^T) * (B^T d B) per position of the
-/// 6x6 transformed tile (36 GEMMs reducing over tiles), then grad_weight = G^T dU G.
+/// 6x6 transformed tile (36 GEMMs reducing over tiles), then grad_weight = G^T dU G. Thread-count
+/// independent (fixed reduction order); measured max |error| / max |grad_weight| up to 1.1e-5 (16
+/// channels at 320 x 576, batch 2: the most tiles), about 2x-5x the direct path's.
 void conv2d_winograd_backward_weight(const ConvGeometry& p, const float* input, const float* grad_out,
                                      float* grad_weight);
 

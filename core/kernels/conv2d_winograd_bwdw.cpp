@@ -34,8 +34,9 @@ namespace {
 
 using namespace winograd;
 
-// Bytes of V^T + dM per superblock: about the L2 of one core (measured: 2-6 MB within a few percent).
-constexpr int64_t kSuperblockBytes = int64_t(3) << 20;
+// Bytes of V^T + dM per superblock: about dU's own size (each superblock reads and writes dU once) within
+// [3 MB, 12 MB] (measured: small channel counts lose ~5% at 8 MB, 256-512 channels gain 10-40%).
+constexpr int64_t kMinSuperblockBytes = int64_t(3) << 20, kMaxSuperblockBytes = int64_t(12) << 20;
 
 // m = A y (4 values along a tile's row or column to their 6 transformed ones), A = (A^T)^T.
 inline void a4(const __m512 y[4], __m512 m[6]) {
@@ -133,7 +134,9 @@ Plan make_plan(const ConvGeometry& p, const float* input, const float* grad_out)
   pl.rows = pl.ldc >= 48 ? 6 : pl.ldc == 32 ? 8 : 16;
   pl.row_pad = (p.out_channels + pl.rows - 1) / pl.rows * pl.rows;
   const int64_t tile_bytes = 36 * 4 * (pl.ldc + pl.row_pad);
-  pl.gps = std::clamp<int64_t>(kSuperblockBytes / (kLanes * tile_bytes), 1, pl.groups);
+  const int64_t du_bytes = 36 * 4 * pl.row_pad * pl.ldc;
+  const int64_t budget = std::clamp(du_bytes, kMinSuperblockBytes, kMaxSuperblockBytes);
+  pl.gps = std::clamp<int64_t>(budget / (kLanes * tile_bytes), 1, pl.groups);
   pl.superblocks = (pl.groups + pl.gps - 1) / pl.gps;
   pl.gps = (pl.groups + pl.superblocks - 1) / pl.superblocks;  // even superblocks
   pl.superblocks = (pl.groups + pl.gps - 1) / pl.gps;
@@ -160,11 +163,15 @@ void input_item(const Plan& pl, int64_t g, int64_t t0, int64_t c0, float* buf, f
     for (int c = 0; c < 16; ++c) r[c] = _mm512_load_ps(buf + (xi * 16 + c) * kLanes);
     transpose16(r);
     float* d = dst + xi * pl.vt_xi;
-    for (int l = 0; l < 16; ++l)
-      if (valid >> l & 1) {
-        _mm512_store_ps(d, r[l]);
-        d += pl.ldc;
-      }
+    if (valid == 0xFFFF) {
+      for (int l = 0; l < 16; ++l) _mm512_store_ps(d + l * pl.ldc, r[l]);
+    } else {
+      for (int l = 0; l < 16; ++l)
+        if (valid >> l & 1) {
+          _mm512_store_ps(d, r[l]);
+          d += pl.ldc;
+        }
+    }
   }
 }
 
@@ -208,7 +215,10 @@ void grad_item(const Plan& pl, int64_t g, int64_t t0, int64_t o0, int64_t o1, fl
       __m512 m[6];
       a4(col, m);
       for (int k = 0; k < 6; ++k)
-        _mm512_mask_storeu_ps(out + (6 * k + l) * pl.dm_xi, store, _mm512_maskz_compress_ps(valid, m[k]));
+        if (valid == 0xFFFF)  // the common case, where compressing costs a third of the transform
+          _mm512_storeu_ps(out + (6 * k + l) * pl.dm_xi, m[k]);
+        else
+          _mm512_mask_storeu_ps(out + (6 * k + l) * pl.dm_xi, store, _mm512_maskz_compress_ps(valid, m[k]));
     }
   }
 }
@@ -329,8 +339,14 @@ void run_backward_weight(const Plan& pl, float* grad_weight) {
 
 }  // namespace
 
+// Measured against conv2d_backward_weight (1 thread, Zen 5): below 16 tiles the transform of dU
+// (36 C_out C_in floats through memory) is not amortised (512 channels at 8 x 16: 1.09x, 5 x 9: 0.55x);
+// below 8 pixels per tile (narrow images) little is saved; below 12 input or 8 output channels the
+// transforms cost more than the products saved (8 -> 16: 1.04x, 16 -> 4: 0.5x, 16 -> 8: 1.16x).
 bool conv2d_winograd_backward_weight_applicable(const ConvGeometry& p) {
-  return winograd::geometry_ok(p);
+  if (!winograd::geometry_ok(p) || p.in_channels < 12 || p.out_channels < 8) return false;
+  const int64_t tiles = p.batch * ((p.out_h + 3) / 4) * ((p.out_w + 3) / 4);
+  return tiles >= 16 && p.batch * p.out_h * p.out_w >= 8 * tiles;
 }
 
 void conv2d_winograd_backward_weight(const ConvGeometry& p, const float* input, const float* grad_out,
