@@ -261,12 +261,18 @@ void gemm_tile_n(int64_t rows, int64_t nv, int64_t k, const float* a, int64_t ld
   }
 }
 
-// grad_weight[o][c][3 i + j] = (G^T dU[.][o][c] G)[i][j] for channels [c0, c0 + 16) of o.
-void weight_item(const Plan& pl, const float* du, int64_t o, int64_t c0, float* grad_weight) {
+// grad_weight[o][c][3 i + j] = (G^T dU[.][o][c] G)[i][j] for channels [c0, c0 + 16) of o, where dU is the
+// sum of `parts` partial sums `part` floats apart (added in order).
+void weight_item(const Plan& pl, const float* du, int64_t parts, int64_t part, int64_t o, int64_t c0,
+                 float* grad_weight) {
   __m512 t[3][6];  // t[i][l] = (G^T dU)[i][l]
   for (int l = 0; l < 6; ++l) {
     __m512 x[6], y[3];
-    for (int k = 0; k < 6; ++k) x[k] = _mm512_load_ps(du + (6 * k + l) * pl.du_xi + o * pl.ldc + c0);
+    for (int k = 0; k < 6; ++k) {
+      const float* src = du + (6 * k + l) * pl.du_xi + o * pl.ldc + c0;
+      x[k] = _mm512_load_ps(src);
+      for (int64_t q = 1; q < parts; ++q) x[k] = _mm512_add_ps(x[k], _mm512_load_ps(src + q * part));
+    }
     gt6(x, y);
     for (int i = 0; i < 3; ++i) t[i][l] = y[i];
   }
@@ -288,15 +294,67 @@ inline void split(int64_t n, int t, int nt, int64_t& begin, int64_t& end) {
   end = n * (t + 1) / nt;
 }
 
+// Superblock sb: transforms (items [begin, end) of its groups x channel chunks), then GEMMs (items
+// [begin, end) of 36 positions x row blocks x column chunks) into du, added to it when accumulate.
+struct Superblock {
+  const Plan& pl;
+  int64_t sb, g0, ng, t0, k;
+  int64_t in_chunks, out_chunks, row_blocks, col_chunks, col_width;
+
+  Superblock(const Plan& plan, int64_t index) : pl(plan), sb(index) {
+    g0 = sb * pl.gps;
+    ng = std::min(pl.gps, pl.groups - g0);
+    t0 = pl.first[size_t(g0)];
+    k = pl.first[size_t(g0 + ng)] - t0;
+    const int64_t nv = pl.ldc / 16;
+    in_chunks = nv;
+    out_chunks = (pl.w.m + 15) / 16;
+    row_blocks = pl.row_pad / pl.rows;
+    col_width = pl.rows == 6 ? 4 : nv;  // vectors per column chunk (the last may be narrower)
+    col_chunks = (nv + col_width - 1) / col_width;
+  }
+  int64_t transform_items() const { return ng * (in_chunks + out_chunks); }
+  int64_t gemm_items() const { return 36 * row_blocks * col_chunks; }
+
+  void transform(int64_t begin, int64_t end, float* buf, float* vt, float* dm) const {
+    for (int64_t item = begin; item < end; ++item) {
+      if (item < ng * in_chunks) {
+        input_item(pl, g0 + item / in_chunks, t0, item % in_chunks * 16, buf, vt);
+      } else {
+        const int64_t r = item - ng * in_chunks, o0 = r % out_chunks * 16;
+        grad_item(pl, g0 + r / out_chunks, t0, o0, std::min(pl.w.m, o0 + 16), dm);
+      }
+    }
+  }
+  void gemm(int64_t begin, int64_t end, const float* vt, const float* dm, float* du, bool accumulate) const {
+    for (int64_t item = begin; item < end; ++item) {
+      const int64_t xi = item / (row_blocks * col_chunks), rb = item / col_chunks % row_blocks;
+      const int64_t j0 = item % col_chunks * col_width, nj = std::min(col_width, pl.ldc / 16 - j0);
+      gemm_tile_n(pl.rows, nj, k, dm + xi * pl.dm_xi + rb * pl.rows * pl.kmax, pl.kmax,
+                  vt + xi * pl.vt_xi + 16 * j0, pl.ldc, du + xi * pl.du_xi + rb * pl.rows * pl.ldc + 16 * j0,
+                  pl.ldc, accumulate);
+    }
+  }
+};
+
+// The GEMMs read row blocks past C_out, which no transform writes.
+void zero_padding_rows(const Plan& pl, int64_t xi_begin, int64_t xi_end, float* dm) {
+  for (int64_t xi = xi_begin; xi < xi_end; ++xi)
+    std::fill(dm + xi * pl.dm_xi + pl.w.m * pl.kmax, dm + xi * pl.dm_xi + pl.row_pad * pl.kmax, 0.0f);
+}
+
+// Several superblocks: they form `parts` fixed runs (at most 4), each reduced by one thread into its own
+// partial dU, then summed in order. One barrier: threads that share the cores with other processes lose
+// a time slice (~4 ms) at every barrier where one of them is descheduled, which per-superblock barriers
+// turned into 10-20x slowdowns at 2 threads. A single superblock is split between the threads instead.
 void run_backward_weight(const Plan& pl, float* grad_weight) {
-  const int64_t cout = pl.w.m, nv = pl.ldc / 16;
-  const int64_t in_chunks = nv, out_chunks = (cout + 15) / 16;
-  const int64_t row_blocks = pl.row_pad / pl.rows, col_chunks = pl.rows == 6 ? (nv + 3) / 4 : 1;
-  const int64_t col_width = pl.rows == 6 ? 4 : nv;  // vectors per column chunk (the last may be narrower)
+  const int64_t cout = pl.w.m, nv = pl.ldc / 16, sbs = pl.superblocks;
+  const int64_t parts = std::min<int64_t>(sbs, 4), part = 36 * pl.du_xi;
   static thread_local Scratch vt_buf, dm_buf, du_buf;
-  float* const vt = vt_buf.get(size_t(36 * pl.vt_xi));
-  float* const dm = dm_buf.get(size_t(36 * pl.dm_xi));
-  float* const du = du_buf.get(size_t(36 * pl.du_xi));
+  float* const du = du_buf.get(size_t(parts * part));
+  // One superblock: its transforms are shared (these are the calling thread's buffers).
+  float* const shared_vt = sbs == 1 ? vt_buf.get(size_t(36 * pl.vt_xi)) : nullptr;
+  float* const shared_dm = sbs == 1 ? dm_buf.get(size_t(36 * pl.dm_xi)) : nullptr;
   const int nt = omp_in_parallel() ? 1 : omp_get_max_threads();
 #pragma omp parallel num_threads(nt)
   {
@@ -304,36 +362,33 @@ void run_backward_weight(const Plan& pl, float* grad_weight) {
     static thread_local Scratch item_buf;
     float* const buf = item_buf.get(36 * 16 * kLanes);
     int64_t begin, end;
-    // The GEMMs read row blocks past C_out, which no transform writes.
-    split(36, t, nth, begin, end);
-    for (int64_t xi = begin; xi < end; ++xi)
-      std::fill(dm + xi * pl.dm_xi + cout * pl.kmax, dm + xi * pl.dm_xi + pl.row_pad * pl.kmax, 0.0f);
-    for (int64_t sb = 0; sb < pl.superblocks; ++sb) {
-      const int64_t g0 = sb * pl.gps, ng = std::min(pl.gps, pl.groups - g0);
-      const int64_t t0 = pl.first[size_t(g0)], k = pl.first[size_t(g0 + ng)] - t0;
-      split(ng * (in_chunks + out_chunks), t, nth, begin, end);
-      for (int64_t item = begin; item < end; ++item) {
-        if (item < ng * in_chunks) {
-          input_item(pl, g0 + item / in_chunks, t0, item % in_chunks * 16, buf, vt);
-        } else {
-          const int64_t r = item - ng * in_chunks, o0 = r % out_chunks * 16;
-          grad_item(pl, g0 + r / out_chunks, t0, o0, std::min(cout, o0 + 16), dm);
-        }
-      }
+    if (sbs == 1) {
+      const Superblock s(pl, 0);
+      split(36, t, nth, begin, end);
+      zero_padding_rows(pl, begin, end, shared_dm);
+      split(s.transform_items(), t, nth, begin, end);
+      s.transform(begin, end, buf, shared_vt, shared_dm);
 #pragma omp barrier
-      split(36 * row_blocks * col_chunks, t, nth, begin, end);
-      for (int64_t item = begin; item < end; ++item) {
-        const int64_t xi = item / (row_blocks * col_chunks), rb = item / col_chunks % row_blocks;
-        const int64_t j0 = item % col_chunks * col_width, nj = std::min(col_width, nv - j0);
-        gemm_tile_n(pl.rows, nj, k, dm + xi * pl.dm_xi + rb * pl.rows * pl.kmax, pl.kmax,
-                    vt + xi * pl.vt_xi + 16 * j0, pl.ldc,
-                    du + xi * pl.du_xi + rb * pl.rows * pl.ldc + 16 * j0, pl.ldc, sb > 0);
+      split(s.gemm_items(), t, nth, begin, end);
+      s.gemm(begin, end, shared_vt, shared_dm, du, false);
+    } else {
+      split(parts, t, nth, begin, end);
+      if (begin < end) {
+        float* const vt = vt_buf.get(size_t(36 * pl.vt_xi));
+        float* const dm = dm_buf.get(size_t(36 * pl.dm_xi));
+        zero_padding_rows(pl, 0, 36, dm);
+        for (int64_t q = begin; q < end; ++q)
+          for (int64_t sb = sbs * q / parts; sb < sbs * (q + 1) / parts; ++sb) {
+            const Superblock s(pl, sb);
+            s.transform(0, s.transform_items(), buf, vt, dm);
+            s.gemm(0, s.gemm_items(), vt, dm, du + q * part, sb > sbs * q / parts);
+          }
       }
-#pragma omp barrier
     }
-    split(cout * in_chunks, t, nth, begin, end);
+#pragma omp barrier
+    split(cout * nv, t, nth, begin, end);
     for (int64_t item = begin; item < end; ++item)
-      weight_item(pl, du, item / in_chunks, item % in_chunks * 16, grad_weight);
+      weight_item(pl, du, parts, part, item / nv, item % nv * 16, grad_weight);
   }
 }
 
