@@ -145,6 +145,57 @@ TEST_CASE("conv2d winograd: 1 and 2 threads give the same bits", "[conv2d][winog
   }
 }
 
+// The weight gradient sums over every tile in the transformed domain, so its bound is relative to the
+// gradient's scale as the forward's: max |got - want| <= 1e-4 max |want| + 1e-6 (measured <= 1.1e-5 on the
+// DLA-34 shapes).
+TEST_CASE("conv2d winograd: backward-weight matches the float64 reference", "[conv2d][winograd]") {
+  uint64_t seed = 200;
+  std::vector<Case> cases(std::begin(kCases), std::end(kCases));
+  // Channel counts on every register-tile shape (16, 32, 48+ input channels; 64+ in column chunks), and
+  // tiles in two superblocks (the last case).
+  cases.insert(cases.end(), {{1, 33, 17, 13, 6, 2, 0},
+                             {2, 17, 3, 7, 9, 0, 1},
+                             {1, 70, 27, 9, 11, 1, 1},
+                             {2, 32, 9, 5, 18, 1, 2},
+                             {1, 1, 33, 3, 5, 2, 2},
+                             {1, 40, 100, 40, 72, 1, 1}});
+  for (const Case& c : cases) {
+    INFO(describe(c));
+    const ConvGeometry p = geometry(c);
+    const auto x = uniform_floats(size_t(c.n * c.cin * c.h * c.w), seed++);
+    const auto gy = uniform_floats(size_t(p.batch * p.out_channels * p.out_h * p.out_w), seed++);
+    std::vector<double> want(size_t(c.cout * c.cin * 9));
+    const auto xd = to_double(x), gyd = to_double(gy);
+    kernels::conv2d_backward_weight_ref<double>(p, xd.data(), gyd.data(), want.data(), nullptr);
+    std::vector<float> got(want.size(), NAN);
+    kernels::conv2d_winograd_backward_weight(p, x.data(), gy.data(), got.data());
+    require_close(got, want);
+  }
+}
+
+TEST_CASE("conv2d winograd: backward-weight gives the same bits at 1 and 2 threads", "[conv2d][winograd]") {
+  // Several superblocks of tiles (16 channels at 96 x 160) and one superblock split over many items.
+  const Case cases[] = {{2, 16, 16, 96, 160, 1, 1}, {1, 96, 40, 21, 30, 1, 1}};
+  for (const Case& c : cases) {
+    INFO(describe(c));
+    const ConvGeometry p = geometry(c);
+    const auto x = uniform_floats(size_t(c.n * c.cin * c.h * c.w), 30);
+    const auto gy = uniform_floats(size_t(p.batch * p.out_channels * p.out_h * p.out_w), 31);
+    auto run = [&] {
+      std::vector<float> gw(size_t(c.cout * c.cin * 9));
+      kernels::conv2d_winograd_backward_weight(p, x.data(), gy.data(), gw.data());
+      return gw;
+    };
+    const int threads = omp_get_max_threads();
+    omp_set_num_threads(1);
+    const std::vector<float> one = run();
+    omp_set_num_threads(std::max(2, threads));
+    const std::vector<float> two = run();
+    omp_set_num_threads(threads);
+    REQUIRE(one == two);
+  }
+}
+
 TEST_CASE("conv2d winograd: applies only to 3x3 stride-1 ungrouped convolutions where it is faster",
           "[conv2d][winograd]") {
   const ConvGeometry p = geometry({1, 64, 64, 152, 272, 1, 1});
@@ -162,10 +213,23 @@ TEST_CASE("conv2d winograd: applies only to 3x3 stride-1 ungrouped convolutions 
   REQUIRE(!kernels::conv2d_winograd_forward_applicable(geometry({1, 4, 16, 152, 272, 1, 1})));
   REQUIRE(kernels::conv2d_winograd_backward_input_applicable(geometry({1, 4, 16, 152, 272, 1, 1})));
   REQUIRE(!kernels::conv2d_winograd_backward_input_applicable(geometry({1, 16, 4, 152, 272, 1, 1})));
+  // Backward-weight: enough tiles (10 x 18 at batch 2, not batch 1), 12 input and 8 output channels, and
+  // images more than a couple of pixels wide.
+  for (const Case& c : {Case{2, 64, 64, 80, 144, 1, 1}, Case{2, 512, 512, 10, 18, 1, 1},
+                        Case{2, 64, 27, 80, 144, 1, 1}, Case{1, 16, 8, 80, 144, 1, 1}}) {
+    INFO(describe(c));
+    REQUIRE(kernels::conv2d_winograd_backward_weight_applicable(geometry(c)));
+  }
+  for (const Case& c : {Case{1, 512, 512, 10, 18, 1, 1}, Case{1, 8, 16, 80, 144, 1, 1},
+                        Case{1, 16, 4, 80, 144, 1, 1}, Case{1, 64, 64, 200, 1, 1, 1}}) {
+    INFO(describe(c));
+    REQUIRE(!kernels::conv2d_winograd_backward_weight_applicable(geometry(c)));
+  }
 #endif
   auto rejected = [](ConvGeometry q) {
     return !kernels::conv2d_winograd_forward_applicable(q) &&
-           !kernels::conv2d_winograd_backward_input_applicable(q);
+           !kernels::conv2d_winograd_backward_input_applicable(q) &&
+           !kernels::conv2d_winograd_backward_weight_applicable(q);
   };
   ConvGeometry q = p;
   q.stride_h = q.stride_w = 2;

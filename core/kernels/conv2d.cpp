@@ -817,7 +817,9 @@ void conv2d_backward_weight<float>(const ConvGeometry& p, const float* input, co
                                    float* grad_weight, float* grad_bias) {
   if (grad_weight) {
     // The GEMM form wins from 32 output channels per group on (measured); below, the in-place dot form.
-    if (conv2d_cv_backward_weight_applicable(p)) {
+    if (g_winograd && conv2d_winograd_backward_weight_applicable(p)) {
+      conv2d_winograd_backward_weight(p, input, grad_out, grad_weight);
+    } else if (conv2d_cv_backward_weight_applicable(p)) {
       conv2d_cv_backward_weight(p, input, grad_out, grad_weight);
     } else if (p.out_per_group() >= 32) {
       backward_weight_gemm_f32(p, input, grad_out, grad_weight);

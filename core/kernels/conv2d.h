@@ -24,11 +24,10 @@
 // a multiple of 32, the passes run the channel-vector kernels of conv2d_cv.h instead, which keep 32 channels
 // in the vector lanes and broadcast pixels straight from NCHW (faster on every DLA-34 / ResNet-18 layer
 // with such channel counts; see docs/benchmarks.md).
-// 3x3 stride-1 convolutions with enough channels and pixels run Winograd F(4x4, 3x3) instead, forward and
-// backward-input (conv2d_winograd.h: about 10x the direct path's rounding error, still ~1e-5 of the output
-// scale); set_winograd_enabled(false), or DEPTHMOT_WINOGRAD=0 in the environment, keeps every convolution
-// on the direct kernels.
-// double: the reference loops (used by the float64 gradchecks).
+// 3x3 stride-1 convolutions with enough channels and pixels run Winograd F(4x4, 3x3) instead, forward,
+// backward-input and backward-weight (conv2d_winograd.h: about 10x the direct path's rounding error, still
+// ~1e-5 of the output scale); set_winograd_enabled(false), or DEPTHMOT_WINOGRAD=0 in the environment, keeps
+// every convolution on the direct kernels. double: the reference loops (used by the float64 gradchecks).
 
 #include <cstdint>
 
