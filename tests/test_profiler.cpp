@@ -134,7 +134,7 @@ TEST_CASE("profiler: DEPTHMOT_PROFILE=FILE makes a binary write the table and a 
   ts << t.rdbuf();
   js << j.rdbuf();
   CHECK(ts.str().find("| conv2d | forward |") != std::string::npos);
-  CHECK(ts.str().find("| deform_conv2d | forward |") != std::string::npos);
+  CHECK(ts.str().find("| deform_conv2d_relu | forward |") != std::string::npos);  // folded BN, fused ReLU
   const io::JsonValue trace = io::parse_json(js.str());
   const io::JsonValue* events = member(trace, "traceEvents");
   REQUIRE(events);

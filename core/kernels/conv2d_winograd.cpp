@@ -15,9 +15,9 @@
 
 #include "core/kernels/conv2d_winograd_internal.h"
 #include "core/kernels/loops.h"
+#include "core/kernels/pooled.h"
 #include "core/kernels/sgemm.h"
 #include "core/kernels/simd.h"
-#include "core/storage.h"
 
 // GCC 12 reports a false -Wmaybe-uninitialized inside its own AVX-512 intrinsics as inlined from
 // conv2d_winograd_internal.h (GCC bug 105593).
@@ -237,25 +237,6 @@ bool faster(int64_t batch, int64_t h, int64_t w, int64_t k) {
 
 }  // namespace
 
-namespace {
-
-// Per-call transformed weights from the caching allocator: they go back to the pool that activations also
-// draw from, instead of a buffer of their own (up to 38 MB at 512 channels).
-struct PooledFloats {
-  float* data = nullptr;
-  size_t capacity = 0;
-  explicit PooledFloats(size_t n) {
-    if (n) data = static_cast<float*>(allocate(n * sizeof(float), &capacity));
-  }
-  ~PooledFloats() {
-    if (data) deallocate(data, capacity);
-  }
-  PooledFloats(const PooledFloats&) = delete;
-  PooledFloats& operator=(const PooledFloats&) = delete;
-};
-
-}  // namespace
-
 void winograd::input_transform_group(const WinoConv& w, int64_t q0, int64_t c_begin, int64_t c_end, float* v,
                                      int64_t ldv, int64_t ldx) {
   const int64_t plane = w.src_h * w.src_w;
@@ -324,10 +305,10 @@ void conv2d_winograd_forward(const ConvGeometry& p, const float* input, const fl
                              const float* bias, float* out, bool relu) {
   // The weights are transformed on every call: it costs little beside the convolution, and keeping them
   // for inference would hold 36 / 9 of the weights (~250 MB for DLA-34).
-  PooledFloats u(transformed_weight_floats(p.out_channels, p.in_channels));
-  transform_weights(weight, p.out_channels, p.in_channels, false, u.data);
+  Pooled<float> u(transformed_weight_floats(p.out_channels, p.in_channels));
+  transform_weights(weight, p.out_channels, p.in_channels, false, u.data());
   WinoConv w;
-  w.u = u.data;
+  w.u = u.data();
   w.src = input;
   w.batch = p.batch;
   w.channels = p.in_channels;
@@ -350,10 +331,10 @@ bool conv2d_winograd_backward_input_applicable(const ConvGeometry& p) {
 
 void conv2d_winograd_backward_input(const ConvGeometry& p, const float* grad_out, const float* weight,
                                     float* grad_input) {
-  PooledFloats u(transformed_weight_floats(p.in_channels, p.out_channels));
-  transform_weights(weight, p.in_channels, p.out_channels, true, u.data);
+  Pooled<float> u(transformed_weight_floats(p.in_channels, p.out_channels));
+  transform_weights(weight, p.in_channels, p.out_channels, true, u.data());
   WinoConv w;
-  w.u = u.data;
+  w.u = u.data();
   w.src = grad_out;
   w.batch = p.batch;
   w.channels = p.out_channels;

@@ -20,6 +20,7 @@
 
 #include "core/kernels/conv2d_winograd.h"
 #include "core/kernels/conv2d_winograd_internal.h"
+#include "core/kernels/pooled.h"
 #include "core/kernels/sgemm.h"
 #include "core/kernels/simd.h"
 
@@ -350,12 +351,16 @@ void zero_padding_rows(const Plan& pl, int64_t xi_begin, int64_t xi_end, float* 
 void run_backward_weight(const Plan& pl, float* grad_weight) {
   const int64_t cout = pl.w.m, nv = pl.ldc / 16, sbs = pl.superblocks;
   const int64_t parts = std::min<int64_t>(sbs, 4), part = 36 * pl.du_xi;
-  static thread_local Scratch vt_buf, dm_buf, du_buf;
-  float* const du = du_buf.get(size_t(parts * part));
-  // One superblock: its transforms are shared (these are the calling thread's buffers).
-  float* const shared_vt = sbs == 1 ? vt_buf.get(size_t(36 * pl.vt_xi)) : nullptr;
-  float* const shared_dm = sbs == 1 ? dm_buf.get(size_t(36 * pl.dm_xi)) : nullptr;
   const int nt = omp_in_parallel() ? 1 : omp_get_max_threads();
+  // dU and the transforms from the caching allocator (pooled.h): one set of transforms shared by the
+  // threads with one superblock, else one per thread.
+  const Pooled<float> du_buf(size_t(parts * part));
+  float* const du = du_buf.data();
+  auto aligned = [](int64_t n) { return size_t(n + 15) / 16 * 16; };  // aligned stores: 64-byte starts
+  const size_t vt_n = aligned(36 * pl.vt_xi), set_n = vt_n + aligned(36 * pl.dm_xi);
+  const Pooled<float> sets(set_n * size_t(sbs == 1 ? 1 : nt));
+  float* const shared_vt = sbs == 1 ? sets.data() : nullptr;
+  float* const shared_dm = sbs == 1 ? sets.data() + vt_n : nullptr;
 #pragma omp parallel num_threads(nt)
   {
     const int t = omp_get_thread_num(), nth = omp_get_num_threads();
@@ -374,8 +379,8 @@ void run_backward_weight(const Plan& pl, float* grad_weight) {
     } else {
       split(parts, t, nth, begin, end);
       if (begin < end) {
-        float* const vt = vt_buf.get(size_t(36 * pl.vt_xi));
-        float* const dm = dm_buf.get(size_t(36 * pl.dm_xi));
+        float* const vt = sets.data() + size_t(t) * set_n;
+        float* const dm = vt + vt_n;
         zero_padding_rows(pl, 0, 36, dm);
         for (int64_t q = begin; q < end; ++q)
           for (int64_t sb = sbs * q / parts; sb < sbs * (q + 1) / parts; ++sb) {

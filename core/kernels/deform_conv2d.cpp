@@ -5,10 +5,12 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <memory>
 #include <type_traits>
 #include <vector>
 
 #include "core/kernels/loops.h"
+#include "core/kernels/pooled.h"
 #include "core/kernels/simd.h"
 
 namespace depthmot::core::kernels {
@@ -45,13 +47,13 @@ struct Padded {
 };
 
 // Per-thread buffers reused across calls, 64-byte aligned (vectors that straddle two cache lines halve the
-// load bandwidth). Slots: 0 columns, 1 column gradient / output tile, 2 padded input, 3 row sums, 4 tile
-// data, 5 tile accumulators, 6 packed weights, 7 permuted weights, 8 grad_weight partials; 9.. the
-// backward's grad_input slices.
-constexpr int kSlotSlices = 9;
+// load bandwidth). Slots: 0 columns, 1 column gradient / output tile, 3 row sums, 4 tile data, 5 tile
+// accumulators, 6 packed weights, 7 permuted weights, 8 grad_weight partials. The image-sized buffers (the
+// padded input, the backward's grad_input slices) come from the caching allocator instead (pooled.h).
+constexpr int kSlots = 9;
 template <class T>
 T* scratch(size_t n, int slot) {
-  thread_local std::vector<T> buf[kSlotSlices + kSlices];
+  thread_local std::vector<T> buf[kSlots];
   const size_t extra = 64 / sizeof(T);
   if (buf[slot].size() < n + extra) buf[slot].resize(n + extra);
   const auto at = reinterpret_cast<uintptr_t>(buf[slot].data());
@@ -650,7 +652,8 @@ void deform_conv2d_forward(const ConvGeometry& p, const T* input, const T* offse
   const Padded g(p);
   const Blocks bl(cig, kk);
   const T* wt = pack_forward_weight(p, bl, weight);
-  T* xp = scratch<T>(size_t(g.size()), 2);
+  const Pooled<T> xp_buf(size_t(g.size()));
+  T* xp = xp_buf.data();
   // Small images get smaller tiles (at least 16 of them, to balance the threads) unless the weight is larger
   // than L2 (it is streamed once per tile; then 2 per thread). The tiling does not change the sums.
   const int64_t want = p.out_channels * kg > kLargeWeight ? 2 * omp_get_max_threads() : 16;
@@ -727,7 +730,8 @@ void deform_conv2d_backward(const ConvGeometry& p, const T* input, const T* offs
   const Blocks bl(cig, kk);
   const int64_t panels = bl.panel.back();
   const T* wb = need_gcol ? pack_backward_weight(p, bl, weight) : nullptr;
-  T* xp = scratch<T>(size_t(g.size()), 2);
+  const Pooled<T> xp_buf(size_t(g.size()));
+  T* xp = xp_buf.data();
   // Tiles are cut into kSlices fixed runs, each summed in order into its own grad_input image and
   // grad_weight partial by one thread: the partial sums, and so the results, do not depend on the threads.
   // Small images get smaller tiles, so that every slice has two. A weight larger than L2 makes each slice's
@@ -739,9 +743,13 @@ void deform_conv2d_backward(const ConvGeometry& p, const T* input, const T* offs
   const int nt = team_size(slices, p.out_channels * kg * cap * (need_gcol && grad_weight ? 2 : 1));
   // Each slice's first tile overwrites its partial, so that it needs no zeroing.
   T* gw_part = grad_weight ? scratch<T>(size_t(slices * wsize), 8) : nullptr;
+  std::vector<std::unique_ptr<Pooled<T>>> gin_buf;
   T* gin[kSlices] = {};
   if (grad_input)
-    for (int64_t s = 0; s < slices; ++s) gin[s] = scratch<T>(size_t(g.size()), kSlotSlices + int(s));
+    for (int64_t s = 0; s < slices; ++s) {
+      gin_buf.push_back(std::make_unique<Pooled<T>>(size_t(g.size())));
+      gin[s] = gin_buf.back()->data();
+    }
   for (int64_t n = 0; n < p.batch; ++n) {
     pad_image(p, g, input + n * p.in_channels * plane, xp);
     // Rows [lo, hi) of each grad_input slice are zeroed when a tile first reaches them.
