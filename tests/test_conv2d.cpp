@@ -228,15 +228,16 @@ TEST_CASE("conv2d: channel-vector kernels match the reference", "[conv2d]") {
 }
 
 TEST_CASE("conv2d: float kernels give the same bits with 1 and 2 threads", "[conv2d]") {
-  // Few output channels (dot backward-weight), many (GEMM backward-weight, columns split per thread) and
-  // multiples of 32 (channel-vector kernels).
+  // Few output channels (dot backward-weight; the 7x7 one splits its output channels over the threads),
+  // many (GEMM backward-weight, columns split per thread) and multiples of 32 (channel-vector kernels).
   for (const Case& c : {Case{2, 16, 23, 61, 24, 3, 3, 2, 1, 1, 1, 1, 1, 1, true},
+                        Case{1, 3, 9, 130, 16, 7, 7, 1, 1, 3, 3, 1, 1, 1, true},
                         Case{1, 8, 20, 50, 40, 3, 3, 1, 1, 1, 1, 1, 1, 1, true},
                         Case{1, 32, 9, 37, 64, 3, 3, 1, 1, 1, 1, 1, 1, 1, true}}) {
     INFO(describe(c));
     const ConvGeometry p = geometry(c);
     const size_t nx = size_t(p.batch * p.in_channels * p.in_h * p.in_w);
-    const size_t nw = size_t(p.out_channels * p.in_per_group() * 9);
+    const size_t nw = size_t(p.out_channels * p.in_per_group() * p.kernel_h * p.kernel_w);
     const size_t ny = size_t(p.batch * p.out_channels * p.out_h * p.out_w), nb = size_t(p.out_channels);
     const std::vector<float> x = uniform_floats(nx, 1), w = uniform_floats(nw, 2), b = uniform_floats(nb, 3),
                              gy = uniform_floats(ny, 4);

@@ -683,14 +683,23 @@ void backward_weight_f32(const ConvGeometry& p, const float* input, const float*
   if (!direct) rows = std::min(rows, kDotChunk / ld);
   if (carry) rows = std::min(rows, (int64_t(1) << 13) / cog);  // partial sums: cog * rows * 64 bytes
   rows = std::max<int64_t>(1, ceil_div(rows, kSdotNR)) * kSdotNR;
-  const int64_t chunks = ceil_div(k, rows);
-  const int64_t o_tiles = ceil_div(cog, kSdotMR), r_tiles = rows / kSdotNR;
+  int64_t chunks = ceil_div(k, rows);
+  const int64_t o_tiles = ceil_div(cog, kSdotMR);
+  // Few items for the threads (e.g. 3 -> 16 7x7: 147 columns in 2 chunks of 78 and 69): split the output
+  // channels instead, which balances exactly and reads each grad_out plane once.
+  int64_t o_chunks = 1;
+  if (direct && p.groups * chunks <= nt && o_tiles % nt == 0 && k <= (int64_t(1) << 13) / cog) {
+    rows = ceil_div(k, kSdotNR) * kSdotNR;
+    chunks = 1;
+    o_chunks = nt;
+  }
+  const int64_t r_tiles = rows / kSdotNR;
 
   const Im2col base = forward_im2col(p);
   const std::vector<int64_t>&oy = base.oy, &ox = base.ox;
   const int64_t work = rows * cog * p.batch * out_plane;
   parallel_for(
-      p.groups * chunks, std::max<int64_t>(1, (int64_t(1) << 20) / std::max<int64_t>(work, 1)),
+      p.groups * chunks * o_chunks, std::max<int64_t>(1, (int64_t(1) << 20) / std::max<int64_t>(work, 1)),
       [&](int64_t begin, int64_t end) {
         static thread_local Scratch cbuf, abuf;
         float* col = direct ? nullptr : cbuf.get(size_t(rows * ld));
@@ -698,7 +707,9 @@ void backward_weight_f32(const ConvGeometry& p, const float* input, const float*
         static thread_local float tile_acc alignas(64)[kSdotMR * kSdotNR * 16];
         Im2col b = base;
         for (int64_t item = begin; item < end; ++item) {
-          const int64_t g = item / chunks, r0 = (item % chunks) * rows, r1 = std::min(k, r0 + rows);
+          const int64_t oc = item % o_chunks, gc = item / o_chunks;
+          const int64_t g = gc / chunks, r0 = (gc % chunks) * rows, r1 = std::min(k, r0 + rows);
+          const int64_t ot0 = o_tiles * oc / o_chunks, ot1 = o_tiles * (oc + 1) / o_chunks;
           float* gw = grad_weight + g * cog * k;
           int64_t step = 0;
           for (int64_t n = 0; n < p.batch; ++n) {
@@ -721,7 +732,7 @@ void backward_weight_f32(const ConvGeometry& p, const float* input, const float*
                 y0 = p0;  // flat offset into grad_out
                 pack_im2col(b, r0, r1, p0, len, col, ld);
               }
-              for (int64_t ot = 0; ot < o_tiles; ++ot) {
+              for (int64_t ot = ot0; ot < ot1; ++ot) {
                 const int64_t o = ot * kSdotMR, m = std::min(kSdotMR, cog - o);
                 for (int64_t i = 0; i < kSdotMR; ++i)
                   sr.a[i] = gy + (o + std::min(i, m - 1)) * out_plane + (direct ? y0 * p.out_w : y0);
