@@ -76,6 +76,18 @@ const Case kCases[] = {
     {2, 4, 9, 11, 8, 2, 2}, {1, 7, 13, 4, 17, 0, 2},  {1, 2, 3, 3, 3, 0, 0},   {2, 33, 40, 19, 34, 1, 1},
 };
 
+// REQUIREs that run() returns the same bits at 1 and at 2 threads.
+template <class Run>
+void require_same_bits_at_1_and_2_threads(Run run) {
+  const int threads = omp_get_max_threads();
+  omp_set_num_threads(1);
+  const std::vector<float> one = run();
+  omp_set_num_threads(std::max(2, threads));
+  const std::vector<float> two = run();
+  omp_set_num_threads(threads);
+  REQUIRE(one == two);
+}
+
 }  // namespace
 
 TEST_CASE("conv2d winograd: forward matches the float64 reference", "[conv2d][winograd]") {
@@ -135,13 +147,7 @@ TEST_CASE("conv2d winograd: 1 and 2 threads give the same bits", "[conv2d][winog
       y.insert(y.end(), gx.begin(), gx.end());
       return y;
     };
-    const int threads = omp_get_max_threads();
-    omp_set_num_threads(1);
-    const std::vector<float> one = run();
-    omp_set_num_threads(std::max(2, threads));
-    const std::vector<float> two = run();
-    omp_set_num_threads(threads);
-    REQUIRE(one == two);
+    require_same_bits_at_1_and_2_threads(run);
   }
 }
 
@@ -186,13 +192,7 @@ TEST_CASE("conv2d winograd: backward-weight gives the same bits at 1 and 2 threa
       kernels::conv2d_winograd_backward_weight(p, x.data(), gy.data(), gw.data());
       return gw;
     };
-    const int threads = omp_get_max_threads();
-    omp_set_num_threads(1);
-    const std::vector<float> one = run();
-    omp_set_num_threads(std::max(2, threads));
-    const std::vector<float> two = run();
-    omp_set_num_threads(threads);
-    REQUIRE(one == two);
+    require_same_bits_at_1_and_2_threads(run);
   }
 }
 

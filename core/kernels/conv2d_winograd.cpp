@@ -60,35 +60,16 @@ inline void at6(const __m512 m[6], __m512 y[4]) {
   y[3] = _mm512_add_ps(_mm512_fmadd_ps(_mm512_set1_ps(8.0f), t, q), m[5]);
 }
 
-// m[r * ldm + 16 j + lane] = sum_c u[r * k + c] v[c * ldv + 16 j + lane] for r < kRows, j < NV.
-template <int NV>
-__attribute__((noinline)) void gemm_tile(int64_t k, const float* u, const float* v, int64_t ldv, float* m,
-                                         int64_t ldm) {
-  __m512 acc[kRows][NV];
-  for (auto& row : acc)
-    for (auto& a : row) a = _mm512_setzero_ps();
-  for (int64_t c = 0; c < k; ++c, v += ldv) {
-    __m512 b[NV];
-    for (int j = 0; j < NV; ++j) b[j] = _mm512_load_ps(v + 16 * j);
-    for (int r = 0; r < kRows; ++r) {
-      const __m512 a = _mm512_set1_ps(u[r * k + c]);
-      for (int j = 0; j < NV; ++j) acc[r][j] = _mm512_fmadd_ps(a, b[j], acc[r][j]);
-    }
-  }
-  for (int r = 0; r < kRows; ++r)
-    for (int j = 0; j < NV; ++j) _mm512_store_ps(m + r * ldm + 16 * j, acc[r][j]);
-}
-
 void gemm_tile_n(int nv, int64_t k, const float* u, const float* v, int64_t ldv, float* m, int64_t ldm) {
   switch (nv) {
     case 1:
-      return gemm_tile<1>(k, u, v, ldv, m, ldm);
+      return gemm_tile<kRows, 1>(k, u, k, v, ldv, m, ldm, false);
     case 2:
-      return gemm_tile<2>(k, u, v, ldv, m, ldm);
+      return gemm_tile<kRows, 2>(k, u, k, v, ldv, m, ldm, false);
     case 3:
-      return gemm_tile<3>(k, u, v, ldv, m, ldm);
+      return gemm_tile<kRows, 3>(k, u, k, v, ldv, m, ldm, false);
     default:
-      return gemm_tile<4>(k, u, v, ldv, m, ldm);
+      return gemm_tile<kRows, 4>(k, u, k, v, ldv, m, ldm, false);
   }
 }
 

@@ -85,6 +85,29 @@ inline Quad quad_at(const WinoConv& w, int64_t q) {
 void input_transform_group(const WinoConv& w, int64_t q0, int64_t c_begin, int64_t c_end, float* v,
                            int64_t ldv, int64_t ldx);
 
+// The register tile of the 36 GEMMs (forward, backward-input and backward-weight):
+// c[r * ldc + 16 j + lane] (+)= sum_{t < k} a[r * lda + t] b[t * ldb + 16 j + lane], r < R, j < NV.
+template <int R, int NV>
+__attribute__((noinline)) void gemm_tile(int64_t k, const float* a, int64_t lda, const float* b, int64_t ldb,
+                                         float* c, int64_t ldc, bool accumulate) {
+  __m512 acc[R][NV];
+  for (auto& row : acc)
+    for (auto& x : row) x = _mm512_setzero_ps();
+  for (int64_t t = 0; t < k; ++t, b += ldb) {
+    __m512 v[NV];
+    for (int j = 0; j < NV; ++j) v[j] = _mm512_load_ps(b + 16 * j);
+    for (int r = 0; r < R; ++r) {
+      const __m512 s = _mm512_set1_ps(a[r * lda + t]);
+      for (int j = 0; j < NV; ++j) acc[r][j] = _mm512_fmadd_ps(s, v[j], acc[r][j]);
+    }
+  }
+  for (int r = 0; r < R; ++r)
+    for (int j = 0; j < NV; ++j) {
+      float* dst = c + r * ldc + 16 * j;
+      _mm512_store_ps(dst, accumulate ? _mm512_add_ps(_mm512_load_ps(dst), acc[r][j]) : acc[r][j]);
+    }
+}
+
 }  // namespace depthmot::core::kernels::winograd
 
 #endif
