@@ -288,21 +288,11 @@ void conv2d_winograd_forward(const ConvGeometry& p, const float* input, const fl
   // for inference would hold 36 / 9 of the weights (~250 MB for DLA-34).
   Pooled<float> u(transformed_weight_floats(p.out_channels, p.in_channels));
   transform_weights(weight, p.out_channels, p.in_channels, false, u.data());
-  WinoConv w;
+  WinoConv w = forward_correlation(p, input);
   w.u = u.data();
-  w.src = input;
-  w.batch = p.batch;
-  w.channels = p.in_channels;
-  w.src_h = p.in_h;
-  w.src_w = p.in_w;
-  w.pad_h = p.pad_h;
-  w.pad_w = p.pad_w;
   w.bias = bias;
   w.relu = relu;
   w.out = out;
-  w.m = p.out_channels;
-  w.out_h = p.out_h;
-  w.out_w = p.out_w;
   run(w);
 }
 
@@ -314,19 +304,9 @@ void conv2d_winograd_backward_input(const ConvGeometry& p, const float* grad_out
                                     float* grad_input) {
   Pooled<float> u(transformed_weight_floats(p.in_channels, p.out_channels));
   transform_weights(weight, p.in_channels, p.out_channels, true, u.data());
-  WinoConv w;
+  WinoConv w = backward_input_correlation(p, grad_out);
   w.u = u.data();
-  w.src = grad_out;
-  w.batch = p.batch;
-  w.channels = p.out_channels;
-  w.src_h = p.out_h;
-  w.src_w = p.out_w;
-  w.pad_h = 2 - p.pad_h;
-  w.pad_w = 2 - p.pad_w;
   w.out = grad_input;
-  w.m = p.in_channels;
-  w.out_h = p.in_h;
-  w.out_w = p.in_w;
   run(w);
 }
 

@@ -105,16 +105,7 @@ struct Plan {
 Plan make_plan(const ConvGeometry& p, const float* input, const float* grad_out) {
   Plan pl;
   WinoConv& w = pl.w;
-  w.src = input;
-  w.batch = p.batch;
-  w.channels = p.in_channels;
-  w.src_h = p.in_h;
-  w.src_w = p.in_w;
-  w.pad_h = p.pad_h;
-  w.pad_w = p.pad_w;
-  w.m = p.out_channels;
-  w.out_h = p.out_h;
-  w.out_w = p.out_w;
+  w = forward_correlation(p, input);
   set_tiling(w);
   pl.grad_out = grad_out;
   pl.groups = (w.quads + 3) / 4;

@@ -40,6 +40,38 @@ inline bool geometry_ok(const ConvGeometry& p) {
          p.out_h > 0 && p.out_w > 0 && p.batch > 0;
 }
 
+// The forward pass of p as a correlation of `input` (its tiling not yet set).
+inline WinoConv forward_correlation(const ConvGeometry& p, const float* input) {
+  WinoConv w;
+  w.src = input;
+  w.batch = p.batch;
+  w.channels = p.in_channels;
+  w.src_h = p.in_h;
+  w.src_w = p.in_w;
+  w.pad_h = p.pad_h;
+  w.pad_w = p.pad_w;
+  w.m = p.out_channels;
+  w.out_h = p.out_h;
+  w.out_w = p.out_w;
+  return w;
+}
+
+// The input gradient of p as a correlation of grad_out with the flipped weights, padded by 2 - pad.
+inline WinoConv backward_input_correlation(const ConvGeometry& p, const float* grad_out) {
+  WinoConv w;
+  w.src = grad_out;
+  w.batch = p.batch;
+  w.channels = p.out_channels;
+  w.src_h = p.out_h;
+  w.src_w = p.out_w;
+  w.pad_h = 2 - p.pad_h;
+  w.pad_w = 2 - p.pad_w;
+  w.m = p.in_channels;
+  w.out_h = p.in_h;
+  w.out_w = p.in_w;
+  return w;
+}
+
 // Fills the derived fields of w from out_h, out_w and batch.
 inline void set_tiling(WinoConv& w) {
   const int64_t tiles_w = (w.out_w + 3) / 4;
