@@ -95,7 +95,6 @@ struct Registry {
   std::vector<std::unique_ptr<ThreadLog>> logs;
   double start_us = 0, stop_us = 0;
   AllocatorStats alloc0;
-  size_t trace_events = 0;  // approximate global count, for the cap
 };
 
 Registry& registry() {

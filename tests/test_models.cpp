@@ -257,9 +257,11 @@ TEST_CASE("models: FairMOT DLA-34 training step in float32 is as close to PyTorc
   // convolution kernels. The Winograd 3x3 path rounds about 10x more per layer (conv2d_winograd.h), which
   // measured up to 3.2x PyTorch's error here: 5x for it.
   SECTION("direct convolutions") {
-    core::kernels::set_winograd_enabled(false);
+    struct DirectOnly {  // restored even when a REQUIRE throws
+      DirectOnly() { core::kernels::set_winograd_enabled(false); }
+      ~DirectOnly() { core::kernels::set_winograd_enabled(true); }
+    } direct;
     fairmot_train(DType::Float32, 1e-5, 3.0);
-    core::kernels::set_winograd_enabled(true);
   }
   SECTION("Winograd 3x3 convolutions") {
     fairmot_train(DType::Float32, 1e-5, 5.0);

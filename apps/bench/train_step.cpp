@@ -3,6 +3,7 @@
 #include <vector>
 
 #include "core/core.h"
+#include "depth/camera.h"
 #include "depth/losses.h"
 #include "train/objective.h"
 #include "train/optim.h"
@@ -15,12 +16,9 @@ namespace {
 train::Batch random_batch(int n, int width, int height, int64_t classes, core::Generator& gen) {
   train::Batch b;
   for (auto& img : b.images) img = core::rand({n, 3, height, width}, core::DType::Float32, &gen);
-  b.K = core::zeros({n, 3, 3});
-  float* k = b.K.data<float>();
-  for (int i = 0; i < n; ++i, k += 9) {  // the loader's KITTI-average intrinsics, in input pixels
-    k[0] = 0.58f * float(width), k[2] = 0.5f * float(width);
-    k[4] = 1.92f * float(height), k[5] = 0.5f * float(height), k[8] = 1.0f;
-  }
+  // monodepth2's KITTI-average intrinsics at the input size (the loader's default K).
+  const core::Tensor k = depth::kitti_intrinsics(width, height).K.narrow(0, 0, 3).narrow(1, 0, 3);
+  b.K = k.unsqueeze(0).expand({n, 3, 3}).contiguous();
   std::vector<train::DetTargets> targets;
   const int64_t out_w = width / 4, out_h = height / 4;
   for (int i = 0; i < n; ++i) {
