@@ -22,6 +22,7 @@ add_library(core STATIC
   ops/norm.cpp
   ops/pool.cpp
   ops/resize.cpp
+  ops/photometric.cpp
   kernels/sgemm.cpp
   kernels/pack.cpp
   kernels/softmax.cpp
@@ -38,6 +39,7 @@ add_library(core STATIC
   kernels/pool2d.cpp
   kernels/upsample.cpp
   kernels/grid_sample.cpp
+  kernels/photometric.cpp
   io/json.cpp
   io/atomic_file.cpp
   progress.cpp

@@ -15,6 +15,7 @@
 #include "core/ops/norm.h"
 #include "core/ops/pool.h"
 #include "core/ops/reduce.h"
+#include "core/ops/photometric.h"
 #include "core/ops/resize.h"
 #include "core/ops/shape_ops.h"
 #include "core/ops/softmax.h"

@@ -5,6 +5,7 @@
 
 #include "core/autograd/grad_mode.h"
 #include "core/ops/elementwise.h"
+#include "core/ops/photometric.h"
 #include "core/ops/pool.h"
 #include "core/ops/reduce.h"
 #include "core/ops/resize.h"
@@ -46,9 +47,7 @@ Tensor ssim(const Tensor& x, const Tensor& y) {
 
 Tensor photometric_error(const Tensor& pred, const Tensor& target) {
   check_images(pred, target, "photometric_error");
-  const Tensor l1 = core::mean(core::abs(target - pred), {1}, true);
-  const Tensor s = core::mean(ssim(pred, target), {1}, true);
-  return 0.85 * s + 0.15 * l1;
+  return core::photometric_error(pred, target, 0.85);
 }
 
 Tensor smoothness_loss(const Tensor& disp, const Tensor& img) {
@@ -86,7 +85,7 @@ DepthLossResult depth_loss(const std::vector<Tensor>& disps, const Tensor& targe
   Tensor identity;
   {
     core::NoGradGuard no_grad;
-    identity = core::cat({photometric_error(prev, target), photometric_error(next, target)}, 1);
+    identity = core::cat({depth::photometric_error(prev, target), depth::photometric_error(next, target)}, 1);
   }
   core::Generator& gen = options.gen ? *options.gen : core::default_generator();
 
@@ -102,8 +101,8 @@ DepthLossResult depth_loss(const std::vector<Tensor>& disps, const Tensor& targe
         core::grid_sample(next, project(points, K, T_next, h, w), core::GridPadding::Border, false);
     Tensor id = identity;
     if (options.identity_noise) id = id + core::randn(id.sizes(), id.dtype(), &gen) * 1e-5;
-    const Tensor combined =
-        core::cat({id, photometric_error(warp_prev, target), photometric_error(warp_next, target)}, 1);
+    const Tensor combined = core::cat(
+        {id, depth::photometric_error(warp_prev, target), depth::photometric_error(warp_next, target)}, 1);
     Tensor loss = core::mean(core::min(combined, 1).values);
 
     const Tensor& disp = disps[s];

@@ -18,7 +18,7 @@ using core::Tensor;
 Tensor ssim(const Tensor& x, const Tensor& y);
 
 /// Reprojection error [B, 1, H, W] = 0.85 mean_c ssim(pred, target) + 0.15 mean_c |target - pred|,
-/// for pred, target [B, 3, H, W] (any C works).
+/// for pred, target [B, 3, H, W] (any C works); the fused core::photometric_error.
 Tensor photometric_error(const Tensor& pred, const Tensor& target);
 
 /// Edge-aware smoothness (monodepth2 get_smooth_loss on the mean-normalised disparity, as MotDepthLoss):

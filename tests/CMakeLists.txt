@@ -31,6 +31,7 @@ add_executable(depthmot_tests
   test_fused.cpp
   test_pool.cpp
   test_resize.cpp
+  test_photometric.cpp
   test_pth.cpp
   test_nn_module.cpp
   test_nn_layers.cpp
