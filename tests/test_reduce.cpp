@@ -280,3 +280,37 @@ TEST_CASE("reduce: sums do not depend on the thread count", "[reduce]") {
   omp_set_num_threads(threads);
   REQUIRE(one == two);
 }
+
+TEST_CASE("reduce: max / min over a dim agree between the contiguous and the strided path", "[reduce]") {
+  // The contiguous path walks rows of the trailing dims; a transposed copy of the same values takes the
+  // generic path. NaNs (which win) and ties (the first index wins) included.
+  Generator gen(83);
+  for (int trial = 0; trial < 60; ++trial) {
+    const Shape s{gen.integer(1, 4), gen.integer(1, 6), gen.integer(2, 7), gen.integer(2, 90)};
+    Tensor x = randn(s, DType::Float32, &gen);
+    float* xp = x.data<float>();
+    for (int64_t i = 0; i < x.numel(); ++i) {
+      const int64_t r = gen.integer(0, 30);
+      if (r == 0) xp[i] = NAN;
+      if (r < 5) xp[i] = 0.25f;
+    }
+    const Tensor strided = x.transpose(2, 3).contiguous().transpose(2, 3);
+    REQUIRE_FALSE(strided.is_contiguous());
+    for (int64_t d = 0; d < 4; ++d)
+      for (bool take_max : {true, false}) {
+        INFO("shape " << shape_str(s) << " dim " << d << " max " << take_max);
+        const ValuesIndices a = take_max ? max(x, d) : min(x, d);
+        const ValuesIndices b = take_max ? max(strided, d) : min(strided, d);
+        REQUIRE(a.indices.to_vector<int64_t>() == b.indices.to_vector<int64_t>());
+        const auto va = a.values.to_vector<double>(), vb = b.values.to_vector<double>();
+        for (size_t i = 0; i < va.size(); ++i)
+          REQUIRE((va[i] == vb[i] || (va[i] != va[i] && vb[i] != vb[i])));
+        // The backward scatters the cotangent to the winners.
+        const Tensor xl = x.clone().set_requires_grad();
+        const Tensor g = randn(a.values.sizes(), DType::Float32, &gen);
+        (take_max ? max(xl, d) : min(xl, d)).values.backward(g);
+        const Tensor expect = scatter_add(zeros(s), d, a.indices.unsqueeze(d), g.unsqueeze(d));
+        REQUIRE(xl.grad().to_vector<double>() == expect.to_vector<double>());
+      }
+  }
+}

@@ -18,5 +18,6 @@ add_library(train STATIC
 target_include_directories(train PUBLIC ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
 # OpenCV decodes and warps the training images (datasets, samples); the synthetic world needs only Eigen.
 target_link_libraries(train PUBLIC depth nn core Eigen3::Eigen Threads::Threads ${OpenCV_LIBS})
-# The optimiser kernels round exactly as written (std::fma where PyTorch's vectorised kernels fuse).
-set_source_files_properties(optim.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
+# The optimiser kernels round exactly as written (std::fma where PyTorch's vectorised kernels fuse); sqrt
+# without errno lets Adam's loop vectorise (IEEE sqrt and division round the same in vector lanes).
+set_source_files_properties(optim.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off;-fno-math-errno")

@@ -1,5 +1,7 @@
 #include "train/optim.h"
 
+#include <omp.h>
+
 #include <algorithm>
 #include <charconv>
 #include <cmath>
@@ -24,6 +26,47 @@ using core::DType;
 using core::Tensor;
 
 namespace {
+
+template <class T>
+struct AdamConsts {
+  T wd, decay, b1, one_minus_b1, b2, one_minus_b2, bc2, eps, neg_step;
+};
+
+// One thread's share of an Adam update: a serial loop over restrict pointers with the constants by value, so
+// that it vectorises (inside an OpenMP region shared locals are read through pointers that may alias).
+// kMode: 0 no weight decay, 1 L2 (Adam), 2 decoupled (AdamW).
+template <class T, int kMode>
+void adam_update(int64_t n, T* __restrict p, const T* __restrict g, T* __restrict m, T* __restrict v,
+                 const AdamConsts<T> c) {
+  for (int64_t j = 0; j < n; ++j) {
+    T gj = g[j], pj = p[j];
+    if constexpr (kMode == 2) pj = pj * c.decay;            // param.mul_(1 - lr * weight_decay)
+    if constexpr (kMode == 1) gj = std::fma(pj, c.wd, gj);  // grad.add(param, alpha=weight_decay)
+    const T mj =
+        std::fma(gj, c.one_minus_b1, m[j] * c.b1);  // exp_avg.mul_(beta1).add_(grad, alpha=1 - beta1)
+    T vj = v[j] * c.b2;                             // exp_avg_sq.mul_(beta2)
+    vj = vj + c.one_minus_b2 * gj * gj;             //   .addcmul_(grad, grad, value=1 - beta2)
+    const T denom = std::sqrt(vj) / c.bc2 + c.eps;  // (exp_avg_sq.sqrt() / bc2_sqrt).add_(eps)
+    m[j] = mj;
+    v[j] = vj;
+    p[j] = pj + c.neg_step * mj / denom;  // param.addcdiv_(exp_avg, denom, value=-step_size)
+  }
+}
+
+// fn(begin, end) over one contiguous share of [0, n) per thread (one call when n is small).
+template <class Fn>
+void split_elements(int64_t n, Fn&& fn) {
+  if (n < kParallelElements || omp_get_max_threads() == 1 || omp_in_parallel()) {
+    fn(int64_t(0), n);
+    return;
+  }
+#pragma omp parallel
+  {
+    const int nt = omp_get_num_threads(), t = omp_get_thread_num();
+    const int64_t begin = n * t / nt, end = n * (t + 1) / nt;
+    if (begin < end) fn(begin, end);
+  }
+}
 
 std::string group_label(size_t g, const ParamGroup& group) {
   return core::str_cat(" in group ", g, group.name.empty() ? "" : " ('" + group.name + "')");
@@ -270,21 +313,15 @@ void Adam::step() {
       const T b1 = T(o.beta1), one_minus_b1 = T(1 - o.beta1);
       const T b2 = T(o.beta2), one_minus_b2 = T(1 - o.beta2);
       const T bc2 = T(bias_correction2_sqrt), eps = T(o.eps), neg_step = T(-step_size);
+      const AdamConsts<T> c{wd_t, decay, b1, one_minus_b1, b2, one_minus_b2, bc2, eps, neg_step};
+      const int mode = o.decoupled ? 2 : (wd != 0 ? 1 : 0);
       // Elements are independent: any split over threads gives the same result.
-#pragma omp parallel for schedule(static) if (n >= kParallelElements)
-      for (int64_t j = 0; j < n; ++j) {
-        T gj = gr[j];
-        if (o.decoupled) {
-          p[j] = p[j] * decay;  // param.mul_(1 - lr * weight_decay)
-        } else if (wd != 0) {
-          gj = std::fma(p[j], wd_t, gj);  // grad.add(param, alpha=weight_decay)
-        }
-        m[j] = std::fma(gj, one_minus_b1, m[j] * b1);  // exp_avg.mul_(beta1).add_(grad, alpha=1 - beta1)
-        v[j] = v[j] * b2;                              // exp_avg_sq.mul_(beta2)
-        v[j] = v[j] + one_minus_b2 * gj * gj;          //   .addcmul_(grad, grad, value=1 - beta2)
-        const T denom = std::sqrt(v[j]) / bc2 + eps;   // (exp_avg_sq.sqrt() / bc2_sqrt).add_(eps)
-        p[j] = p[j] + neg_step * m[j] / denom;         // param.addcdiv_(exp_avg, denom, value=-step_size)
-      }
+      split_elements(n, [&](int64_t begin, int64_t end) {
+        const int64_t k = end - begin;
+        if (mode == 2) adam_update<T, 2>(k, p + begin, gr + begin, m + begin, v + begin, c);
+        if (mode == 1) adam_update<T, 1>(k, p + begin, gr + begin, m + begin, v + begin, c);
+        if (mode == 0) adam_update<T, 0>(k, p + begin, gr + begin, m + begin, v + begin, c);
+      });
     });
   }
 }

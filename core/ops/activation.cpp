@@ -72,8 +72,15 @@ Tensor elu(const Tensor& x, double alpha) {
   const bool from_output = alpha > 0;
   return record("elu", out, {x},
                 [xd = from_output ? SavedTensor() : save(x), od = save(out), alpha](const Tensor& g) {
-                  const Tensor& sign = xd.defined() ? xd.get() : od.get();
-                  Tensor gx = detail::map3("elu_backward", sign, g, od, [alpha](auto v, auto gv, auto y) {
+                  if (!xd.defined())
+                    return std::vector<Tensor>{vmap2(
+                        "elu_backward", g, od,
+                        [alpha](auto gv, auto y) {
+                          using V = decltype(y);
+                          return vec::select(y > V(0.0f), gv, gv * (y + V(alpha)));
+                        },
+                        1)};
+                  Tensor gx = detail::map3("elu_backward", xd, g, od, [alpha](auto v, auto gv, auto y) {
                     using T = decltype(v);
                     return v > 0 ? gv : gv * (y + T(alpha));
                   });

@@ -67,6 +67,53 @@ std::pair<T, int64_t> extremum(const kernels::ReduceGeometry& g, const T* base, 
   return {best, at};
 }
 
+// A contiguous tensor seen as [outer, n, inner] around dim d.
+struct DimSplit {
+  int64_t outer = 1, n = 1, inner = 1;
+};
+DimSplit dim_split(const Shape& sizes, int64_t d) {
+  DimSplit s;
+  for (int64_t k = 0; k < int64_t(sizes.size()); ++k) (k < d ? s.outer : k == d ? s.n : s.inner) *= sizes[k];
+  return s;
+}
+
+// extremum() over the middle dim of a contiguous [outer, n, inner] block, walking whole rows of `inner`.
+// Splits [outer, inner] into units of whole outer rows or inner chunks for the threads.
+template <class Fn>
+void for_each_chunk(const DimSplit& s, Fn&& fn) {
+  const int64_t chunk = std::min<int64_t>(s.inner, 4096), chunks = (s.inner + chunk - 1) / chunk;
+  kernels::parallel_for(s.outer * chunks, std::max<int64_t>(1, (1 << 15) / std::max<int64_t>(s.n * chunk, 1)),
+                        [&](int64_t begin, int64_t end) {
+                          for (int64_t u = begin; u < end; ++u) {
+                            const int64_t o = u / chunks, i0 = (u % chunks) * chunk;
+                            fn(o, i0, std::min(i0 + chunk, s.inner));
+                          }
+                        });
+}
+
+// extremum() over the middle dim of a contiguous [outer, n, inner] block, walking whole rows of `inner`.
+template <class T>
+void extremum_contiguous(const DimSplit& s, const T* in, T* v, int64_t* ix, bool take_max) {
+  for_each_chunk(s, [&](int64_t o, int64_t i0, int64_t i1) {
+    const T* src = in + o * s.n * s.inner;
+    T* vo = v + o * s.inner;
+    int64_t* io = ix + o * s.inner;
+    for (int64_t i = i0; i < i1; ++i) {
+      vo[i] = src[i];
+      io[i] = 0;
+    }
+    for (int64_t k = 1; k < s.n; ++k) {
+      const T* row = src + k * s.inner;
+      for (int64_t i = i0; i < i1; ++i) {
+        const T best = vo[i], c = row[i];
+        const bool take = best == best && (c != c || (take_max ? c > best : c < best));
+        vo[i] = take ? c : best;
+        io[i] = take ? k : io[i];
+      }
+    }
+  });
+}
+
 Tensor extremum_values(const char* op, const Tensor& x, const std::vector<int64_t>& dims, bool keepdim,
                        bool take_max) {
   Plan p = make_plan(x, dims, keepdim, op);
@@ -93,36 +140,42 @@ ValuesIndices extremum_dim(const char* op, const Tensor& x, int64_t dim, bool ke
   DM_CHECK(p.geometry.inner_numel > 0, op, "expected a non-empty dim ", d, ", got input ", x.sizes());
   Tensor values = empty(p.out_sizes, x.dtype());
   Tensor indices = empty(p.out_sizes, DType::Int64);
+  const DimSplit split = dim_split(x.sizes(), d);
   dispatch_numeric(x.dtype(), op, [&](auto tag) {
     using T = decltype(tag);
     const T* in = x.data<T>();
     T* v = values.data<T>();
     int64_t* ix = indices.data<int64_t>();
+    if (x.is_contiguous()) {
+      extremum_contiguous(split, in, v, ix, take_max);
+      return;
+    }
     kernels::for_each_output(p.geometry, [&](int64_t oi, int64_t off) {
       auto [best, at] = extremum(p.geometry, in + off, take_max);
       v[oi] = best;
       ix[oi] = at;
     });
   });
-  values = record(
-      op, values, {x}, [sizes = x.sizes(), d, id = save(indices), keep = p.keep_sizes](const Tensor& g) {
-        // Scatter g back to the winning positions along d.
-        Tensor z = zeros(sizes, g.dtype());
-        Tensor gk = g.reshape(keep).contiguous();
-        Tensor ik = id.get().reshape(keep).contiguous();
-        std::vector<bool> reduced(sizes.size(), false);
-        reduced[d] = true;
-        auto geo = kernels::make_reduce_geometry(z.sizes(), z.strides(), reduced);
-        int64_t step = z.stride(d);
-        const int64_t* idx = ik.data<int64_t>();
-        dispatch_floating(g.dtype(), "max_backward", [&](auto tag) {
-          using T = decltype(tag);
-          T* zp = z.data<T>();
-          const T* gp = gk.data<T>();
-          kernels::for_each_output(geo, [&](int64_t oi, int64_t off) { zp[off + idx[oi] * step] = gp[oi]; });
-        });
-        return std::vector<Tensor>{z};
-      });
+  values = record(op, values, {x},
+                  [sizes = x.sizes(), d, id = save(indices), keep = p.keep_sizes](const Tensor& g) {
+                    // Scatter g back to the winning positions along d.
+                    Tensor z = zeros(sizes, g.dtype());
+                    Tensor gk = g.reshape(keep).contiguous();
+                    Tensor ik = id.get().reshape(keep).contiguous();
+                    const DimSplit split = dim_split(sizes, d);
+                    dispatch_floating(g.dtype(), "max_backward", [&](auto tag) {
+                      using T = decltype(tag);
+                      T* zp = z.data<T>();
+                      const T* gp = gk.data<T>();
+                      const int64_t* idx = ik.data<int64_t>();
+                      for_each_chunk(split, [&](int64_t o, int64_t i0, int64_t i1) {
+                        T* zo = zp + o * split.n * split.inner;
+                        for (int64_t i = i0; i < i1; ++i)
+                          zo[idx[o * split.inner + i] * split.inner + i] = gp[o * split.inner + i];
+                      });
+                    });
+                    return std::vector<Tensor>{z};
+                  });
   return {values, indices};
 }
 
