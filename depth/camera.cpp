@@ -55,12 +55,17 @@ Tensor backproject(const Tensor& depth, const Tensor& inv_K) {
   const int64_t b = depth.size(0), h = depth.size(2), w = depth.size(3);
   const Tensor ik = batched_4x4(inv_K, b, "backproject", "inv_K");
   // Homogeneous pixel grid [3, H * W]: row 0 = x (column), row 1 = y (row), row 2 = 1.
-  const Tensor pix = core::ones({3, h * w}, depth.dtype());
-  for (int64_t y = 0; y < h; ++y)
-    for (int64_t x = 0; x < w; ++x) {
-      pix.set({0, y * w + x}, double(x));
-      pix.set({1, y * w + x}, double(y));
-    }
+  const Tensor pix = core::empty({3, h * w}, depth.dtype());
+  core::dispatch_floating(depth.dtype(), "backproject", [&](auto tag) {
+    using T = decltype(tag);
+    T* d = pix.data<T>();
+    for (int64_t y = 0; y < h; ++y)
+      for (int64_t x = 0; x < w; ++x) {
+        d[y * w + x] = T(x);
+        d[h * w + y * w + x] = T(y);
+        d[2 * h * w + y * w + x] = T(1);
+      }
+  });
   const Tensor rays = core::matmul(ik.narrow(1, 0, 3).narrow(2, 0, 3), pix);  // [B, 3, HW]
   const Tensor cam = depth.reshape({b, 1, h * w}) * rays;
   return core::cat({cam, core::ones({b, 1, h * w}, depth.dtype())}, 1);

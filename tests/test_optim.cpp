@@ -1,3 +1,5 @@
+#include <omp.h>
+
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <functional>
@@ -273,6 +275,28 @@ TEST_CASE("optim: clip_grad_norm follows torch.nn.utils.clip_grad_norm_", "[opti
     REQUIRE(std::isinf(train::clip_grad_norm({a, b}, 1.0)));
     REQUIRE_THROWS_WITH(train::clip_grad_norm({a}, -1.0), "[clip_grad_norm] expected max_norm >= 0, got -1");
   }
+}
+
+TEST_CASE("optim: clip_grad_norm's blocked L2 norm matches a plain double sum at any thread count", "[optim]") {
+  // Sizes around the block (2^14) and parallel (2^15) thresholds; the norm is summed per block in lanes.
+  core::Generator gen(89);
+  std::vector<Tensor> params;
+  double expect = 0;
+  for (int64_t n : {1, 31, 33, 16384, 16385, 32768, 100003}) {
+    Tensor p = core::zeros({n}).set_requires_grad();
+    p.set_grad(core::randn({n}, DType::Float32, &gen));
+    for (double v : p.grad().to_vector<double>()) expect += v * v;
+    params.push_back(p);
+  }
+  expect = std::sqrt(expect);
+  const int threads = omp_get_max_threads();
+  omp_set_num_threads(1);
+  const double one = train::clip_grad_norm(params, INFINITY);
+  omp_set_num_threads(std::max(2, threads));
+  const double many = train::clip_grad_norm(params, INFINITY);
+  omp_set_num_threads(threads);
+  REQUIRE(one == many);
+  REQUIRE(one == Approx(expect).epsilon(1e-13));
 }
 
 TEST_CASE("optim: state saved mid-run and loaded into a fresh optimiser continues bit-identically",

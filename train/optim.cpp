@@ -53,10 +53,10 @@ void adam_update(int64_t n, T* __restrict p, const T* __restrict g, T* __restric
   }
 }
 
-// fn(begin, end) over one contiguous share of [0, n) per thread (one call when n is small).
+// fn(begin, end) over one contiguous share of [0, n) per thread (one call when n < min_parallel).
 template <class Fn>
-void split_elements(int64_t n, Fn&& fn) {
-  if (n < kParallelElements || omp_get_max_threads() == 1 || omp_in_parallel()) {
+void split_elements(int64_t n, Fn&& fn, int64_t min_parallel = kParallelElements) {
+  if (n < min_parallel || omp_get_max_threads() == 1 || omp_in_parallel()) {
     fn(int64_t(0), n);
     return;
   }
@@ -453,6 +453,43 @@ double LrSchedule::factor(int64_t warmup_t, int64_t decay_t) const {
 
 // ---- clip_grad_norm --------------------------------------------------------------------------------
 
+namespace {
+
+constexpr int64_t kNormLanes = 32, kNormBlock = 1 << 14;
+
+// Sum of x^2 over one block in kNormLanes double accumulators (element j feeds lane j % kNormLanes).
+template <class T>
+double block_squares(const T* __restrict x, int64_t n) {
+  double lanes[kNormLanes] = {};
+  int64_t i = 0;
+  for (; i + kNormLanes <= n; i += kNormLanes)
+    for (int64_t j = 0; j < kNormLanes; ++j) lanes[j] += double(x[i + j]) * double(x[i + j]);
+  for (int64_t j = 0; i + j < n; ++j) lanes[j] += double(x[i + j]) * double(x[i + j]);
+  for (int64_t w = kNormLanes / 2; w > 0; w /= 2)
+    for (int64_t j = 0; j < w; ++j) lanes[j] += lanes[j + w];
+  return lanes[0];
+}
+
+// Sum of squares in double: blocks in parallel, their sums added in block order, so the result does not
+// depend on the thread count.
+template <class T>
+double sum_squares(const T* x, int64_t n) {
+  const int64_t blocks = (n + kNormBlock - 1) / kNormBlock;
+  std::vector<double> part(size_t(blocks), 0.0);
+  split_elements(
+      blocks,
+      [&](int64_t begin, int64_t end) {
+        for (int64_t b = begin; b < end; ++b)
+          part[size_t(b)] = block_squares(x + b * kNormBlock, std::min(kNormBlock, n - b * kNormBlock));
+      },
+      2);
+  double total = 0;
+  for (double v : part) total += v;
+  return total;
+}
+
+}  // namespace
+
 double clip_grad_norm(const std::vector<Tensor>& params, double max_norm, double norm_type) {
   DM_CHECK(max_norm >= 0, "clip_grad_norm", "expected max_norm >= 0, got ", max_norm);
   DM_CHECK(norm_type > 0, "clip_grad_norm", "expected norm_type > 0, got ", norm_type);
@@ -479,6 +516,10 @@ double clip_grad_norm(const std::vector<Tensor>& params, double max_norm, double
     dispatch_float(c.dtype(), [&](auto tag) {
       using T = decltype(tag);
       const T* d = c.data<T>();
+      if (norm_type == 2) {
+        acc = sum_squares(d, c.numel());
+        return;
+      }
       for (int64_t j = 0, n = c.numel(); j < n; ++j) acc = accumulate(acc, double(d[j]));
     });
     total_acc = accumulate(total_acc, finish(acc));
