@@ -29,4 +29,12 @@ Tensor backproject(const Tensor& depth, const Tensor& inv_K);
 /// for y (monodepth2's normalisation, used with align_corners=False as it does).
 Tensor project(const Tensor& points, const Tensor& K, const Tensor& T, int64_t height, int64_t width);
 
+/// project(backproject(depth, inv_K), K, T, H, W) in one pass each way (the depth loss's warp grids): depth
+/// [B, 1, H, W] (H, W >= 2), inv_K, K, T [B, 4, 4] or [4, 4] -> pix_coords [B, H, W, 2]. Only (K T)[:3] and
+/// inv_K[:3, :3] enter, through small differentiable matmuls, so gradients reach depth, inv_K, K and T as
+/// through the unfused pair; the per-pixel work and its gradient are one fused op, "reproject". Its sums
+/// over pixels (the 3x3 and 3x4 matrix gradients) run per row in double and are added in row order, so
+/// results do not depend on the thread count.
+Tensor reproject(const Tensor& depth, const Tensor& inv_K, const Tensor& K, const Tensor& T);
+
 }  // namespace depthmot::depth

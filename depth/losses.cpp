@@ -94,11 +94,10 @@ DepthLossResult depth_loss(const std::vector<Tensor>& disps, const Tensor& targe
   for (size_t s = 0; s < disps.size(); ++s) {
     const Tensor disp_full = core::upsample_bilinear2d(disps[s], {h, w}, false);
     const Tensor depth = disp_to_depth(disp_full, options.min_depth, options.max_depth).depth;
-    const Tensor points = backproject(depth, inv_K);
     const Tensor warp_prev =
-        core::grid_sample(prev, project(points, K, T_prev, h, w), core::GridPadding::Border, false);
+        core::grid_sample(prev, reproject(depth, inv_K, K, T_prev), core::GridPadding::Border, false);
     const Tensor warp_next =
-        core::grid_sample(next, project(points, K, T_next, h, w), core::GridPadding::Border, false);
+        core::grid_sample(next, reproject(depth, inv_K, K, T_next), core::GridPadding::Border, false);
     Tensor id = identity;
     if (options.identity_noise) id = id + core::randn(id.sizes(), id.dtype(), &gen) * 1e-5;
     const Tensor combined = core::cat(

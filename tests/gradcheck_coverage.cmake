@@ -7,7 +7,7 @@ set(required
   view reshape flatten permute transpose slice narrow select expand unsqueeze squeeze contiguous clone to
   conv2d conv2d_relu conv_transpose2d deform_conv2d deform_conv2d_relu batch_norm2d batch_norm2d_act add_relu max_pool2d avg_pool2d upsample_nearest2d upsample_bilinear2d
   grid_sample photometric_error
-  focal reg_l1 id_ce ssim photometric backproject transform_from_axis_angle project smoothness uncertainty)
+  focal reg_l1 id_ce ssim photometric backproject reproject transform_from_axis_angle project smoothness uncertainty)
 execute_process(COMMAND ${TEST_EXE} --list-test-names-only "[gradcheck]" OUTPUT_VARIABLE listed RESULT_VARIABLE rc)
 if(NOT rc EQUAL 0 AND NOT rc GREATER 0)
   message(FATAL_ERROR "could not list tests of ${TEST_EXE}")

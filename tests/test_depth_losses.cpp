@@ -1,6 +1,7 @@
 // DepthMOT's self-supervised depth objective (depth/camera.h, depth/losses.h): float64 gradchecks, values
 // and gradients vs PyTorch (tools/fixtures/depth_losses.py), and a rendered two-view plane scene.
 
+#include <array>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <string>
@@ -90,6 +91,37 @@ TEST_CASE("gradcheck: project", "[depth][loss][gradcheck]") {
   const Tensor p = leaf_of(pts), T = leaf_of(small_pose(2, 11)), K = leaf_of(in.K);
   REQUIRE_GRADCHECK([&](const std::vector<Tensor>& v) { return depth::project(v[0], v[1], v[2], h, w); },
                     {p, K, T});
+}
+
+TEST_CASE("gradcheck: reproject", "[depth][loss][gradcheck]") {
+  const int64_t h = 3, w = 4;
+  const auto in = depth::kitti_intrinsics(w, h, core::DType::Float64);
+  const Tensor d = rand_leaf({2, 1, h, w}, 1.0, 3.0, 20), T = leaf_of(small_pose(2, 21));
+  const Tensor K = leaf_of(in.K), ik = leaf_of(in.inv_K.unsqueeze(0).expand({2, 4, 4}).contiguous());
+  REQUIRE_GRADCHECK([](const std::vector<Tensor>& v) { return depth::reproject(v[0], v[1], v[2], v[3]); },
+                    {d, ik, K, T});
+}
+
+TEST_CASE("reproject: equals project(backproject(...)), values and gradients", "[depth][loss]") {
+  core::Generator gen(22);
+  for (const auto& [b, h, w] : std::vector<std::array<int64_t, 3>>{{2, 5, 7}, {1, 2, 2}, {3, 9, 4}}) {
+    const auto in = depth::kitti_intrinsics(w, h, core::DType::Float64);
+    const Tensor d0 = rand_leaf({b, 1, h, w}, 0.5, 20.0, 23).detach();
+    const Tensor T0 = small_pose(b, 24);
+    const Tensor g = core::randn({b, h, w, 2}, core::DType::Float64, &gen);
+    auto run = [&](bool fused) {
+      const Tensor d = leaf_of(d0), T = leaf_of(T0), K = leaf_of(in.K), ik = leaf_of(in.inv_K);
+      const Tensor out =
+          fused ? depth::reproject(d, ik, K, T) : depth::project(depth::backproject(d, ik), K, T, h, w);
+      out.backward(g);
+      return std::vector<Tensor>{out, d.grad(), T.grad(), K.grad(), ik.grad()};
+    };
+    const auto a = run(true), r = run(false);
+    for (size_t i = 0; i < a.size(); ++i) {
+      INFO("b " << b << " " << h << "x" << w << " tensor " << i);
+      require_close(a[i], r[i], 1e-10, 1e-10);
+    }
+  }
 }
 
 TEST_CASE("gradcheck: smoothness", "[depth][loss][gradcheck]") {
