@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Whole-network speed, ours and PyTorch's side by side in one run (docs/benchmarks.md, "Whole networks"):
 # FairMOT DLA-34 forward at 1088x608, FairMOT forward+backward at 576x320 batch 2, DepthMOT's forward at
-# 1088x608 and DepthMOT's whole training step at 576x320 batch 2 (ours only), each followed by the PyTorch
-# anchors of the same network: DCN replaced by plain 3x3 convolutions (compute-bound) and torchvision's DCN.
-# Writes one JSON per measurement and summary.txt into OUT (default output/bench_networks); about 15
+# 1088x608 (ours only) and DepthMOT's whole training step at 576x320 batch 2, each followed by the PyTorch
+# anchors of the same network: DCN replaced by plain 3x3 convolutions (compute-bound) and torchvision's DCN
+# (the training step in PyTorch is tools/fixtures/train_step.py's restatement of the released objective).
+# Writes one JSON per measurement and summary.txt into OUT (default output/bench_networks); about 20
 # minutes on 2 cores (torchvision's DCN takes 9 s per forward and 26 s per forward+backward here).
 # Environment: THREADS (default 2), RUNS (ours and the conv3x3 anchor, default 7), TV_RUNS (torchvision's
 # DCN, default 3), PROFILE=1 adds ours' per-op profiles to ours_*.txt.
@@ -44,7 +45,10 @@ theirs fairmot_fwd conv3x3 "$runs" "${fwd[@]}"
 ours fairmot_fwdbwd "${train[@]}"
 theirs fairmot_fwdbwd conv3x3 "$runs" "${train[@]}"
 ours depthmot_fwd --arch depthmot-dla34 --input-size 1088x608
-ours depthmot_step --arch depthmot-dla34 --input-size 576x320 --batch 2 --train-step
+step=(--arch depthmot-dla34 --input-size 576x320 --batch 2 --train-step)
+ours depthmot_step "${step[@]}"
+theirs depthmot_step conv3x3 "$runs" "${step[@]}"
 theirs fairmot_fwd torchvision "$tv_runs" "${fwd[@]}"
 theirs fairmot_fwdbwd torchvision "$tv_runs" "${train[@]}"
+theirs depthmot_step torchvision "$tv_runs" "${step[@]}"
 echo "wrote $out/summary.txt" >&2

@@ -4,6 +4,8 @@
   /usr/bin/python3 tools/bench_torch.py layers [--threads N] [--json FILE] [--runs R] [--filter SUBSTR]
   /usr/bin/python3 tools/bench_torch.py compare OURS.json THEIRS.json
   /usr/bin/python3 tools/bench_torch.py best RUN1.json RUN2.json ... [--json BEST.json]
+  /usr/bin/python3 tools/bench_torch.py model [--arch A] [--input-size WxH] [--batch B] [--backward | --train-step]
+                                              [--dcn torchvision|conv3x3] [--threads N] [--runs R] [--json FILE]
 
 `layers` times the same rows as apps/bench/layers.cpp (same shapes, FLOP counting, table and JSON format):
 forward under torch.no_grad() and forward+backward (y.backward(g) with a random cotangent; weight and bias
@@ -15,6 +17,9 @@ counts the MACs of the main deformable conv only.
 PyTorch must run with GLIBC_TUNABLES=glibc.malloc.mmap_max=0:glibc.malloc.trim_threshold=68719476736, or
 glibc hands big blocks back to the kernel on free and every run pays fresh page faults (~10 us per 4 KiB
 page here); the script re-executes itself with it when it is missing.
+
+`model` is the twin of `depthmot-bench model`: a whole network's forward, forward+backward, or (DepthMOT)
+training step, with torchvision's DCN or every DCN replaced by a 3x3 convolution.
 
 `best` merges repeated runs of one framework (per row, the lowest median), for noisy machines.
 `compare` prints a Markdown table of both files' milliseconds and the speedup of the first over the second
@@ -327,6 +332,47 @@ def replace_dcn_by_conv(torch, torch_models, model):
             module.conv = conv
 
 
+def make_train_step(torch, model, batch, w, h, gen):
+    """A whole DepthMOT training step as `depthmot-bench model --train-step` times it: the released
+    MotDepthLoss objective restated in tools/fixtures/train_step.py (every term, tie-break noise off) on a
+    fixed random batch (frames t-1, t, t+1, KITTI-average K, 16 random boxes per image), zero_grad, backward,
+    clip_grad_norm_ (infinite max: the norm only), Adam lr 2e-4 over the network and both uncertainties."""
+    import numpy as np
+
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "fixtures"))
+    import det_losses as detl
+    import train_step as ts
+
+    classes = model.hm[-1].out_channels
+    rng = np.random.default_rng(7)
+    out_w, out_h = w // 4, h // 4
+    data = {f"batch.{k}": torch.rand(batch, 3, h, w, generator=gen) for k in ("prev", "cur", "next")}
+    k3 = torch.tensor([[0.58 * w, 0, 0.5 * w], [0, 1.92 * h, 0.5 * h], [0, 0, 1]])
+    data["batch.K"] = k3.unsqueeze(0).repeat(batch, 1, 1)
+    targets = {k: [] for k in ("hm", "ind", "reg_mask", "wh", "reg")}
+    for _ in range(batch):
+        labels = np.array([[j % classes, j, rng.uniform() * (out_w - 1), rng.uniform() * (out_h - 1),
+                            2 + rng.uniform() * 20, 4 + rng.uniform() * 30] for j in range(16)], dtype=np.float32)
+        hm, ind, mask, wh, reg, _ = detl.build_targets(labels, classes, out_h, out_w, 500, True)
+        for k, v in (("hm", hm), ("ind", ind), ("reg_mask", mask.astype(np.float32)), ("wh", wh), ("reg", reg)):
+            targets[k].append(torch.from_numpy(v))
+    for k, v in targets.items():
+        data[f"batch.{k}"] = torch.stack(v)
+    s_det = torch.tensor([ts.S_DET0], requires_grad=True)
+    s_depth = torch.tensor([ts.S_DEPTH0], requires_grad=True)
+    params = list(model.parameters()) + [s_det, s_depth]
+    opt = torch.optim.Adam(params, lr=2e-4)
+
+    def step():
+        terms = ts.objective(model, s_det, s_depth, data, torch.float32)
+        opt.zero_grad(set_to_none=True)
+        terms["total"].backward()
+        torch.nn.utils.clip_grad_norm_(params, float("inf"))
+        opt.step()
+
+    return step
+
+
 def cmd_model(args):
     """Same protocol as `depthmot-bench model`: seeded weights, random input, median of runs after 2 warm-ups."""
     ensure_tunables()
@@ -343,7 +389,9 @@ def cmd_model(args):
     torch_models.fill_seeded(model, 1)
     if args.dcn == "conv3x3":
         replace_dcn_by_conv(torch, torch_models, model)
-    model.train(args.backward)
+    if args.train_step and args.arch != "depthmot-dla34":
+        sys.exit("bench_torch.py: --train-step needs --arch depthmot-dla34")
+    model.train(args.backward or args.train_step)
     gen = torch.Generator().manual_seed(7)
     x = torch.rand(args.batch, 3, h, w, generator=gen)
 
@@ -354,6 +402,7 @@ def cmd_model(args):
         axisangle, translation, _ = model.pose(x, x, invert=False)
         return list(out.values()) + [axisangle, translation]
 
+    step = make_train_step(torch, model, args.batch, w, h, gen) if args.train_step else None
     cotangents = None
     if args.backward:
         with torch.no_grad():
@@ -363,7 +412,9 @@ def cmd_model(args):
         for p in model.parameters():
             p.grad = None
         t0 = time.perf_counter()
-        if args.backward:
+        if step:
+            step()
+        elif args.backward:
             loss = sum((o * g).sum() for o, g in zip(run(), cotangents))
             loss.backward()
         else:
@@ -377,16 +428,18 @@ def cmd_model(args):
     macs = MODEL_GMAC[args.arch] * 1e9 * args.batch * (w * h) / (1088 * 608)
     gflops = (3.0 if args.backward else 1.0) * 2 * macs / (med * 1e6)
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    kind = "forward+backward" if args.backward else "forward"
+    kind = "training step" if args.train_step else "forward+backward" if args.backward else "forward"
+    flops_text = "" if args.train_step else f", {gflops:.1f} GFLOP/s"
     print(f"pytorch {torch.__version__} {args.arch} (DCN: {args.dcn}) {args.input_size} batch {args.batch}, "
-          f"{args.threads} thread(s), {kind}: {med:.1f} ms (median of {args.runs}), {gflops:.1f} GFLOP/s, "
+          f"{args.threads} thread(s), {kind}: {med:.1f} ms (median of {args.runs}){flops_text}, "
           f"peak RSS {peak_mb:.0f} MB")
     if args.json:
         write_atomically(args.json, json.dumps({
             "framework": f"pytorch {torch.__version__}", "arch": args.arch, "dcn": args.dcn,
             "input_size": args.input_size,
-            "batch": args.batch, "threads": args.threads, "backward": args.backward, "ms": round(med, 3),
-            "gflops": round(gflops, 2), "peak_rss_mb": round(peak_mb, 1)}) + "\n")
+            "batch": args.batch, "threads": args.threads, "backward": args.backward, "train_step": args.train_step,
+            "ms": round(med, 3), "gflops": None if args.train_step else round(gflops, 2),
+            "peak_rss_mb": round(peak_mb, 1)}) + "\n")
 
 
 def positive(min_value):
@@ -421,6 +474,8 @@ def main():
     d.add_argument("--input-size", default="1088x608", help="WxH, multiples of 32")
     d.add_argument("--batch", type=positive(1), default=1)
     d.add_argument("--backward", action="store_true", help="forward in training mode + backward")
+    d.add_argument("--train-step", action="store_true",
+                   help="a whole DepthMOT training step (objective, backward, gradient norm, Adam); depthmot-dla34")
     d.add_argument("--threads", type=positive(1), default=2, help="torch.set_num_threads (default 2)")
     d.add_argument("--runs", type=positive(1), default=7)
     d.add_argument("--dcn", choices=["torchvision", "conv3x3"], default="torchvision",
