@@ -59,6 +59,36 @@ TEST_CASE("autograd: shared subexpressions accumulate", "[autograd]") {
   REQUIRE(a.grad().to_vector<double>() == std::vector<double>{2, 2, 2, 2});
 }
 
+TEST_CASE("autograd: gradient sums add in place only into buffers nothing else holds", "[autograd]") {
+  // add's backward hands one gradient tensor to both inputs; each input then receives a second gradient.
+  // Summing into that shared tensor in place would leak one input's gradient into the other's.
+  auto chain = [](Tensor t, int n) {
+    for (int k = 0; k < n; ++k) t = t * 1.0;
+    return t;
+  };
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b)
+      for (int order = 0; order < 2; ++order) {
+        INFO("chains " << a << " " << b << " order " << order);
+        const Tensor x1 = full({3}, 1.0).set_requires_grad(), x2 = full({3}, 2.0).set_requires_grad();
+        const Tensor u = x1 * 1.0, v = x2 * 1.0;
+        const Tensor s = order ? u + v : v + u;
+        const Tensor rest = chain(3.0 * u, a) + chain(5.0 * v, b);
+        const Tensor seed = ones({3});  // a contiguous cotangent (sum's would be a broadcast view)
+        (order ? s + rest : rest + s).backward(seed);
+        REQUIRE(x1.grad().to_vector<double>() == std::vector<double>(3, 4.0));
+        REQUIRE(x2.grad().to_vector<double>() == std::vector<double>(3, 6.0));
+        REQUIRE(seed.to_vector<double>() == std::vector<double>(3, 1.0));  // the caller's tensor is untouched
+      }
+  // A gradient sum of many terms (in place after the first add) equals the count.
+  const Tensor x = full({4, 5}, 0.5).set_requires_grad();
+  const Tensor y = x * 1.0;
+  Tensor total = y;
+  for (int k = 0; k < 6; ++k) total = total + y * 1.0;
+  sum(total).backward();
+  REQUIRE(x.grad().to_vector<double>() == std::vector<double>(20, 7.0));
+}
+
 TEST_CASE("autograd: backward twice needs retain_graph", "[autograd]") {
   Tensor x = rand_leaf({4});
   Tensor y = sum(exp(x));

@@ -76,8 +76,16 @@ void run_backward(const std::vector<Tensor>& roots, const std::vector<Tensor>& g
     auto it = buffers.find(n);
     if (it == buffers.end()) {
       buffers.emplace(n, g);
+    } else if (!it->second.defined()) {
+      it->second = g;
+    } else if (it->second.impl_ptr().use_count() == 1 && it->second.storage().use_count() == 1 &&
+               it->second.is_contiguous() && it->second.sizes() == g.sizes() &&
+               it->second.dtype() == g.dtype()) {
+      // The sum so far is referenced by nothing else (no other handle, view, saved tensor or node's
+      // gradient shares it): add into it instead of allocating a third buffer.
+      it->second.add_(g);
     } else {
-      it->second = it->second.defined() ? add(it->second, g) : g;
+      it->second = add(it->second, g);
     }
   };
   std::vector<Node*> ready;
