@@ -241,6 +241,24 @@ void photometric_backward(const PhotometricParams& p, const T* grad_out, const T
   });
 }
 
+// The scalar twins' window at output (i, j): its 9 source offsets and the 5 window means.
+template <class T>
+void window_ref(const T* x, const T* y, int64_t h, int64_t w, int64_t i, int64_t j, int64_t src[9], T m[5]) {
+  int64_t n = 0;
+  for (int64_t di = -1; di <= 1; ++di)
+    for (int64_t dj = -1; dj <= 1; ++dj) src[n++] = reflect(i + di, h) * w + reflect(j + dj, w);
+  for (int q = 0; q < 5; ++q) m[q] = 0;
+  for (int k = 0; k < 9; ++k) {
+    const T a = x[src[k]], b = y[src[k]];
+    m[0] += a;
+    m[1] += b;
+    m[2] += a * a;
+    m[3] += b * b;
+    m[4] += a * b;
+  }
+  for (int q = 0; q < 5; ++q) m[q] /= T(9);
+}
+
 template <class T>
 void photometric_forward_ref(const PhotometricParams& p, const T* pred, const T* target, T* out) {
   const int64_t h = p.h, w = p.w;
@@ -251,17 +269,9 @@ void photometric_forward_ref(const PhotometricParams& p, const T* pred, const T*
         for (int64_t c = 0; c < p.c; ++c) {
           const T* x = pred + (b * p.c + c) * h * w;
           const T* y = target + (b * p.c + c) * h * w;
-          T m[5] = {0, 0, 0, 0, 0};
-          for (int64_t di = -1; di <= 1; ++di)
-            for (int64_t dj = -1; dj <= 1; ++dj) {
-              const int64_t k = reflect(i + di, h) * w + reflect(j + dj, w);
-              m[0] += x[k];
-              m[1] += y[k];
-              m[2] += x[k] * x[k];
-              m[3] += y[k] * y[k];
-              m[4] += x[k] * y[k];
-            }
-          for (T& v : m) v /= T(9);
+          int64_t src[9];
+          T m[5];
+          window_ref(x, y, h, w, i, j, src, m);
           const Ssim<T> q(m[0], m[1], m[2], m[3], m[4]);
           acc += p.ssim_weight / double(p.c) * std::min(std::max(double(q.dssim), 0.0), 1.0) +
                  (1 - p.ssim_weight) / double(p.c) * std::abs(double(y[i * w + j]) - double(x[i * w + j]));
@@ -284,18 +294,9 @@ void photometric_backward_ref(const PhotometricParams& p, const T* grad_out, con
       for (int64_t i = 0; i < h; ++i)
         for (int64_t j = 0; j < w; ++j) {
           const T go = grad_out[(b * h + i) * w + j];
-          T m[5] = {0, 0, 0, 0, 0};
-          int64_t src[9], n_src = 0;
-          for (int64_t di = -1; di <= 1; ++di)
-            for (int64_t dj = -1; dj <= 1; ++dj) src[n_src++] = reflect(i + di, h) * w + reflect(j + dj, w);
-          for (int64_t k : src) {
-            m[0] += x[k];
-            m[1] += y[k];
-            m[2] += x[k] * x[k];
-            m[3] += y[k] * y[k];
-            m[4] += x[k] * y[k];
-          }
-          for (T& v : m) v /= T(9);
+          int64_t src[9];
+          T m[5];
+          window_ref(x, y, h, w, i, j, src, m);
           const Ssim<T> q(m[0], m[1], m[2], m[3], m[4]);
           const SsimGrad<T> g(q, m[0], m[1], passes_clamp(double(q.dssim)) ? go * ws : T(0));
           for (int64_t k : src) {
