@@ -285,6 +285,21 @@ inline __m128 sum4(__m512 v0, __m512 v1, __m512 v2, __m512 v3) {
   const __m512i idx = _mm512_setr_epi32(0, 4, 8, 12, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0);
   return _mm512_castps512_ps128(_mm512_permutexvar_ps(idx, w));
 }
+
+// The 24 sums of a 4 x 6 dot tile, as sum4 returns them (row-major, four per vector), into s[row][col].
+// Rows 1 and 3 start two floats into a vector, so the stores are unaligned.
+inline void spread_sums(__m128 q0, __m128 q1, __m128 q2, __m128 q3, __m128 q4, __m128 q5, float s[4][8]) {
+  _mm_storeu_ps(s[0], q0);
+  _mm_storeu_ps(s[0] + 4, q1);
+  _mm_storeu_ps(s[1] + 2, q2);
+  _mm_storeu_ps(s[2], q3);
+  _mm_storeu_ps(s[2] + 4, q4);
+  _mm_storeu_ps(s[3] + 2, q5);
+  s[1][0] = s[0][6];
+  s[1][1] = s[0][7];
+  s[3][0] = s[2][6];
+  s[3][1] = s[2][7];
+}
 }  // namespace
 
 void sdot_ukernel(int64_t k, const float* a, int64_t lda, const float* b, int64_t ldb, float* c, int64_t ldc,
@@ -327,17 +342,9 @@ void sdot_ukernel(int64_t k, const float* a, int64_t lda, const float* b, int64_
   }
 #undef DM_STEP
 #undef DM_COL
-  alignas(16) float s[4][8];
-  _mm_store_ps(s[0], sum4(c00, c01, c02, c03));
-  _mm_store_ps(s[0] + 4, sum4(c04, c05, c10, c11));
-  _mm_store_ps(s[1] + 2, sum4(c12, c13, c14, c15));
-  _mm_store_ps(s[2], sum4(c20, c21, c22, c23));
-  _mm_store_ps(s[2] + 4, sum4(c24, c25, c30, c31));
-  _mm_store_ps(s[3] + 2, sum4(c32, c33, c34, c35));
-  s[1][0] = s[0][6];
-  s[1][1] = s[0][7];
-  s[3][0] = s[2][6];
-  s[3][1] = s[2][7];
+  float s[4][8];
+  spread_sums(sum4(c00, c01, c02, c03), sum4(c04, c05, c10, c11), sum4(c12, c13, c14, c15),
+              sum4(c20, c21, c22, c23), sum4(c24, c25, c30, c31), sum4(c32, c33, c34, c35), s);
   for (int64_t i = 0; i < m && i < 4; ++i) {
     float* row = c + i * ldc;
     for (int64_t j = 0; j < n && j < 6; ++j) row[j] = accumulate ? row[j] + s[i][j] : s[i][j];
@@ -397,8 +404,9 @@ void sdot_ukernel_rows(const SdotRows& s, int64_t rows, int64_t len, float* acc,
   F(0, 0)                                                                                                 \
   F(0, 1)                                                                                                 \
   F(0, 2)                                                                                                 \
-  F(0, 3) F(0, 4) F(0, 5) F(1, 0) F(1, 1) F(1, 2) F(1, 3) F(1, 4) F(1, 5) F(2, 0) F(2, 1) F(2, 2) F(2, 3) \
-      F(2, 4) F(2, 5) F(3, 0) F(3, 1) F(3, 2) F(3, 3) F(3, 4) F(3, 5)
+  F(0, 3)                                                                                                 \
+  F(0, 4) F(0, 5) F(1, 0) F(1, 1) F(1, 2) F(1, 3) F(1, 4) F(1, 5) F(2, 0) F(2, 1) F(2, 2) F(2, 3) F(2, 4) \
+      F(2, 5) F(3, 0) F(3, 1) F(3, 2) F(3, 3) F(3, 4) F(3, 5)
 #define DM_LOAD(i, j) c##i##j = load_acc ? _mm512_load_ps(acc + 16 * (6 * i + j)) : _mm512_setzero_ps();
   DM_ACC(DM_LOAD)
 #undef DM_LOAD
@@ -477,17 +485,9 @@ void sdot_ukernel_rows(const SdotRows& s, int64_t rows, int64_t len, float* acc,
     return;
   }
 #undef DM_ACC
-  alignas(16) float sums[4][8];
-  _mm_store_ps(sums[0], sum4(c00, c01, c02, c03));
-  _mm_store_ps(sums[0] + 4, sum4(c04, c05, c10, c11));
-  _mm_store_ps(sums[1] + 2, sum4(c12, c13, c14, c15));
-  _mm_store_ps(sums[2], sum4(c20, c21, c22, c23));
-  _mm_store_ps(sums[2] + 4, sum4(c24, c25, c30, c31));
-  _mm_store_ps(sums[3] + 2, sum4(c32, c33, c34, c35));
-  sums[1][0] = sums[0][6];
-  sums[1][1] = sums[0][7];
-  sums[3][0] = sums[2][6];
-  sums[3][1] = sums[2][7];
+  float sums[4][8];
+  spread_sums(sum4(c00, c01, c02, c03), sum4(c04, c05, c10, c11), sum4(c12, c13, c14, c15),
+              sum4(c20, c21, c22, c23), sum4(c24, c25, c30, c31), sum4(c32, c33, c34, c35), sums);
   for (int64_t i = 0; i < m && i < 4; ++i) {
     float* row = c + i * ldc;
     for (int64_t j = 0; j < n && j < 6; ++j)
