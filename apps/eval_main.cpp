@@ -57,8 +57,9 @@ void declare(depthmot::cli::Parser& p, EvalOptions& o) {
          "into one)");
   p.group("output");
   p.option("--json", o.json, "FILE", "per sequence and COMBINED, TrackEval's field names, ratios in [0,1]")
-      .no_default();
-  p.option("--csv", o.csv, "FILE", "the same as CSV").no_default();
+      .no_default()
+      .writes();
+  p.option("--csv", o.csv, "FILE", "the same as CSV").no_default().writes();
   p.flag("--quiet", o.quiet, "no table, no notes");
   p.allow_config();
 }

@@ -31,7 +31,7 @@ void declare(depthmot::cli::Parser& p, Options& o) {
       .required()
       .range(32, 8192)
       .multiple_of(32);
-  p.option("--dump", o.dump, "OUT.safetensors", "where the outputs go").required();
+  p.option("--dump", o.dump, "OUT.safetensors", "where the outputs go").writes().required();
   p.option("--num-classes", o.num_classes, "C", "heatmap classes")
       .range(1, 1000)
       .default_text("the checkpoint's");

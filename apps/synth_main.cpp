@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cstdint>
 #include <cstdio>
+#include <filesystem>
 #include <string>
 
 #include "apps/cli/cli.h"
@@ -12,9 +13,35 @@ namespace {
 
 using depthmot::train::synth::SynthOptions;
 
-void declare(depthmot::cli::Parser& p, SynthOptions& o) {
+// DIR is written fresh: a non-empty DIR is refused unless --overwrite names an earlier depthmot-synth output
+// (its manifest.json), whose generated folders are then removed; nothing else is ever deleted.
+void prepare_output(const std::string& dir, bool overwrite) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (!fs::exists(dir, ec)) return;
+  if (!fs::is_directory(dir, ec))
+    throw depthmot::cli::UsageError("--out " + dir + ": exists and is not a folder");
+  if (fs::is_empty(dir, ec)) return;
+  const bool earlier = fs::is_regular_file(fs::path(dir) / "manifest.json", ec);
+  if (!overwrite)
+    throw depthmot::cli::UsageError("--out " + dir + ": folder is not empty" +
+                                    (earlier
+                                         ? "; --overwrite replaces the earlier depthmot-synth output in it"
+                                         : "; choose a new folder"));
+  if (!earlier)
+    throw depthmot::cli::UsageError(
+        "--out " + dir + ": holds no depthmot-synth output (no manifest.json); refusing to replace it");
+  for (const char* name : {"sequences", "annotations", "depth", "poses", "calib", "preview", "detections"})
+    fs::remove_all(fs::path(dir) / name, ec);
+  fs::remove(fs::path(dir) / "manifest.json", ec);
+}
+
+void declare(depthmot::cli::Parser& p, SynthOptions& o, bool& overwrite) {
   p.group("output");
-  p.option("--out", o.out, "DIR", "output folder").required();
+  p.option("--out", o.out, "DIR", "output folder").writes(depthmot::cli::PathKind::kDirectory).required();
+  p.flag("--overwrite", overwrite,
+         "replace an earlier depthmot-synth output in DIR (its manifest.json); without it a non-empty DIR "
+         "is refused");
   p.option("--quality", o.quality, "Q", "JPEG quality").range(1, 100);
   p.group("world");
   p.option("--seed", o.seed, "S", "random seed").range(0, double(1ll << 62));
@@ -56,11 +83,12 @@ void declare(depthmot::cli::Parser& p, SynthOptions& o) {
   p.allow_config();
 }
 
-int synthesize(const SynthOptions& o) {
+int synthesize(const SynthOptions& o, bool overwrite) {
   // Object states are kept for every frame.
   if (int64_t(o.frames) * std::max(o.objects, 1) > 20000000)
     throw depthmot::cli::UsageError("--frames times --objects: expected at most 20000000, got " +
                                     std::to_string(o.frames) + " x " + std::to_string(o.objects));
+  prepare_output(o.out, overwrite);
   for (const auto& s : depthmot::train::synth::write_synth_dataset(o)) {
     int objects = 0, annotated = 0;
     for (const auto& [name, n] : s.objects) objects += n;
@@ -86,6 +114,7 @@ int main(int argc, char** argv) {
       "(camera-to-world 3x4), DIR/calib/<seq>.txt (fx fy cx cy), DIR/preview/<seq>.jpg (four frames with "
       "boxes "
       "above their depth) and DIR/manifest.json. The same options give byte-identical files.");
-  declare(p, o);
-  return depthmot::cli::run(argc, argv, p, [&] { return synthesize(o); });
+  bool overwrite = false;
+  declare(p, o, overwrite);
+  return depthmot::cli::run(argc, argv, p, [&] { return synthesize(o, overwrite); });
 }

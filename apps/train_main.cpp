@@ -94,9 +94,12 @@ void declare(depthmot::cli::Parser& p, TrainOptions& o, ValOptions& v, int& thre
   p.option("--momentum", o.momentum, "M", "sgd momentum").range(0, 1);
   p.option("--clip-grad", o.clip_grad, "NORM", "clip the global gradient norm (0: no clipping)").min(0);
   p.group("run");
-  p.option("--out", o.out, "DIR", "run folder: config, logs, TensorBoard, curves, checkpoints").required();
+  p.option("--out", o.out, "DIR", "run folder: config, logs, TensorBoard, curves, checkpoints")
+      .writes(PathKind::kDirectory)
+      .required();
   p.option("--resume", o.resume, "DIR", "continue the run in DIR from its last checkpoint")
       .must_exist(PathKind::kDirectory)
+      .updated_by_outputs()
       .no_default();
   p.option("--seed", o.seed, "S",
            "seed of the initial weights, the sample order, augmentation and the loss noise");

@@ -37,8 +37,8 @@ seqs=(synth_0000 synth_0001)
 
 echo
 echo "== depthmot-synth: 4 training sequences x 200 frames, 2 test sequences x 150 frames, 960x540"
-"$bin/depthmot-synth" --out "$out/synth_train" --seed 1 --sequences 4 --frames 200 --size 960x540 --jerk 3
-"$bin/depthmot-synth" --out "$out/synth_test" --seed 2 --sequences 2 --frames 150 --size 960x540 --jerk 4
+"$bin/depthmot-synth" --overwrite --out "$out/synth_train" --seed 1 --sequences 4 --frames 200 --size 960x540 --jerk 3
+"$bin/depthmot-synth" --overwrite --out "$out/synth_test" --seed 2 --sequences 2 --frames 150 --size 960x540 --jerk 4
 
 echo
 echo "== depthmot-train: $arch from scratch at $size, batch 2, Adam 4e-4 (depth and pose 1e-4), $minutes minutes"

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <csignal>
 #include <cstdlib>
+#include <filesystem>
 #include <limits>
 #include <new>
 #include <regex>
@@ -181,6 +182,66 @@ TEST_CASE("cli: strings, and paths that must exist", "[cli]") {
   q.parse({"--config", dir.write("resolved.json", json)});
   CHECK(weights2.empty());
   CHECK(detections2 == file);
+}
+
+TEST_CASE("cli: outputs may not be, or fill a folder holding, an input of the run", "[cli]") {
+  namespace fs = std::filesystem;
+  TempDir d("cli_outputs");
+  const std::string det = d.write("det.txt", "1,-1,1,1,2,2,0.9\n");
+  const std::string seq = d.file("seq");
+  fs::create_directories(seq);
+  fs::create_hard_link(det, d.file("hard.txt"));
+  fs::create_symlink(det, d.file("soft.txt"));
+  auto parser = [&](cli::Parser& p, std::string& in, std::string& input, std::string& out, std::string& aux,
+                    std::string& render) {
+    p.positional("INPUT", input, "").must_exist();
+    p.option("--detections", in, "FILE", "").must_exist(cli::PathKind::kFile);
+    p.option("--out", out, "FILE", "").writes();
+    p.option("--json-lines", aux, "FILE", "").writes();
+    p.option("--render", render, "OUT", "").writes([](const std::string& v) {
+      return v.ends_with(".mp4") ? cli::PathKind::kFile : cli::PathKind::kDirectory;
+    });
+  };
+  auto error = [&](const Args& args) {
+    cli::Parser p("t", "");
+    std::string in, input, out, aux, render;
+    parser(p, in, input, out, aux, render);
+    return error_of(p, args);
+  };
+  CHECK(error({"--detections", det, "--out", det}) == "--out '" + det + "' is also --detections '" + det +
+                                                          "': writing it would destroy an input of this run");
+  CHECK(error({"--detections", det, "--out", d.file("./det.txt")}).find("is also --detections") !=
+        std::string::npos);
+  CHECK(error({"--detections", det, "--out", d.file("hard.txt")}).find("is also --detections") !=
+        std::string::npos);
+  CHECK(error({"--detections", det, "--out", d.file("soft.txt")}).find("is also --detections") !=
+        std::string::npos);
+  CHECK(error({"--detections", det, "--out", d.file("o.txt"), "--json-lines", d.file("o.txt")}) ==
+        "--json-lines '" + d.file("o.txt") + "' and --out '" + d.file("o.txt") +
+            "' are one path: one output would overwrite the other");
+  // A folder output inside an input folder, or holding an input; file outputs may sit in an input folder.
+  CHECK(error({seq, "--render", seq + "/img1"}) ==
+        "--render '" + seq + "/img1' lies inside the input folder INPUT '" + seq +
+            "': filling it would change an input of this run; choose a folder outside it");
+  CHECK(error({seq, "--render", seq}).find("is also INPUT") != std::string::npos);
+  CHECK(error({"--detections", det, "--render", d.path.string()}) ==
+        "--render '" + d.path.string() + "' holds the input --detections '" + det +
+            "': filling that folder could overwrite it; choose another folder");
+  CHECK(error({"--render", d.file("r"), "--out", d.file("r/o.txt")}).find("are one path") !=
+        std::string::npos);
+  CHECK(error({seq, "--detections", det, "--out", seq + "/res.txt", "--render", seq + "/video.mp4"}) ==
+        "(no error)");
+  CHECK(error({seq, "--detections", det, "--out", d.file("res.txt"), "--render", d.file("frames")}) ==
+        "(no error)");
+  // An input the outputs may update (resume from the run folder).
+  cli::Parser p("t", "");
+  std::string run, resume;
+  p.option("--out", run, "DIR", "").writes(cli::PathKind::kDirectory);
+  p.option("--resume", resume, "DIR", "").must_exist(cli::PathKind::kDirectory).updated_by_outputs();
+  CHECK(error_of(p, {"--out", seq, "--resume", seq}) == "(no error)");
+  cli::Parser q("t", "");
+  std::string n = "";
+  CHECK_THROWS_AS(q.flag("--x", n, "x", "").writes(), std::logic_error);
 }
 
 TEST_CASE("cli: sizes WxH, into cli::Size or two integers, with multiples and ranges", "[cli]") {

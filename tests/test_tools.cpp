@@ -1,6 +1,7 @@
 // Every binary, run as a process: --help, --version, a usage error and a data error give the documented
 // output and exit status (0 success, 1 bad data or a failed run, 2 usage error).
 #include <catch2/catch.hpp>
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -81,15 +82,75 @@ TEST_CASE("every tool: a bad value is a usage error naming the option, the value
                       "depthmot-synth",
                       "--frames times --objects: expected at most 20000000, got 100000 x 1000");
   require_usage_error(run_tool("depthmot-train", {"--out", "x"}), "depthmot-train", "missing --data PATH");
-  require_usage_error(run_tool("depthmot-train", {"--data", ".", "--out", "x", "--arch", "fairmot-dla34"}),
-                      "depthmot-train",
-                      "[run_training] expected --no-depth with fairmot-dla34 (it has no depth decoder)");
-  TempDir d("tools_usage");
+  TempDir d("tools_usage"), data("tools_usage_data");
+  require_usage_error(
+      run_tool("depthmot-train",
+               {"--data", data.path.string(), "--out", d.file("x"), "--arch", "fairmot-dla34"}),
+      "depthmot-train", "[run_training] expected --no-depth with fairmot-dla34 (it has no depth decoder)");
+  // An output folder inside an input folder, and an output that is an input, are refused before any work.
+  require_usage_error(
+      run_tool("depthmot-train", {"--data", ".", "--out", "x"}), "depthmot-train",
+      "--out 'x' lies inside the input folder --data '.': filling it would change an input of "
+      "this run; choose a folder outside it");
   const std::string img = d.write("img.jpg", "not an image");
   require_usage_error(
       run_tool("depthmot-infer", {"--arch", "fairmot-dla34", "--weights", img, "--image", img, "--input-size",
                                   "100x60", "--dump", d.file("o.safetensors")}),
       "depthmot-infer", "--input-size: expected WxH with multiples of 32 in [32, 8192], got '100x60'");
+}
+
+TEST_CASE("every tool: outputs never overwrite an input; generators write their folder fresh", "[tools]") {
+  namespace fs = std::filesystem;
+  TempDir d("tools_outputs");
+  const std::string det = d.write("det.txt", "1,-1,10,10,20,20,0.9\n");
+  const std::string gt = d.write("gt.txt", "1,1,10,10,20,20,1,1,1\n");
+  const std::string res = d.write("res.txt", "1,1,10,10,20,20,1,-1,-1,-1\n");
+  require_usage_error(run_tool("depthmot-track", {"--detections", det, "--out", det}), "depthmot-track",
+                      "--out '" + det + "' is also --detections '" + det +
+                          "': writing it would destroy an input of this run");
+  require_usage_error(
+      run_tool("depthmot-track", {"--detections", det, "--out", d.file("o"), "--json-lines", det}),
+      "depthmot-track",
+      "--json-lines '" + det + "' is also --detections '" + det +
+          "': writing it would destroy an input of this run");
+  require_usage_error(
+      run_tool("depthmot-eval", {"--gt", gt, "--res", res, "--json", gt}), "depthmot-eval",
+      "--json '" + gt + "' is also --gt '" + gt + "': writing it would destroy an input of this run");
+  require_usage_error(
+      run_tool("depthmot-eval", {"--gt", gt, "--res", res, "--csv", res}), "depthmot-eval",
+      "--csv '" + res + "' is also --res '" + res + "': writing it would destroy an input of this run");
+  require_usage_error(
+      run_tool("depthmot-infer", {"--arch", "fairmot-dla34", "--weights", det, "--image", gt, "--input-size",
+                                  "64x64", "--dump", det}),
+      "depthmot-infer",
+      "--dump '" + det + "' is also --weights '" + det + "': writing it would destroy an input of this run");
+  CHECK(fs::file_size(det) == 21);
+  CHECK(fs::file_size(gt) == 22);
+  CHECK(fs::file_size(res) == 27);
+
+  // depthmot-synth: a non-empty folder only with --overwrite, and only over an earlier synth output.
+  const std::vector<std::string> tiny = {"--sequences", "1",     "--frames",  "2",
+                                         "--size",      "32x24", "--objects", "2"};
+  auto synth = [&](const std::vector<std::string>& args) {
+    std::vector<std::string> all = tiny;  // before args: the last value of an option wins
+    all.insert(all.end(), args.begin(), args.end());
+    return run_tool("depthmot-synth", all);
+  };
+  const std::string out = d.file("synth");
+  REQUIRE(synth({"--out", out}).exit_code == 0);
+  require_usage_error(
+      synth({"--out", out}), "depthmot-synth",
+      "--out " + out + ": folder is not empty; --overwrite replaces the earlier depthmot-synth output in it");
+  REQUIRE(synth({"--out", out, "--overwrite", "--frames", "1"}).exit_code == 0);
+  int frames = 0;
+  for (const auto& e : fs::directory_iterator(fs::path(out) / "sequences" / "synth_0000"))
+    frames += e.is_regular_file();
+  CHECK(frames == 1);  // the earlier output's second frame is gone, not left beside the new one
+  require_usage_error(synth({"--out", d.path.string(), "--overwrite"}), "depthmot-synth",
+                      "--out " + d.path.string() +
+                          ": holds no depthmot-synth output (no manifest.json); refusing to "
+                          "replace it");
+  CHECK(fs::exists(det));
 }
 
 TEST_CASE("every tool: bad data is exit status 1 with the cause named once", "[tools]") {

@@ -274,7 +274,7 @@ TEST_CASE("depthmot-track runs the DepthMOT network with pose compensation on ti
   // Every box is the 16 x 16 px the heads encode (4 grid cells x 4), up to the Kalman filter.
   CHECK_THAT(lines[0], Contains(",16.00,16.00,"));
   int rendered = 0;
-  for (const auto& e : fs::directory_iterator(dir / "render")) rendered += e.is_regular_file();
+  for (const auto& e : fs::directory_iterator(dir / "render")) rendered += e.path().extension() == ".jpg";
   CHECK(rendered == 3);
   fs::remove_all(dir);
 }
@@ -294,4 +294,59 @@ TEST_CASE("depthmot-track with detections takes the length of an image folder wi
   const pipeline::TrackSummary s = pipeline::run_tracking(o);
   CHECK(s.frames == 15);  // the folder's 15 images, not the last detection's frame
   CHECK(s.tracker_calls == 15);
+}
+
+TEST_CASE("depthmot-track: empty files end, frame numbers and rows per frame are bounded, renders are fresh",
+          "[track-app]") {
+  const fs::path dir = temp_dir("bounds");
+  const std::string det = (dir / "det.txt").string(), res = (dir / "res.txt").string();
+  // An empty (or comment-only) detection file without INPUT: no frames, an empty result (it used to spin).
+  write_text(det, "# nothing\n");
+  pipeline::TrackOptions o = parse({"--detections", det, "--out", res, "--quiet"});
+  CHECK(pipeline::run_tracking(o).frames == 0);
+  CHECK(read_text(res).empty());
+  // One row of frame 10^9 would walk a billion empty frames: refused, naming file and line.
+  write_text(det, "1,-1,10,10,30,60,0.9\n1000000000,-1,10,10,30,60,0.9\n");
+  CHECK_THROWS_WITH(pipeline::run_tracking(o),
+                    Contains("det.txt:2: frame 1000000000: beyond 1000000 frames, the most a run tracks"));
+  // Beyond the sequence's known length: refused, not dropped.
+  fs::create_directories(dir / "seq");
+  write_text(dir / "seq" / "seqinfo.ini", "[Sequence]\nname=seq\nimDir=img1\nframeRate=10\nseqLength=3\n");
+  write_text(det, "1,-1,10,10,30,60,0.9\n5,-1,10,10,30,60,0.9\n");
+  o = parse({(dir / "seq").string(), "--detections", det, "--out", res, "--quiet"});
+  CHECK_THROWS_WITH(pipeline::run_tracking(o),
+                    Contains("det.txt:2: frame 5: beyond the sequence's 3 frames (seqinfo.ini)"));
+  o.seq_length = 8;
+  CHECK(pipeline::run_tracking(o).frames == 8);
+  // A frame may hold at most kMaxDetectionsPerFrame rows (a file of one repeated row made millions of
+  // tracks).
+  std::string many;
+  for (int i = 0; i <= pipeline::kMaxDetectionsPerFrame; ++i) many += "1,-1,10,10,30,60,0.9\n";
+  write_text(det, many);
+  o = parse({"--detections", det, "--out", res, "--quiet"});
+  CHECK_THROWS_WITH(
+      pipeline::run_tracking(o),
+      Contains("det.txt:" + std::to_string(pipeline::kMaxDetectionsPerFrame + 1) + ": frame 1: more than"));
+  CHECK_THROWS_WITH(parse({"--detections", det, "--seq-length", "1000001"}), Contains("--seq-length"));
+
+  // --render into a folder: refused when it holds anything but an earlier render, whose frames it replaces.
+  fs::create_directories(dir / "frames");
+  for (int f = 1; f <= 4; ++f)
+    cv::imwrite((dir / "frames" / ("000000" + std::to_string(f) + ".jpg")).string(),
+                cv::Mat(24, 32, CV_8UC3, cv::Scalar(f, 2 * f, 3 * f)));
+  write_text(det, "1,-1,10,10,8,8,0.9\n2,-1,11,10,8,8,0.9\n4,-1,13,10,8,8,0.9\n");
+  fs::create_directories(dir / "mine");
+  write_text(dir / "mine" / "notes.txt", "keep me");
+  o = parse({(dir / "frames").string(), "--detections", det, "--out", res, "--quiet", "--render",
+             (dir / "mine").string()});
+  CHECK_THROWS_WITH(pipeline::run_tracking(o), Contains("folder exists and is not empty"));
+  CHECK(read_text(dir / "mine" / "notes.txt") == "keep me");
+  o.render = (dir / "render").string();
+  pipeline::run_tracking(o);
+  o.max_frames = 2;
+  pipeline::run_tracking(o);  // an earlier render: replaced, not added to
+  int jpgs = 0;
+  for (const auto& e : fs::directory_iterator(dir / "render")) jpgs += e.path().extension() == ".jpg";
+  CHECK(jpgs == 2);
+  fs::remove_all(dir);
 }

@@ -232,7 +232,8 @@ void declare_layers_options(cli::Parser& p, LayersOptions& o) {
       .default_text("all " + std::to_string(omp_get_num_procs()) + " cores");
   p.option("--json", o.json, "FILE",
            "also write {\"framework\", \"threads\", \"runs\", \"rows\": [{\"name\", \"gmac\", \"fwd_ms\", "
-           "\"fwdbwd_ms\"}, ...]} atomically to FILE");
+           "\"fwdbwd_ms\"}, ...]} atomically to FILE")
+      .writes();
   p.option("--runs", o.runs, "R", "timed runs per measurement, at least " + std::to_string(kLayersMinRuns))
       .range(kLayersMinRuns, 100000);
   p.option("--filter", o.filter, "SUBSTR", "only the rows whose name contains SUBSTR");

@@ -88,7 +88,8 @@ void declare_model_options(cli::Parser& p, ModelOptions& o) {
   p.option("--runs", o.runs, "R", "timed runs after the 2 warm-up runs").range(1, 100000);
   p.option("--json", o.json, "FILE",
            "write {\"arch\", \"input_size\", \"batch\", \"threads\", \"backward\", \"ms\", \"gflops\", "
-           "\"peak_rss_mb\"} atomically");
+           "\"peak_rss_mb\"} atomically")
+      .writes();
 }
 
 int run_model(const ModelOptions& o) {

@@ -71,7 +71,8 @@ void declare_ops_options(cli::Parser& p, OpsOptions& o) {
       .default_text("OMP_NUM_THREADS, else all cores");
   p.option("--json", o.json, "FILE",
            "also write {\"shape\", \"threads\", \"repeats\", \"ops\": [{\"op\", \"fwd_ms\", \"fwd_gbps\", "
-           "\"fwdbwd_ms\", \"fwdbwd_gbps\"}, ...]} atomically to FILE");
+           "\"fwdbwd_ms\", \"fwdbwd_gbps\"}, ...]} atomically to FILE")
+      .writes();
   p.option("--repeats", o.repeats, "R",
            "timed runs per measurement, at least " + std::to_string(kOpsMinRepeats))
       .range(kOpsMinRepeats, 100000);

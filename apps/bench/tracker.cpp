@@ -189,7 +189,8 @@ void declare_tracker_options(cli::Parser& p, TrackerOptions& o) {
   p.option("--runs", o.runs, "R", "replays of each sequence on a fresh tracker").range(1, 1000);
   p.option("--json", o.json, "FILE",
            "write {\"tracker\", \"frames\", \"runs\", \"rows\": [{\"objects\", \"dets_per_frame\", "
-           "\"tracks_per_frame\", \"median_us\", \"p90_us\", \"mean_us\"}, ...]} atomically");
+           "\"tracks_per_frame\", \"median_us\", \"p90_us\", \"mean_us\"}, ...]} atomically")
+      .writes();
   p.option("--write-detections", o.write_detections, "DIR",
            "write the detections of each sequence to DIR/objects_<N>.det.txt");
 }

@@ -16,7 +16,7 @@ add_custom_target(cli_version
   BYPRODUCTS ${version_cpp}
   VERBATIM)
 
-add_library(cli STATIC cli.cpp help.cpp heap.cpp signals.cpp ${version_cpp})
+add_library(cli STATIC cli.cpp help.cpp heap.cpp paths.cpp signals.cpp ${version_cpp})
 add_dependencies(cli cli_version)
 target_include_directories(cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(cli PRIVATE core)

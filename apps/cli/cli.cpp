@@ -158,6 +158,22 @@ Option& Option::multiple_of(int64_t n) {
   return *this;
 }
 
+Option& Option::writes(PathKind kind) {
+  return writes([kind](const std::string&) { return kind; });
+}
+
+Option& Option::writes(std::function<PathKind(const std::string&)> kind_of) {
+  require(binding_.kind == Kind::kString, "writes() needs a string option");
+  writes_ = std::move(kind_of);
+  return *this;
+}
+
+Option& Option::updated_by_outputs() {
+  require(binding_.kind == Kind::kString, "updated_by_outputs() needs a string option");
+  updated_by_outputs_ = true;
+  return *this;
+}
+
 Option& Option::must_exist(PathKind kind) {
   require(binding_.kind == Kind::kString, "must_exist() needs a string option");
   must_exist_ = kind;
@@ -559,6 +575,7 @@ Action Parser::parse(const std::vector<std::string>& args) {
   for (const Assignment& a : assignments) set(*a.option, a.items, a.option->name_, a.shown);
   for (const auto& o : options_)
     if (o->required_ && !o->given_) throw UsageError("missing " + o->spec());
+  check_outputs();
   return Action::kRun;
 }
 

@@ -218,6 +218,16 @@ class Option {
   /// ("--weights: no such file 'x'"; "" never exists). Relative paths are relative to the working
   /// directory, also in a config file. Checked when the value is set.
   Option& must_exist(PathKind kind = PathKind::kAny);
+  /// Strings: the path is an output of the run, a file or (kDirectory) a folder it fills; `kind_of`
+  /// decides per value instead (a video file or a frame folder). parse() refuses, before any work, an
+  /// output that is the same file as an input of the run (an option with must_exist(); hard and symbolic
+  /// links included), two outputs on one path, and a folder output inside an input folder or holding an
+  /// input ("--out 'a.txt' is also --detections 'a.txt': writing it would destroy an input of this run").
+  Option& writes(PathKind kind = PathKind::kFile);
+  Option& writes(std::function<PathKind(const std::string&)> kind_of);
+  /// An input (must_exist()) that the run's outputs may hold and update, exempt from the checks above:
+  /// `--resume DIR` of the run folder that --out names.
+  Option& updated_by_outputs();
   /// Lists: `word` stands for the empty list ("--classes all"); to_json() writes it for an empty list.
   Option& empty_as(std::string word);
   /// Positional lists: at most n arguments ("more than 2 FILE given ('c')").
@@ -267,6 +277,8 @@ class Option {
   bool lo_open_ = false;
   int64_t multiple_ = 1;
   std::optional<PathKind> must_exist_;
+  std::function<PathKind(const std::string&)> writes_;  // set: an output path (see writes())
+  bool updated_by_outputs_ = false;
   std::string empty_word_;
   size_t max_count_ = std::numeric_limits<size_t>::max();
   bool required_ = false;
@@ -392,6 +404,7 @@ class Parser {
   Option* find(std::string_view name) const;
   static bool builtin(std::string_view name);
   void set(Option& o, const detail::Items& items, const std::string& where, const std::string& shown);
+  void check_outputs() const;  // paths.cpp
   void apply_config(const std::string& path);
   size_t help_column() const;
 

@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <stdexcept>
 
 #include <opencv2/imgcodecs.hpp>
@@ -53,13 +54,20 @@ void put_label(cv::Mat& img, const std::string& text, cv::Point org, const cv::S
 
 }  // namespace
 
+constexpr const char* kRenderMarker = "depthmot-render.txt";
+
+bool is_video_path(const std::string& path) {
+  const std::string ext = lower(fs::path(path).extension().string());
+  return ext == ".mp4" || ext == ".avi" || ext == ".mkv";
+}
+
 Renderer::Renderer(const std::string& out_path, double fps, int trail) : out_path_(out_path), trail_(trail) {
   if (out_path.empty())
     throw std::invalid_argument("[Renderer] expected an output path, got an empty string");
   if (trail < 0) throw std::invalid_argument("[Renderer] expected trail >= 0, got " + std::to_string(trail));
-  fs::path p(out_path);
-  std::string ext = lower(p.extension().string());
-  if (ext == ".mp4" || ext == ".avi" || ext == ".mkv") {
+  const fs::path p(out_path);
+  const std::string ext = lower(p.extension().string());
+  if (is_video_path(out_path)) {
     if (!std::isfinite(fps) || fps <= 0)
       throw std::invalid_argument("[Renderer] expected fps > 0 for a video output, got " +
                                   std::to_string(fps));
@@ -74,8 +82,21 @@ Renderer::Renderer(const std::string& out_path, double fps, int trail) : out_pat
       throw std::runtime_error(out_path +
                                ": exists and is not a folder (image-folder output; use .mp4, .avi or "
                                ".mkv for a video)");
+    // The folder is written fresh: an earlier render (its marker file) loses its frames first; any other
+    // non-empty folder is refused, so that frames are never added to, or mixed with, a user's images.
+    const fs::path marker = p / kRenderMarker;
+    if (fs::is_directory(p, ec) && !fs::is_empty(p, ec)) {
+      if (!fs::exists(marker, ec))
+        throw std::runtime_error(out_path +
+                                 ": folder exists and is not empty (nor an earlier depthmot-track --render "
+                                 "output); choose a new folder");
+      for (const auto& e : fs::directory_iterator(p, ec))
+        if (e.path().extension() == ".jpg" && e.is_regular_file(ec)) fs::remove(e.path(), ec);
+    }
     fs::create_directories(p, ec);
     if (ec) throw std::runtime_error(out_path + ": cannot create output folder (" + ec.message() + ")");
+    std::ofstream(marker)
+        << "frames written by depthmot-track --render; the next --render here replaces them\n";
   }
 }
 

@@ -37,6 +37,9 @@ namespace depthmot::pipeline {
 /// Usage per frame: draw(frame_bgr, frame_no, tracks[, &depth_colour]); write(frame_bgr); at the end close().
 /// The destructor of a renderer that was not closed removes the temporary video (no half-written output).
 /// Move-constructible only.
+/// True for the video extensions Renderer writes (.mp4, .avi, .mkv, any case); other paths are folders.
+bool is_video_path(const std::string& path);
+
 class Renderer {
  public:
   /// fps: frame rate stored in the video (must be finite and > 0 for video outputs; ignored for folders).

@@ -264,7 +264,8 @@ std::vector<std::string> split_fields(const std::string& line, const std::string
 
 }  // namespace
 
-std::map<int, std::vector<Detection>> read_detections(const std::string& path, bool with_class) {
+std::map<int, std::vector<Detection>> read_detections(const std::string& path, bool with_class,
+                                                      int last_frame, const std::string& length_text) {
   std::ifstream in(path);
   if (!in) throw std::runtime_error(path + ": cannot open detection file");
   std::map<int, std::vector<Detection>> out;
@@ -286,8 +287,13 @@ std::map<int, std::vector<Detection>> read_detections(const std::string& path, b
       if (!parse_double(fields[i], v[i]))
         throw std::runtime_error(where + "column " + std::to_string(i + 1) + ": expected a number, got '" +
                                  fields[i] + "'");
-    if (!std::isfinite(v[0]) || v[0] != std::floor(v[0]) || v[0] < 1 || v[0] > 1e9)
+    if (!std::isfinite(v[0]) || v[0] != std::floor(v[0]) || v[0] < 1)
       throw std::runtime_error(where + "frame: expected an integer >= 1, got '" + fields[0] + "'");
+    if (v[0] > last_frame)
+      throw std::runtime_error(where + "frame " + fields[0] + ": beyond " +
+                               (length_text.empty()
+                                    ? std::to_string(last_frame) + " frames, the most a run tracks"
+                                    : length_text));
     static const char* kNames[] = {"x", "y", "w", "h", "score"};
     for (int i = 2; i < 7; ++i)
       if (!std::isfinite(v[size_t(i)]))
@@ -304,7 +310,12 @@ std::map<int, std::vector<Detection>> read_detections(const std::string& path, b
         throw std::runtime_error(where + "class: expected an integer >= 0, got '" + fields[7] + "'");
       d.cls = int(v[7]);
     }
-    out[int(v[0])].push_back(d);
+    std::vector<Detection>& frame = out[int(v[0])];
+    if (frame.size() == size_t(kMaxDetectionsPerFrame))
+      throw std::runtime_error(where + "frame " + fields[0] + ": more than " +
+                               std::to_string(kMaxDetectionsPerFrame) +
+                               " detections, the most one frame may hold");
+    frame.push_back(d);
   }
   if (in.bad()) throw std::runtime_error(path + ": read error");
   return out;

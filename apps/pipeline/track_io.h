@@ -106,6 +106,13 @@ bool is_image_file(const std::string& path);
 // ---------------------------------------------------------------------------------------------------------
 // Detection files
 
+/// The longest sequence the tracker runs (9 hours at 30 fps): --seq-length, --max-frames and the frame
+/// numbers of a detection file stay at or below it, which bounds the work of a run whose length comes
+/// from one line of a file.
+inline constexpr int kMaxFrames = 1000000;
+/// The most detections one frame of a detection file may hold (VisDrone frames hold a few hundred).
+inline constexpr int kMaxDetectionsPerFrame = 20000;
+
 /// Reads a MOTChallenge-style detection file: one detection per line, `frame,id,x,y,w,h,score[,...]`
 /// (comma-separated with optional spaces around the commas and one optional trailing comma, or, for a line
 /// without any comma, whitespace-separated; blank lines and lines starting with '#' are skipped).
@@ -117,8 +124,12 @@ bool is_image_file(const std::string& path);
 /// kept, since it decides which detection starts which track id.
 /// Throws std::runtime_error "path: cannot open ..." or "path:line: reason" for: fewer than 7 columns, an
 /// empty or non-numeric field, a frame that is < 1 or not an integer, a NaN/inf box value or score,
-/// w <= 0 or h <= 0, and (with_class) a missing, non-integer or negative class.
-std::map<int, std::vector<tracker::Detection>> read_detections(const std::string& path, bool with_class);
+/// w <= 0 or h <= 0, (with_class) a missing, non-integer or negative class, a frame above `last_frame`
+/// (the sequence's length when the run knows it, else kMaxFrames; `length_text` says which, as in "beyond
+/// the sequence's 795 frames"), and more than kMaxDetectionsPerFrame rows of one frame.
+std::map<int, std::vector<tracker::Detection>> read_detections(const std::string& path, bool with_class,
+                                                               int last_frame = kMaxFrames,
+                                                               const std::string& length_text = "");
 
 /// Largest frame number in `dets` (0 when empty).
 int last_frame(const std::map<int, std::vector<tracker::Detection>>& dets);

@@ -2,6 +2,8 @@
 
 #include <string>
 
+#include "apps/pipeline/render.h"
+#include "apps/pipeline/track_io.h"
 #include "depth/models.h"
 
 namespace depthmot::pipeline {
@@ -116,14 +118,14 @@ void declare_track_options(cli::Parser& p, TrackOptions& o) {
 
   p.group("frames");
   p.option("--seq-length", o.seq_length, "N", "track frames 1..N")
-      .range(1, 10000000)
+      .range(1, kMaxFrames)
       .default_text("seqinfo.ini, the video, or the last detection");
   p.flag("--skip-empty-frames", o.skip_empty_frames,
          "do not call the tracker on frames without detections (official evaluators)");
-  p.option("--max-frames", o.max_frames, "N", "stop after N frames").range(1, 10000000).no_default();
+  p.option("--max-frames", o.max_frames, "N", "stop after N frames").range(1, kMaxFrames).no_default();
 
   p.group("output");
-  p.option("--out", o.out, "FILE", "results").default_text("stdout");
+  p.option("--out", o.out, "FILE", "results").writes().default_text("stdout");
   p.choice("--format", o.format, {{"mot", ResultFormat::kMot}, {"visdrone", ResultFormat::kVisDrone}},
            "result rows");
   p.option("--precision", o.precision, "P", "decimals of boxes and scores").range(0, 9);
@@ -131,13 +133,17 @@ void declare_track_options(cli::Parser& p, TrackOptions& o) {
   p.option("--max-aspect-ratio", o.max_aspect_ratio, "R", "keep a box iff w/h <= R")
       .greater_than(0)
       .default_text("off");
-  p.option("--json-lines", o.json_lines, "FILE", "one JSON object per frame").no_default();
+  p.option("--json-lines", o.json_lines, "FILE", "one JSON object per frame").writes().no_default();
   p.option("--save-detections", o.save_detections, "FILE",
            "the network's detections of every frame (score > 0.1), readable by --detections --classes all")
-      .no_default();
+      .no_default()
+      .writes();
   p.option("--render", o.render, "OUT",
            "draw boxes, ids, trails and depth: a .mp4/.avi/.mkv video or an image folder")
-      .no_default();
+      .no_default()
+      .writes([](const std::string& v) {
+        return is_video_path(v) ? cli::PathKind::kFile : cli::PathKind::kDirectory;
+      });
   p.option("--threads", o.threads, "N", "OpenMP threads").range(1, 1024).default_text("all cores");
   p.flag("--quiet", o.quiet, "no progress bar or summary");
   p.allow_config();

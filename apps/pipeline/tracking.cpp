@@ -210,15 +210,25 @@ TrackSummary run_tracking(const TrackOptions& o) {
   }
   const SequenceInfo* info = source ? source->seqinfo() : (ini ? &*ini : nullptr);
 
+  // The sequence's length when the run knows it (0 = a video until it ends, or the detection file's last
+  // frame); detection rows beyond it are refused rather than dropped.
+  int frames = o.seq_length;
+  std::string length_text = frames ? "--seq-length " + std::to_string(frames) : "";
+  if (frames == 0 && info != nullptr) {
+    frames = info->seq_length;
+    length_text = "the sequence's " + std::to_string(frames) + " frames (seqinfo.ini)";
+  }
+  if (frames == 0 && source) frames = source->frame_count();
+  if (frames == 0) frames = input_frames;
+  if (length_text.empty() && frames) length_text = "the input's " + std::to_string(frames) + " frames";
   std::map<int, std::vector<Detection>> file_dets;
-  if (!o.detections.empty()) file_dets = read_detections(o.detections, o.per_class);
+  if (!o.detections.empty())
+    file_dets = read_detections(o.detections, o.per_class, frames ? frames : kMaxFrames, length_text);
   std::unique_ptr<Network> network;
   if (!o.weights.empty()) network = std::make_unique<Network>(o);
-
-  int frames = o.seq_length;
-  if (frames == 0 && info != nullptr) frames = info->seq_length;
-  if (frames == 0 && network) frames = source->frame_count();  // 0 = until the input ends
-  if (frames == 0 && !network) frames = input_frames > 0 ? input_frames : last_frame(file_dets);
+  if (frames == 0 && !source) frames = last_frame(file_dets);  // 0: an empty detection file, no frames
+  if (!o.detections.empty() && file_dets.empty() && !o.quiet)
+    std::fprintf(stderr, "depthmot-track: note: %s holds no detections\n", o.detections.c_str());
   if (o.max_frames > 0 && (frames == 0 || frames > o.max_frames)) frames = o.max_frames;
   double frame_rate = o.frame_rate;
   if (frame_rate <= 0 && info != nullptr) frame_rate = info->frame_rate;
@@ -263,7 +273,7 @@ TrackSummary run_tracking(const TrackOptions& o) {
   FloatImage prev_depth;
   ProgressBar progress("tracking", frames, false);
   cv::Mat bgr;
-  for (int f = 1; frames == 0 || f <= frames; ++f) {
+  for (int f = 1; (frames == 0 && source) || f <= frames; ++f) {
     if (source) {
       if (!source->next(bgr)) {
         if (frames == 0) break;
