@@ -8,6 +8,8 @@
 #include <utility>
 #include <vector>
 
+#include "core/io/text.h"
+
 namespace depthmot::depth {
 
 namespace {
@@ -23,15 +25,15 @@ std::vector<std::pair<int, std::vector<double>>> read_number_lines(const std::st
   std::vector<std::pair<int, std::vector<double>>> out;
   std::string text;
   for (int line = 1; std::getline(in, text); ++line) {
+    if (line == 1) core::io::strip_utf8_bom(text);
     for (char& c : text)
       if (c == ',') c = ' ';
     std::istringstream fields(text);
     std::vector<double> v;
     std::string f;
     while (fields >> f) {
-      char* end = nullptr;
-      const double x = std::strtod(f.c_str(), &end);
-      if (*end != '\0' || !std::isfinite(x))
+      double x = 0;
+      if (!core::io::parse_decimal(f, x) || !std::isfinite(x))
         throw std::runtime_error(where(path, line) + "non-numeric field '" + f + "'");
       v.push_back(x);
     }

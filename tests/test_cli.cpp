@@ -184,6 +184,20 @@ TEST_CASE("cli: strings, and paths that must exist", "[cli]") {
   CHECK(detections2 == file);
 }
 
+TEST_CASE("cli: a folder given for a file, or a file for a folder, says so", "[cli]") {
+  TempDir d("cli_kinds");
+  const std::string f = d.write("a.txt", "x");
+  cli::Parser p("t", "");
+  std::string file, dir;
+  p.option("--file", file, "FILE", "").must_exist(cli::PathKind::kFile);
+  p.option("--dir", dir, "DIR", "").must_exist(cli::PathKind::kDirectory);
+  CHECK(error_of(p, {"--file", d.path.string()}) ==
+        "--file: '" + d.path.string() + "' is a directory, expected a file");
+  cli::Parser q("t", "");
+  q.option("--dir", dir, "DIR", "").must_exist(cli::PathKind::kDirectory);
+  CHECK(error_of(q, {"--dir", f}) == "--dir: '" + f + "' is a file, expected a directory");
+}
+
 TEST_CASE("cli: outputs may not be, or fill a folder holding, an input of the run", "[cli]") {
   namespace fs = std::filesystem;
   TempDir d("cli_outputs");

@@ -130,6 +130,9 @@ TEST_CASE("eval reader: every error names the path and the line", "[eval-io]") {
   CHECK_THAT(res_error("2,1,0,0,5,5,1\n2,1,0,0,5,5,1\n"), Contains(r + ":2: id 1 appears twice in frame 2"));
   CHECK_THAT(res_error("1,1,0,0,5,5,1,2\n"), Contains(r + ":1: class column (8) is 2"));
   CHECK(res_error("1,1,0,0,5,5,1,1.9\n2,1,0,0,5,5,1,-1\n").empty());  // int(1.9) = 1 is accepted
+  CHECK(res_error("\xEF\xBB\xBF"
+                  "1,1,0,0,5,5,1\n")
+            .empty());  // a UTF-8 byte-order mark is skipped
 }
 
 TEST_CASE("eval sequence length: --seq-length, seqinfo.ini, last frame of either file", "[eval-io]") {

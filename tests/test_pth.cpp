@@ -395,3 +395,19 @@ TEST_CASE("load_pytorch_checkpoint survives random byte corruption", "[io][pth][
   CHECK(failures > 0);
   CHECK(failures + loads == 900);
 }
+
+TEST_CASE("load_checkpoint names a directory and a safetensors header longer than the file",
+          "[io][pth][errors]") {
+  depthmot::testing::TempDir d("ckpt_messages");
+  std::string head(8, '\0');
+  const uint64_t len = uint64_t(1) << 62;
+  std::memcpy(head.data(), &len, 8);
+  const std::string path = d.write("big.safetensors", head + "{}");
+  CHECK_THROWS_WITH(depthmot::core::io::load_checkpoint(path),
+                    "[load_checkpoint] '" + path +
+                        "': a safetensors header of 4611686018427387904 bytes in a file of "
+                        "10 bytes (truncated or corrupt)");
+  CHECK_THROWS_WITH(
+      depthmot::core::io::load_checkpoint(d.path.string()),
+      "[load_checkpoint] '" + d.path.string() + "': is a directory, expected a checkpoint file");
+}

@@ -490,3 +490,19 @@ TEST_CASE("track_io: colorize_depth returns a CV_8UC3 image of the input size", 
   CHECK_THROWS_AS(pipeline::Renderer::colorize_depth(cv::Mat(4, 4, CV_8UC1)), std::invalid_argument);
   CHECK(pipeline::Renderer::colorize_depth(cv::Mat(8, 8, CV_64F, cv::Scalar(2.0))).type() == CV_8UC3);
 }
+
+TEST_CASE("track_io: read_detections takes a UTF-8 BOM, decimal numbers only, and bounded pixel boxes",
+          "[track-io]") {
+  TempDir dir("dets_text");
+  // A byte-order mark before the first row (Windows editors write one) is skipped.
+  write_text((dir.path / "bom.txt").string(),
+             "\xEF\xBB\xBF"
+             "1,-1,1,2,3,4,0.9\n");
+  CHECK(pipeline::read_detections((dir.path / "bom.txt").string(), false).at(1).size() == 1);
+  // Hex is not a number (strtod read "0x10" as 16); a subnormal is one (strtod called it a range error).
+  expect_bad_det(dir, "0x10,-1,1,2,3,4,0.9\n", 1, "column 1: expected a number, got '0x10'");
+  expect_bad_det(dir, "1,-1,1,2,3,4,1e-320\n1,-1,1,2,3,4,+0.5\n1,-1,1,2,0x3,4,0.9\n", 3, "column 5");
+  // Boxes where areas or aspect ratios overflow (they surfaced as NaN costs deep in the assignment).
+  expect_bad_det(dir, "1,-1,1e300,2,1e300,4,0.9\n", 1, "expected a pixel box with |x|, |y|, w, h <= 1e6");
+  expect_bad_det(dir, "1,-1,1,2,3,1e-320,0.9\n", 1, "w, h >= 1e-3");
+}

@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "core/io/text.h"
 #include "depth/camera_files.h"
 #include "train/jde_dataset.h"
 
@@ -72,7 +73,7 @@ std::vector<Row> read_rows(const std::string& path, size_t min_columns, OnBad ba
   std::string text;
   int line = 0;
   while (std::getline(in, text)) {
-    ++line;
+    if (++line == 1) core::io::strip_utf8_bom(text);
     if (!text.empty() && text.back() == '\r') text.pop_back();
     if (trim(text).empty()) continue;
     Row row;
@@ -89,9 +90,8 @@ std::vector<Row> read_rows(const std::string& path, size_t min_columns, OnBad ba
     if (fields.size() > 1 && fields.back().empty()) fields.pop_back();  // "...,1,"
     try {
       for (const std::string& f : fields) {
-        char* end = nullptr;
-        const double x = std::strtod(f.c_str(), &end);
-        if (f.empty() || *end != '\0' || !std::isfinite(x))
+        double x = 0;
+        if (!core::io::parse_decimal(f, x) || !std::isfinite(x))
           throw BadInput(where(path, line) + "non-numeric field '" + f + "'");
         row.v.push_back(x);
       }
@@ -399,16 +399,15 @@ SeqInfo read_seqinfo_ini(const std::string& path) {
   std::string text;
   int line = 0;
   while (std::getline(in, text)) {
-    ++line;
+    if (++line == 1) core::io::strip_utf8_bom(text);
     const std::string t = trim(text);
     if (t.empty() || t[0] == ';' || t[0] == '#' || t[0] == '[') continue;
     const size_t eq = t.find('=');
     if (eq == std::string::npos) throw BadInput(where(path, line) + "expected key=value, got '" + t + "'");
     const std::string key = lower(trim(t.substr(0, eq))), value = trim(t.substr(eq + 1));
     auto number = [&]() {
-      char* end = nullptr;
-      const double x = std::strtod(value.c_str(), &end);
-      if (value.empty() || *end != '\0' || !(x >= 0))
+      double x = 0;
+      if (!core::io::parse_decimal(value, x) || !(x >= 0))
         throw BadInput(where(path, line) + "expected a non-negative number for " + key + ", got '" + value +
                        "'");
       return x;

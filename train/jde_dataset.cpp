@@ -14,6 +14,7 @@
 #include <stdexcept>
 
 #include "core/io/json.h"
+#include "core/io/text.h"
 
 namespace depthmot::train {
 
@@ -49,10 +50,8 @@ struct Report {
 };
 
 bool parse_double(const std::string& token, double* out) {
-  char* end = nullptr;
-  errno = 0;
-  const double v = std::strtod(token.c_str(), &end);
-  if (end == token.c_str() || *end != '\0' || errno == ERANGE) return false;
+  double v = 0;
+  if (!core::io::parse_decimal(token, v)) return false;
   *out = v;
   return true;
 }
@@ -65,7 +64,7 @@ std::vector<Annotation> read_labels(const std::string& path, ImageSize size, Rep
   std::string line;
   int64_t lineno = 0;
   while (std::getline(f, line)) {
-    ++lineno;
+    if (++lineno == 1) core::io::strip_utf8_bom(line);
     std::istringstream ss(line);
     std::vector<std::string> tok;
     for (std::string t; ss >> t;) tok.push_back(t);

@@ -331,8 +331,12 @@ void Option::check(const Items& items, const std::string& where, const std::stri
         namespace fs = std::filesystem;
         std::error_code ec;
         const fs::file_status st = fs::status(item, ec);
+        if (*must_exist_ == PathKind::kFile && fs::is_directory(st))
+          throw UsageError(where + ": " + in_quotes(item) + " is a directory, expected a file");
         if (*must_exist_ == PathKind::kFile && !fs::is_regular_file(st))
           throw UsageError(where + ": no such file " + in_quotes(item));
+        if (*must_exist_ == PathKind::kDirectory && fs::is_regular_file(st))
+          throw UsageError(where + ": " + in_quotes(item) + " is a file, expected a directory");
         if (*must_exist_ == PathKind::kDirectory && !fs::is_directory(st))
           throw UsageError(where + ": no such directory " + in_quotes(item));
         if (!fs::exists(st)) throw UsageError(where + ": no such file or directory " + in_quotes(item));

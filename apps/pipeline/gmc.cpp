@@ -13,6 +13,7 @@
 #include <stdexcept>
 
 #include "core/io/atomic_file.h"
+#include "core/io/text.h"
 
 namespace depthmot::pipeline {
 
@@ -105,7 +106,7 @@ std::vector<Warp> read_warp_file(const std::string& path) {
   std::string line;
   int line_no = 0;
   while (std::getline(in, line)) {
-    ++line_no;
+    if (++line_no == 1) core::io::strip_utf8_bom(line);
     if (!line.empty() && line.back() == '\r') line.pop_back();
     std::istringstream ss(line);
     std::vector<std::string> tok;
@@ -125,8 +126,8 @@ std::vector<Warp> read_warp_file(const std::string& path) {
     Warp H;
     for (int k = 0; k < 6; ++k) {
       const std::string& t = tok[static_cast<size_t>(k + 1)];
-      const double v = std::strtod(t.c_str(), &end);
-      if (end == t.c_str() || *end != '\0') fail(path, line_no, "expected a number, got '" + t + "'");
+      double v = 0;
+      if (!core::io::parse_decimal(t, v)) fail(path, line_no, "expected a number, got '" + t + "'");
       if (!std::isfinite(v)) fail(path, line_no, "expected a finite number, got '" + t + "'");
       H(k / 3, k % 3) = v;
     }

@@ -20,6 +20,7 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
+#include "core/io/text.h"
 #include "tracker/eval/text.h"
 
 namespace depthmot::pipeline {
@@ -264,6 +265,8 @@ std::vector<std::string> split_fields(const std::string& line, const std::string
 
 }  // namespace
 
+constexpr double kMaxBoxPixels = 1e6, kMinBoxPixels = 1e-3;
+
 std::map<int, std::vector<Detection>> read_detections(const std::string& path, bool with_class,
                                                       int last_frame, const std::string& length_text) {
   std::ifstream in(path);
@@ -272,6 +275,7 @@ std::map<int, std::vector<Detection>> read_detections(const std::string& path, b
   std::string raw;
   std::vector<double> v;
   for (int line_no = 1; std::getline(in, raw); ++line_no) {
+    if (line_no == 1) core::io::strip_utf8_bom(raw);
     std::string line = trim(raw);
     if (line.empty() || line[0] == '#') continue;
     const std::string where = at_line(path, line_no);
@@ -302,6 +306,13 @@ std::map<int, std::vector<Detection>> read_detections(const std::string& path, b
     if (v[4] <= 0 || v[5] <= 0)
       throw std::runtime_error(where + "expected w > 0 and h > 0, got w = " + fields[4] +
                                ", h = " + fields[5]);
+    // Pixel boxes of any real frame; beyond these, box arithmetic (areas, aspect ratios, the Kalman
+    // filter) overflows or divides by almost 0.
+    if (std::abs(v[2]) > kMaxBoxPixels || std::abs(v[3]) > kMaxBoxPixels || v[4] > kMaxBoxPixels ||
+        v[5] > kMaxBoxPixels || v[4] < kMinBoxPixels || v[5] < kMinBoxPixels)
+      throw std::runtime_error(where +
+                               "expected a pixel box with |x|, |y|, w, h <= 1e6 and w, h >= 1e-3, got " +
+                               fields[2] + ", " + fields[3] + ", " + fields[4] + ", " + fields[5]);
     Detection d;
     d.box = tracker::Box::from_tlwh(v[2], v[3], v[4], v[5]);
     d.score = v[6];

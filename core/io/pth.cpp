@@ -462,8 +462,14 @@ std::map<std::string, Tensor> load_checkpoint(const std::string& path, Checkpoin
   const bool stat_ok = ::fstat(fd, &st) == 0;
   const ssize_t got = ::pread(fd, head, sizeof head, 0);
   ::close(fd);
+  if (stat_ok && S_ISDIR(st.st_mode))
+    throw std::runtime_error("[load_checkpoint] '" + path + "': is a directory, expected a checkpoint file");
   const uint64_t header_len = le(head, 8);
-  if (stat_ok && got == ssize_t(sizeof head) && head[8] == '{' && header_len <= uint64_t(st.st_size) - 8) {
+  if (stat_ok && got == ssize_t(sizeof head) && head[8] == '{' && header_len > uint64_t(st.st_size) - 8)
+    throw std::runtime_error("[load_checkpoint] '" + path + "': a safetensors header of " +
+                             std::to_string(header_len) + " bytes in a file of " +
+                             std::to_string(st.st_size) + " bytes (truncated or corrupt)");
+  if (stat_ok && got == ssize_t(sizeof head) && head[8] == '{') {
     if (info) {
       *info = CheckpointInfo{};
       info->format = "safetensors";

@@ -98,7 +98,7 @@ EvalFile read_eval_file(const std::string& path, int min_columns, const std::str
   std::vector<Field> fields;
 
   auto parse_line = [&](const char* b, const char* e) {
-    ++line_no;
+    if (++line_no == 1 && e - b >= 3 && std::memcmp(b, "\xEF\xBB\xBF", 3) == 0) b += 3;  // a UTF-8 BOM
     while (b < e && (is_blank(*b) || *b == '\n')) ++b;
     while (e > b && (is_blank(e[-1]) || e[-1] == '\n')) --e;
     if (b == e) return;

@@ -15,6 +15,7 @@ SequenceInfo read_seqinfo(const std::string& path) {
   bool in_sequence = false, seen_sequence = false;
   std::string raw;
   for (int line_no = 1; std::getline(in, raw); ++line_no) {
+    if (line_no == 1 && raw.rfind("\xEF\xBB\xBF", 0) == 0) raw.erase(0, 3);  // a UTF-8 byte-order mark
     std::string line = trim(raw);
     if (line.empty() || line[0] == ';' || line[0] == '#') continue;
     if (line.front() == '[') {

@@ -2,6 +2,8 @@
 
 #include <cctype>
 #include <cerrno>
+#include <charconv>
+#include <cmath>
 #include <cstdlib>
 
 namespace depthmot::tracker::eval {
@@ -23,11 +25,18 @@ std::string at_line(const std::string& path, int line) {
 }
 
 bool parse_double(const std::string& s, double& out) {
-  if (s.empty()) return false;
-  errno = 0;
-  char* end = nullptr;
-  out = std::strtod(s.c_str(), &end);
-  return end == s.c_str() + s.size() && errno != ERANGE;
+  // Decimal only (strtod would take "0x10" as 16), an optional leading '+', subnormals kept (strtod flags
+  // 1e-320 as a range error); a value beyond the double range is refused, one below it rounds to 0.
+  const char* b = s.data() + (s.size() > 1 && s[0] == '+' && s[1] != '-' ? 1 : 0);
+  const char* e = s.data() + s.size();
+  if (b == e) return false;
+  const auto [end, ec] = std::from_chars(b, e, out);
+  if (end != e) return false;
+  if (ec == std::errc::result_out_of_range) {
+    out = std::strtod(std::string(b, e).c_str(), nullptr);
+    return std::abs(out) < 1;
+  }
+  return ec == std::errc();
 }
 
 }  // namespace depthmot::tracker::eval
