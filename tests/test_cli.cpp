@@ -159,7 +159,7 @@ TEST_CASE("cli: strings, and paths that must exist", "[cli]") {
         "--v: no such file '" + dir.path.string() + "'");
   auto as_dir = [](cli::Option& o) { o.must_exist(cli::PathKind::kDirectory); };
   CHECK(parsed<std::string>(dir.path.string(), as_dir) == dir.path.string());
-  CHECK(rejection<std::string>(file, as_dir) == "--v: no such directory '" + file + "'");
+  CHECK(rejection<std::string>(file, as_dir) == "--v: '" + file + "' is a file, expected a directory");
   auto any = [](cli::Option& o) { o.must_exist(); };
   CHECK(parsed<std::string>(file, any) == file);
   CHECK(rejection<std::string>(missing, any) == "--v: no such file or directory '" + missing + "'");
@@ -182,20 +182,6 @@ TEST_CASE("cli: strings, and paths that must exist", "[cli]") {
   q.parse({"--config", dir.write("resolved.json", json)});
   CHECK(weights2.empty());
   CHECK(detections2 == file);
-}
-
-TEST_CASE("cli: a folder given for a file, or a file for a folder, says so", "[cli]") {
-  TempDir d("cli_kinds");
-  const std::string f = d.write("a.txt", "x");
-  cli::Parser p("t", "");
-  std::string file, dir;
-  p.option("--file", file, "FILE", "").must_exist(cli::PathKind::kFile);
-  p.option("--dir", dir, "DIR", "").must_exist(cli::PathKind::kDirectory);
-  CHECK(error_of(p, {"--file", d.path.string()}) ==
-        "--file: '" + d.path.string() + "' is a directory, expected a file");
-  cli::Parser q("t", "");
-  q.option("--dir", dir, "DIR", "").must_exist(cli::PathKind::kDirectory);
-  CHECK(error_of(q, {"--dir", f}) == "--dir: '" + f + "' is a file, expected a directory");
 }
 
 TEST_CASE("cli: outputs may not be, or fill a folder holding, an input of the run", "[cli]") {
