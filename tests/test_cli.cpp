@@ -156,7 +156,7 @@ TEST_CASE("cli: strings, and paths that must exist", "[cli]") {
   CHECK(parsed<std::string>(file, as_file) == file);
   CHECK(rejection<std::string>(missing, as_file) == "--v: no such file '" + missing + "'");
   CHECK(rejection<std::string>(dir.path.string(), as_file) ==
-        "--v: no such file '" + dir.path.string() + "'");
+        "--v: '" + dir.path.string() + "' is a directory, expected a file");
   auto as_dir = [](cli::Option& o) { o.must_exist(cli::PathKind::kDirectory); };
   CHECK(parsed<std::string>(dir.path.string(), as_dir) == dir.path.string());
   CHECK(rejection<std::string>(file, as_dir) == "--v: '" + file + "' is a file, expected a directory");
