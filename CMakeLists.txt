@@ -11,11 +11,17 @@ endif()
 
 option(DEPTHMOT_NATIVE "Compile with -march=native" ON)
 option(DEPTHMOT_BUILD_TESTS "Build the Catch2 test suite" ON)
+set(DEPTHMOT_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,undefined (preset 'sanitize')")
 
 set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 add_compile_options(-Wall -Wextra)
 if(DEPTHMOT_NATIVE)
   add_compile_options(-march=native)
+endif()
+if(DEPTHMOT_SANITIZE)
+  # Every report is fatal (no recovery), so a test with a memory error or undefined behaviour fails.
+  add_compile_options(-fsanitize=${DEPTHMOT_SANITIZE} -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${DEPTHMOT_SANITIZE})
 endif()
 # GCC 12's SLP vectorizer miscompiles aggregates with std::array members under AVX-512: a defaulted
 # `Conv2dOptions o = {}` argument arrived with padding {1, 0} (regression test: "nn::Conv2d /

@@ -125,6 +125,11 @@ TEST_CASE("eval reader: every error names the path and the line", "[eval-io]") {
     return error_of([&] { build_sequence_data(prepare_sequence(files_of(ok_gt, p, 3), {}).classes.at(0)); });
   };
   const std::string r = (d.path / "r.txt").string();
+  auto repeat = [](const std::string& s, int n) {
+    std::string out;
+    for (int i = 0; i < n; ++i) out += s;
+    return out;
+  };
   CHECK_THAT(res_error("1,1,0,0,5,5\n"), Contains(r + ":1: expected at least 7 columns"));
   CHECK_THAT(res_error("1,1,0,0,5,5,1\n9,1,0,0,5,5,1\n"), Contains(r + ":2: frame 9 is outside 1..3"));
   CHECK_THAT(res_error("2,1,0,0,5,5,1\n2,1,0,0,5,5,1\n"), Contains(r + ":2: id 1 appears twice in frame 2"));
@@ -133,6 +138,8 @@ TEST_CASE("eval reader: every error names the path and the line", "[eval-io]") {
   CHECK(res_error("\xEF\xBB\xBF"
                   "1,1,0,0,5,5,1\n")
             .empty());  // a UTF-8 byte-order mark is skipped
+  CHECK_THAT(res_error("1,1,0,0,5,5,1" + repeat(",7", 100000) + "\n"),
+             Contains(r + ":1: more than 64 columns"));
 }
 
 TEST_CASE("eval sequence length: --seq-length, seqinfo.ini, last frame of either file", "[eval-io]") {

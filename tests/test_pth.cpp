@@ -9,6 +9,7 @@
 
 #include "core/core.h"
 #include "core/io/pth.h"
+#include "core/io/pickle.h"
 #include "core/io/safetensors.h"
 #include "fixtures.h"
 
@@ -410,4 +411,27 @@ TEST_CASE("load_checkpoint names a directory and a safetensors header longer tha
   CHECK_THROWS_WITH(
       depthmot::core::io::load_checkpoint(d.path.string()),
       "[load_checkpoint] '" + d.path.string() + "': is a directory, expected a checkpoint file");
+}
+
+TEST_CASE("the pickle reader bounds nesting, values and the names it echoes", "[io][pth][errors]") {
+  namespace io = depthmot::core::io;
+  auto error_of = [](const std::string& text) -> std::string {
+    io::detail::Arena arena;
+    const std::vector<uint8_t> bytes(text.begin(), text.end());
+    try {
+      io::detail::unpickle(arena, io::detail::Bytes(bytes.data(), bytes.size()), 0, "x.pkl", "data.pkl");
+    } catch (const std::exception& e) {
+      return e.what();
+    }
+    return "(no error)";
+  };
+  const std::string proto = "\x80\x02";
+  // A deeply nested pickle (it took 810 MB for 4 MB of MARKs) and one of millions of values.
+  CHECK_THAT(error_of(proto + std::string(10001, '(')), Catch::Contains("more than 10000 nested MARKs"));
+  CHECK_THAT(error_of(proto + std::string(2000001, 'N')), Catch::Contains("more than 2000000 values"));
+  CHECK(error_of(proto + "(" + std::string(100, 'N') + "l.").find("more than") == std::string::npos);
+  // A megabyte-long global name is shown by its first 100 bytes and its length.
+  const std::string msg = error_of(proto + "cos\n" + std::string(1000000, 'y') + "\n)R.");
+  CHECK_THAT(msg, Catch::Contains("disallowed global 'os.yyyy") && Catch::Contains("... (1000003 bytes)"));
+  CHECK(msg.size() < 400);
 }

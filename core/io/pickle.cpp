@@ -13,9 +13,17 @@ constexpr const char* kKindNames[] = {"NoneType", "bool",  "int",   "int",     "
                                       "str",      "bytes", "tuple", "list",    "dict",
                                       "set",      nullptr, nullptr, "storage", "tensor"};
 
+namespace {
+// A name from the file as an error message shows it: at most 100 bytes of it (a hostile file may hold a
+// megabyte-long global name).
+std::string clipped(const std::string& s) {
+  return s.size() <= 120 ? s : s.substr(0, 100) + "... (" + std::to_string(s.size()) + " bytes)";
+}
+}  // namespace
+
 std::string kind_name(const Value* v) {
   const char* name = kKindNames[size_t(v->kind)];
-  return name ? name : v->s;
+  return name ? name : clipped(v->s);
 }
 
 namespace {
@@ -75,7 +83,7 @@ class Unpickler {
         continue;
       }
       if (const auto* t = find_op(kNewOps, op)) {  // a fresh empty container or a constant
-        Value* v = make(arena_, t->kind);
+        Value* v = fresh(t->kind);
         v->i = op == 0x88;
         push(v);
         continue;
@@ -92,6 +100,8 @@ class Unpickler {
         case '.':  // STOP
           return pop();
         case '(':
+          if (marks_.size() == kMaxMarks)
+            error("more than " + std::to_string(kMaxMarks) + " nested MARKs (no checkpoint nests this deep)");
           marks_.push_back(stack_.size());
           break;
         case 't':
@@ -166,7 +176,7 @@ class Unpickler {
           const uint8_t* p = take(8);
           uint64_t bits = 0;
           for (int k = 0; k < 8; ++k) bits = (bits << 8) | p[k];
-          Value* v = make(arena_, Value::Kind::Float);
+          Value* v = fresh(Value::Kind::Float);
           v->f = std::bit_cast<double>(bits);
           push(v);
           break;
@@ -249,6 +259,13 @@ class Unpickler {
   }
 
   void push(Value* v) { stack_.push_back(v); }
+  // Every value of the pickle comes from here, so that a hostile file cannot grow the arena without bound
+  // (a state_dict holds a few thousand values).
+  Value* fresh(Value::Kind kind) {
+    if (++values_ > kMaxValues)
+      error("more than " + std::to_string(kMaxValues) + " values (no checkpoint holds this many)");
+    return make(arena_, kind);
+  }
   size_t floor() const { return marks_.empty() ? 0 : marks_.back(); }
   Value* pop() {
     if (stack_.size() <= floor()) error("pickle stack underflow");
@@ -274,12 +291,12 @@ class Unpickler {
     return c;
   }
   void push_sequence(Value::Kind kind, std::vector<Value*> items) {
-    Value* v = make(arena_, kind);
+    Value* v = fresh(kind);
     v->items = std::move(items);
     push(v);
   }
   void push_int(int64_t i) {
-    Value* v = make(arena_, Value::Kind::Int);
+    Value* v = fresh(Value::Kind::Int);
     v->i = i;
     push(v);
   }
@@ -291,18 +308,18 @@ class Unpickler {
       push_int(int64_t(u));
       return;
     }
-    Value* v = make(arena_, Value::Kind::BigInt);
+    Value* v = fresh(Value::Kind::BigInt);
     v->s.assign(reinterpret_cast<const char*>(p), n);
     push(v);
   }
   void push_text(Value::Kind kind, uint64_t n) {
     const uint8_t* p = take(n);
-    Value* v = make(arena_, kind);
+    Value* v = fresh(kind);
     v->s.assign(reinterpret_cast<const char*>(p), size_t(n));
     push(v);
   }
   void push_global(std::string name) {
-    Value* v = make(arena_, Value::Kind::Global);
+    Value* v = fresh(Value::Kind::Global);
     v->s = std::move(name);
     push(v);
   }
@@ -312,7 +329,7 @@ class Unpickler {
     return it->second;
   }
   Value* opaque(const std::string& name) {
-    Value* v = make(arena_, Value::Kind::Opaque);
+    Value* v = fresh(Value::Kind::Opaque);
     v->s = name;
     return v;
   }
@@ -325,7 +342,7 @@ class Unpickler {
     const std::vector<Value*>& a = args->items;
     if (name == "collections.OrderedDict") {
       if (!a.empty()) error("collections.OrderedDict called with arguments");
-      return make(arena_, Value::Kind::Dict);
+      return fresh(Value::Kind::Dict);
     }
     if (name == "torch._utils._rebuild_tensor_v2" || name == "torch._utils._rebuild_tensor")
       return rebuild_tensor(name, a);
@@ -342,7 +359,7 @@ class Unpickler {
     if (name == "torch.device" || name == "builtins.slice" || name == "builtins.complex" ||
         name == "builtins.bytearray")
       return opaque(name);
-    error("disallowed global '" + name +
+    error("disallowed global '" + clipped(name) +
           "' would be called (REDUCE): only tensors, storages and plain "
           "containers are loaded");
   }
@@ -351,10 +368,10 @@ class Unpickler {
     if (cls->kind != Value::Kind::Global) error("NEWOBJ on a " + kind_name(cls) + " instead of a global");
     if (args->kind != Value::Kind::Tuple)
       error("NEWOBJ with " + kind_name(args) + " arguments instead of a tuple");
-    if (cls->s == "collections.OrderedDict") return make(arena_, Value::Kind::Dict);
+    if (cls->s == "collections.OrderedDict") return fresh(Value::Kind::Dict);
     if (cls->s == "argparse.Namespace") return opaque(cls->s);
     if (cls->s == "builtins.set" || cls->s == "builtins.frozenset") return opaque("set");
-    error("disallowed global '" + cls->s + "' would be instantiated (NEWOBJ)");
+    error("disallowed global '" + clipped(cls->s) + "' would be instantiated (NEWOBJ)");
   }
 
   // _rebuild_tensor(storage, offset, size, stride) and _rebuild_tensor_v2(..., requires_grad, hooks[, meta]).
@@ -363,7 +380,7 @@ class Unpickler {
     if (a.size() < 4 || a[0]->kind != K::Storage || a[1]->kind != K::Int || a[2]->kind != K::Tuple ||
         a[3]->kind != K::Tuple)
       error(name + " expects (storage, offset, size tuple, stride tuple, ...)");
-    Value* t = make(arena_, K::Tensor);
+    Value* t = fresh(K::Tensor);
     t->tensor_storage = a[0];
     t->offset = a[1]->i;
     for (auto [src, dst] : {std::pair{a[2], &t->sizes}, std::pair{a[3], &t->strides}}) {
@@ -388,6 +405,8 @@ class Unpickler {
   std::vector<Value*> stack_;
   std::vector<size_t> marks_;
   std::unordered_map<uint32_t, Value*> memo_;
+  static constexpr size_t kMaxMarks = 10000, kMaxValues = 2000000;
+  size_t values_ = 0;
 };
 
 }  // namespace

@@ -32,12 +32,16 @@ bool parse_number(const char* b, const char* e, double& out) {
 }
 
 using Field = std::pair<const char*, const char*>;
+constexpr size_t kMaxColumns = 64;
 
 // Splits the stripped line [b, e) into `out`: at commas (spaces around a field ignored, one trailing empty
 // field dropped) or at runs of blanks.
 void split_fields(const char* b, const char* e, bool comma, std::vector<Field>& out) {
   out.clear();
-  auto add = [&](const char* fb, const char* fe) { out.emplace_back(fb, fe); };
+  // One more field than a row may have is enough to refuse it (a one-line file of 25M columns took 1 GB).
+  auto add = [&](const char* fb, const char* fe) {
+    if (out.size() <= kMaxColumns) out.emplace_back(fb, fe);
+  };
   if (comma) {
     const char* f = b;
     while (true) {
@@ -105,6 +109,9 @@ EvalFile read_eval_file(const std::string& path, int min_columns, const std::str
     if (delimiter < 0) delimiter = std::memchr(b, ',', static_cast<size_t>(e - b)) ? 1 : 0;
     split_fields(b, e, delimiter == 1, fields);
     const int n = int(fields.size());
+    if (n > int(kMaxColumns))
+      throw std::runtime_error(at_line(path, line_no) + "more than " + std::to_string(kMaxColumns) +
+                               " columns (MOTChallenge and VisDrone rows have at most 10)");
     if (n < min_columns)
       throw std::runtime_error(at_line(path, line_no) + "expected at least " + std::to_string(min_columns) +
                                " columns (" + layout + "), got " + std::to_string(n));
