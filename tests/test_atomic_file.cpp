@@ -61,13 +61,18 @@ TEST_CASE("AtomicFile: an abandoned or failed write leaves the old file and no t
     CHECK_THROWS_AS(f.commit(), std::logic_error);
   }
   CHECK(read_all(path) == "old");
-  // Renaming onto a folder fails: the error names the target, the temporary is removed.
+  // A folder as the target is refused up front (not found out at the rename, after all the work), and
+  // renaming onto a folder that appeared meanwhile fails naming the target, the temporary removed.
   fs::create_directory(d.path / "folder");
   fs::create_directory(d.path / "folder" / "inner");
-  AtomicFile f(d.file("folder"));
+  CHECK_THROWS_WITH(AtomicFile(d.file("folder")),
+                    d.file("folder") + ": is a directory, expected a file path");
+  AtomicFile f(d.file("later"));
+  fs::create_directory(d.path / "later");
+  fs::create_directory(d.path / "later" / "inner");
   f.write("x");
-  CHECK_THROWS_WITH(f.commit(), Catch::StartsWith(d.file("folder") + ": cannot write file ("));
-  CHECK(entries(d.path) == 2);
+  CHECK_THROWS_WITH(f.commit(), Catch::StartsWith(d.file("later") + ": cannot write file ("));
+  CHECK(entries(d.path) == 3);
   write_file_atomic(path, "replaced");
   CHECK(read_all(path) == "replaced");
 }
@@ -90,6 +95,10 @@ TEST_CASE("AtomicFile: parents on request, and a name-only temporary for writers
   }
   f.commit();
   CHECK(read_all(video) == "frames");
+  // A target that is a folder is refused up front (not found out at the rename, after all the work).
+  fs::create_directories(d.path / "dir.txt");
+  CHECK_THROWS_WITH(AtomicFile(d.file("dir.txt")),
+                    d.file("dir.txt") + ": is a directory, expected a file path");
 }
 
 TEST_CASE("json_escape / json_quote escape quotes, backslashes and control characters only", "[io][json]") {

@@ -27,8 +27,12 @@ AtomicFile::AtomicFile(std::string path, AtomicFileOptions options) : path_(std:
     fs::create_directories(target.parent_path(), ec);
     if (ec) throw std::runtime_error(path_ + ": cannot create parent folder (" + ec.message() + ")");
   }
+  if (fs::is_directory(target, ec))
+    throw std::runtime_error(path_ + ": is a directory, expected a file path");
   // O_EXCL with a fresh counter: two writers of one process or of two processes never share a temporary.
-  for (;;) {
+  for (int attempt = 0;; ++attempt) {
+    if (attempt == 1000)
+      throw std::runtime_error(path_ + ": cannot create a temporary file beside it (1000 names taken)");
     const std::string name = "." + target.stem().string() + ".tmp." + std::to_string(::getpid()) + "." +
                              std::to_string(g_counter.fetch_add(1)) + target.extension().string();
     temp_ = (target.parent_path() / name).string();
