@@ -106,6 +106,8 @@ void declare(depthmot::cli::Parser& p, TrainOptions& o, ValOptions& v, int& thre
   p.option("--max-minutes", o.max_minutes, "M", "stop cleanly (checkpoint written) after M minutes")
       .min(0)
       .default_text("no limit");
+  p.flag("--detect-anomaly", o.detect_anomaly,
+         "check every op's output and gradient for NaN / inf and stop at the first, naming the op (slow)");
   p.option("--max-steps", o.max_steps, "N", "stop cleanly after N optimiser steps in total")
       .min(0)
       .default_text("no limit");

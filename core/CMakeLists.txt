@@ -5,6 +5,7 @@ add_library(core STATIC
   tensor.cpp
   autograd/node.cpp
   autograd/engine.cpp
+  autograd/anomaly.cpp
   autograd/gradcheck.cpp
   ops/elementwise.cpp
   ops/activation.cpp

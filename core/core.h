@@ -1,6 +1,7 @@
 #pragma once
 // Umbrella header: the tensor, autograd and every op family.
 
+#include "core/autograd/anomaly.h"
 #include "core/autograd/engine.h"
 #include "core/autograd/grad_mode.h"
 #include "core/autograd/node.h"

@@ -1,4 +1,5 @@
 #include <catch2/catch.hpp>
+#include <cmath>
 
 #include "core/core.h"
 #include "gradcheck.h"
@@ -189,4 +190,27 @@ TEST_CASE("autograd: recording an op whose output is its input's own handle", "[
   REQUIRE(y.storage() == x.storage());
   sum(y).backward();
   REQUIRE(x.grad().to_vector<double>() == std::vector<double>{3, 3});
+}
+
+TEST_CASE("autograd: anomaly detection names the first op that makes a NaN / inf, forward or backward",
+          "[autograd]") {
+  const Tensor neg = from_vector<double>({-1.0, 2.0}).set_requires_grad();
+  CHECK_NOTHROW(log(neg));  // off: NaN flows on, as in PyTorch
+  {
+    AnomalyGuard on;
+    CHECK_THROWS_WITH(log(neg),
+                      "[detect_anomaly] forward: log produced a non-finite value in its output (nan at "
+                      "element 0 of [2]) from finite inputs");
+    // sqrt(0) is finite, its gradient 0.5 / sqrt(0) is not.
+    const Tensor zero = from_vector<double>({0.0, 4.0}).set_requires_grad();
+    const Tensor y = sqrt(zero);
+    CHECK_THROWS_WITH(sum(y).backward(),
+                      Catch::StartsWith("[detect_anomaly] backward: sqrt produced a non-finite "
+                                        "value in the gradient for its input 0 (inf at element 0"));
+    // A leaf that already holds a NaN is named as such.
+    const Tensor nan_leaf = from_vector<double>({NAN, 1.0}).set_requires_grad();
+    CHECK_THROWS_WITH(nan_leaf * 2.0,
+                      Catch::Contains("but its input 0 was already non-finite (nan at element 0"));
+  }
+  CHECK_FALSE(anomaly_detection_enabled());
 }

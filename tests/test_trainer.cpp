@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "core/autograd/anomaly.h"
 #include "core/io/safetensors.h"
 #include "depth/models.h"
 #include "tests/fixtures.h"
@@ -136,6 +137,12 @@ TEST_CASE("depthmot-train stops on a non-finite loss, naming the step, the terms
   const auto weights_after = core::io::load_safetensors(train::weights_path(dir, "last"));
   CHECK(weights_after.at("hm.2.bias").to_vector<float>() ==
         weights_before.at("hm.2.bias").to_vector<float>());
+  // --detect-anomaly names the first op that met the NaN (the uncertainty weight, a leaf, already NaN).
+  o.detect_anomaly = true;
+  CHECK_THROWS_WITH(train::run_training(o), Contains("[detect_anomaly] forward: ") &&
+                                                Contains("but its input 0 was already non-finite"));
+  CHECK_FALSE(core::anomaly_detection_enabled());
+  o.detect_anomaly = false;
 
   // A fresh run into a folder that holds a run is refused: its logs and checkpoints stay.
   train::TrainOptions fresh = tiny_run(data, d.file("run"));

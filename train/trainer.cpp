@@ -8,6 +8,7 @@
 #include <optional>
 #include <stdexcept>
 
+#include "core/autograd/anomaly.h"
 #include "core/autograd/grad_mode.h"
 #include "core/io/atomic_file.h"
 #include "core/progress.h"
@@ -148,6 +149,11 @@ void check_train_options(const TrainOptions& o) {
 
 TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, const Validator& validate) {
   check_train_options(o);
+  struct AnomalyScope {  // restores the process-wide switch, also when the run throws
+    bool previous = core::anomaly_detection_enabled();
+    explicit AnomalyScope(bool on) { core::set_anomaly_detection(on || previous); }
+    ~AnomalyScope() { core::set_anomaly_detection(previous); }
+  } anomaly(o.detect_anomaly);
   const double start_ms = core::now_ms();
   const std::string ckpt_dir = (fs::path(o.out) / "checkpoints").string();
   if (o.resume.empty() && fs::exists(weights_path(ckpt_dir, "last")))

@@ -58,12 +58,13 @@ struct TrainOptions {
   ObjectiveOptions objective;       // loss weights, depth on / off, reid (the ID head, classifier and loss)
   int64_t reid_dim = 128;           // with objective.reid: the ID head's embedding size (FairMOT's reid_dim)
   // Run.
-  std::string init;        // checkpoint to start from (non-strict: what fits is loaded)
-  std::string resume;      // run folder to continue (its checkpoints/last)
-  std::string out;         // run folder
-  uint64_t seed = 0;       // initial weights (core::manual_seed), sample order, augmentation, loss noise
-  double max_minutes = 0;  // stop cleanly after this much training time (validation excluded); 0 = none
-  int64_t max_steps = 0;   // stop cleanly after this many optimiser steps in total; 0 = no limit
+  std::string init;             // checkpoint to start from (non-strict: what fits is loaded)
+  std::string resume;           // run folder to continue (its checkpoints/last)
+  std::string out;              // run folder
+  uint64_t seed = 0;            // initial weights (core::manual_seed), sample order, augmentation, loss noise
+  double max_minutes = 0;       // stop cleanly after this much training time (validation excluded); 0 = none
+  int64_t max_steps = 0;        // stop cleanly after this many optimiser steps in total; 0 = no limit
+  bool detect_anomaly = false;  // core/autograd/anomaly.h for the run: the first op making a NaN / inf throws
   int64_t checkpoint_every = 500;  // steps
   int val_every = 0;               // validate at the end of every val_every-th epoch; 0 = not by epoch
   int64_t val_every_steps = 0;     // validate every val_every_steps steps; 0 = not by step

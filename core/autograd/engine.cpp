@@ -5,6 +5,7 @@
 #include <unordered_map>
 #include <unordered_set>
 
+#include "core/autograd/anomaly.h"
 #include "core/autograd/grad_mode.h"
 #include "core/autograd/node.h"
 #include "core/check.h"
@@ -107,6 +108,10 @@ void run_backward(const std::vector<Tensor>& roots, const std::vector<Tensor>& g
     if (g.defined()) {
       DM_PROFILE_OP(n->name().c_str());
       outs = n->apply(g);
+      if (anomaly_detection_enabled())
+        for (size_t i = 0; i < outs.size(); ++i)
+          check_anomaly("backward", n->name(), "the gradient for its input " + std::to_string(i), outs[i],
+                        {g});
       if (!retain_graph) n->release();
       if (outs.size() != n->next_edges().size() && !n->next_edges().empty())
         throw std::logic_error("[backward] " + n->name() + " returned " + std::to_string(outs.size()) +

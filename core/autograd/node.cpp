@@ -3,6 +3,7 @@
 #include <atomic>
 #include <stdexcept>
 
+#include "core/autograd/anomaly.h"
 #include "core/autograd/grad_mode.h"
 #include "core/check.h"
 
@@ -128,6 +129,7 @@ bool needs_grad(std::initializer_list<Tensor> inputs) {
 
 Tensor record(const char* name, const Tensor& output, const std::vector<Tensor>& inputs, BackwardFn fn) {
   if (!needs_grad(inputs)) return output;
+  if (anomaly_detection_enabled()) check_anomaly("forward", name, "its output", output, inputs);
   std::vector<Edge> edges;
   std::vector<InputMeta> metas;
   edges.reserve(inputs.size());
