@@ -267,8 +267,8 @@ std::vector<std::string> split_fields(const std::string& line, const std::string
 
 constexpr double kMaxBoxPixels = 1e6, kMinBoxPixels = 1e-3;
 
-std::map<int, std::vector<Detection>> read_detections(const std::string& path, bool with_class,
-                                                      int last_frame, const std::string& length_text) {
+std::map<int, std::vector<Detection>> read_detections(const std::string& path, bool with_class, int max_frame,
+                                                      const std::string& length_text) {
   std::ifstream in(path);
   if (!in) throw std::runtime_error(path + ": cannot open detection file");
   std::map<int, std::vector<Detection>> out;
@@ -293,11 +293,10 @@ std::map<int, std::vector<Detection>> read_detections(const std::string& path, b
                                  fields[i] + "'");
     if (!std::isfinite(v[0]) || v[0] != std::floor(v[0]) || v[0] < 1)
       throw std::runtime_error(where + "frame: expected an integer >= 1, got '" + fields[0] + "'");
-    if (v[0] > last_frame)
-      throw std::runtime_error(where + "frame " + fields[0] + ": beyond " +
-                               (length_text.empty()
-                                    ? std::to_string(last_frame) + " frames, the most a run tracks"
-                                    : length_text));
+    if (v[0] > max_frame)
+      throw std::runtime_error(
+          where + "frame " + fields[0] + ": beyond " +
+          (length_text.empty() ? std::to_string(max_frame) + " frames, the most a run tracks" : length_text));
     static const char* kNames[] = {"x", "y", "w", "h", "score"};
     for (int i = 2; i < 7; ++i)
       if (!std::isfinite(v[size_t(i)]))

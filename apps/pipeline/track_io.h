@@ -124,11 +124,12 @@ inline constexpr int kMaxDetectionsPerFrame = 20000;
 /// kept, since it decides which detection starts which track id.
 /// Throws std::runtime_error "path: cannot open ..." or "path:line: reason" for: fewer than 7 columns, an
 /// empty or non-numeric field, a frame that is < 1 or not an integer, a NaN/inf box value or score,
-/// w <= 0 or h <= 0, a box beyond |x|, |y|, w, h <= 1e6 or below w, h >= 1e-3 pixels, (with_class) a missing, non-integer or negative class, a frame above `last_frame`
-/// (the sequence's length when the run knows it, else kMaxFrames; `length_text` says which, as in "beyond
-/// the sequence's 795 frames"), and more than kMaxDetectionsPerFrame rows of one frame.
+/// w <= 0 or h <= 0, a box beyond |x|, |y|, w, h <= 1e6 or below w, h >= 1e-3 pixels, (with_class) a missing,
+/// non-integer or negative class, a frame above `max_frame` (the sequence's length when the run knows it,
+/// else kMaxFrames; `length_text` says which, as in "beyond the sequence's 795 frames"), and more than
+/// kMaxDetectionsPerFrame rows of one frame.
 std::map<int, std::vector<tracker::Detection>> read_detections(const std::string& path, bool with_class,
-                                                               int last_frame = kMaxFrames,
+                                                               int max_frame = kMaxFrames,
                                                                const std::string& length_text = "");
 
 /// Largest frame number in `dets` (0 when empty).

@@ -139,7 +139,8 @@ void declare_track_options(cli::Parser& p, TrackOptions& o) {
       .no_default()
       .writes();
   p.option("--render", o.render, "OUT",
-           "draw boxes, ids, trails and depth: a .mp4/.avi/.mkv video or an image folder")
+           "draw boxes, ids, trails and depth: a .mp4/.avi/.mkv video or an image folder (written fresh: an "
+           "earlier render there is replaced, any other non-empty folder refused)")
       .no_default()
       .writes([](const std::string& v) {
         return is_video_path(v) ? cli::PathKind::kFile : cli::PathKind::kDirectory;

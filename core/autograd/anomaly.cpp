@@ -45,9 +45,8 @@ void check_anomaly(const char* pass, const std::string& op, const std::string& w
   if (bad.empty()) return;
   std::string from = "from finite inputs";
   for (size_t i = 0; i < inputs.size(); ++i)
-    if (!first_non_finite(inputs[i]).empty()) {
-      from = "but its input " + std::to_string(i) + " was already non-finite (" +
-             first_non_finite(inputs[i]) + ")";
+    if (const std::string in = first_non_finite(inputs[i]); !in.empty()) {
+      from = "but its input " + std::to_string(i) + " was already non-finite (" + in + ")";
       break;
     }
   throw std::runtime_error("[detect_anomaly] " + std::string(pass) + ": " + op +
