@@ -64,6 +64,7 @@ add_executable(depthmot_tests
   test_train_checkpoint.cpp
   test_run_log.cpp
   test_trainer.cpp
+  test_train_crash.cpp
   test_validation.cpp
 )
 target_link_libraries(depthmot_tests PRIVATE catch_main cli bench pipeline tracker_eval train tracker core nn depth Catch2::Catch2)

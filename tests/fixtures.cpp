@@ -1,10 +1,13 @@
 #include "fixtures.h"
 
 #include <fcntl.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <cerrno>
+#include <chrono>
+#include <csignal>
 #include <iterator>
 
 #include <fstream>
@@ -162,7 +165,8 @@ std::string TempDir::write(const std::string& name, const std::string& text) con
   return p.string();
 }
 
-ToolRun run_tool(const std::string& tool, const std::vector<std::string>& args) {
+ToolRun run_tool(const std::string& tool, const std::vector<std::string>& args,
+                 const ToolRunOptions& options) {
   const TempDir dir("tool");
   const std::string out_path = dir.file("out"), err_path = dir.file("err");
   const std::string exe = std::string(DEPTHMOT_BIN_DIR) + "/" + tool;
@@ -180,13 +184,37 @@ ToolRun run_tool(const std::string& tool, const std::vector<std::string>& args) 
     ::dup2(in, 0);
     ::dup2(out, 1);
     ::dup2(err, 2);
+    if (options.file_size_limit > 0) {
+      ::signal(SIGXFSZ, SIG_IGN);  // kept across exec
+      const rlimit limit{rlim_t(options.file_size_limit), rlim_t(options.file_size_limit)};
+      if (::setrlimit(RLIMIT_FSIZE, &limit) != 0) ::_exit(126);
+    }
     ::execv(exe.c_str(), argv.data());
     ::_exit(127);
   }
-  int status = 0;
-  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
-  }
   ToolRun r;
+  const auto start = std::chrono::steady_clock::now();
+  auto elapsed_ms = [&] {
+    return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  };
+  int status = 0;
+  bool sent = false;
+  if (options.kill_after_ms >= 0) {
+    for (pid_t w = 0; (w = ::waitpid(pid, &status, WNOHANG)) == 0 || (w < 0 && errno == EINTR);) {
+      if (w == 0 && elapsed_ms() >= options.kill_after_ms) {
+        sent = ::kill(pid, SIGKILL) == 0;
+        while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+        }
+        break;
+      }
+      ::usleep(500);
+    }
+  } else {
+    while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+    }
+  }
+  r.ms = elapsed_ms();
+  r.killed = sent && WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL;
   r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
   auto slurp = [](const std::string& path) {
     std::ifstream f(path, std::ios::binary);

@@ -56,10 +56,18 @@ void module_to_float64(nn::Module& m);
 struct ToolRun {
   int exit_code = -1;  // the process's exit status; 128 + N when killed by signal N
   std::string out, err;
+  bool killed = false;  // by ToolRunOptions::kill_after_ms
+  double ms = 0;        // wall time
+};
+
+struct ToolRunOptions {
+  double kill_after_ms = -1;     // >= 0: SIGKILL the tool this long after its start, if it still runs
+  uint64_t file_size_limit = 0;  // > 0: RLIMIT_FSIZE in bytes, SIGXFSZ ignored (a write past it: EFBIG)
 };
 
 /// Runs DEPTHMOT_BIN_DIR "/" tool with `args` (no shell: arguments are passed as they are), stdin from
 /// /dev/null, and returns its exit status and captured stdout / stderr.
-ToolRun run_tool(const std::string& tool, const std::vector<std::string>& args);
+ToolRun run_tool(const std::string& tool, const std::vector<std::string>& args,
+                 const ToolRunOptions& options = {});
 
 }  // namespace depthmot::testing

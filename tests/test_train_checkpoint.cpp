@@ -1,5 +1,8 @@
+#include <unistd.h>
 #include <catch2/catch.hpp>
+
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <string>
 
@@ -102,4 +105,54 @@ TEST_CASE("training checkpoints: a mismatched pair and a wrong model are refused
                     Contains("last.safetensors") && Contains("conv.weight"));
   CHECK_THROWS_WITH(train::load_train_checkpoint(d.path.string(), "missing", b),
                     Contains("missing.safetensors"));
+}
+
+TEST_CASE("training checkpoints: a save interrupted at any point leaves a pair that loads", "[train-ckpt]") {
+  testing::TempDir d("ckpt_crash");
+  const std::string dir = d.file("run"), other = d.file("other");
+  Tiny a;
+  auto save_at = [&](const std::string& where, int64_t step) {
+    train::TrainState s;
+    s.step = step;
+    s.rng = core::Generator(1).state();
+    train::save_train_checkpoint(where, "last", a, "tiny", s);
+  };
+  auto loaded_step = [&] {
+    Tiny b;
+    return train::load_train_checkpoint(dir, "last", b).step;
+  };
+  const std::string state = train::train_state_path(dir, "last"),
+                    prev = train::previous_train_state_path(dir, "last"),
+                    weights = train::weights_path(dir, "last");
+  const auto over = fs::copy_options::overwrite_existing;
+  save_at(dir, 1);
+  save_at(other, 2);  // the files a save of step 2 writes
+  CHECK_FALSE(fs::exists(prev));
+  // The save of step 2 keeps the state of step 1 first...
+  fs::rename(state, prev);
+  CHECK(loaded_step() == 1);
+  // ... then writes its state ...
+  fs::copy_file(train::train_state_path(other, "last"), state, over);
+  CHECK(loaded_step() == 1);
+  // ... and a later save from here completes, dropping the kept state.
+  save_at(dir, 3);
+  CHECK(loaded_step() == 3);
+  CHECK_FALSE(fs::exists(prev));
+  // Killed after its weights but before dropping the kept state: the new pair.
+  fs::copy_file(state, prev, over);
+  save_at(other, 4);
+  fs::copy_file(train::train_state_path(other, "last"), state, over);
+  fs::copy_file(train::weights_path(other, "last"), weights, over);
+  CHECK(loaded_step() == 4);
+  save_at(dir, 5);
+  CHECK(loaded_step() == 5);
+
+  // The temporaries of a process that is gone are removed by the next save; a live one's stay.
+  const std::string dead = d.file("run/.last.tmp.999999999.0.safetensors");
+  const std::string live = d.file("run/.last.train.tmp." + std::to_string(::getpid()) + ".7.safetensors");
+  for (const std::string& f : {dead, live}) std::ofstream(f) << "partial";
+  save_at(dir, 6);
+  CHECK_FALSE(fs::exists(dead));
+  CHECK(fs::exists(live));
+  fs::remove(live);
 }

@@ -10,9 +10,12 @@
 //                                 tensors outside the model, e.g. the uncertainty weights s_det / s_depth),
 //                                 metadata {"epoch", "step", "batch_in_epoch", "best_metric",
 //                                 "train_minutes", "rng", "config", "run_token"}.
-// Both are written atomically (temporary + fsync + rename), the training state first: a crash leaves the
-// previous pair or a new training state beside the previous weights, which the shared run_token exposes
-// (load_train_checkpoint refuses a mismatched pair).
+// Both are written atomically (temporary + fsync + rename), the training state first, and the previous
+// training state is kept as <name>.prev.train.safetensors until the new weights are in place. A crash at any
+// moment therefore leaves a complete pair: the new one, or the previous weights beside the previous training
+// state (the shared run_token says which). load_train_checkpoint takes the complete pair, and refuses files
+// that match no training state. A failed save (disk full) puts the previous training state back, and a save
+// removes the temporaries that killed processes left beside its files.
 #include <cstdint>
 #include <limits>
 #include <map>
@@ -37,18 +40,21 @@ struct TrainState {
 };
 
 /// Writes <dir>/<name>.safetensors and <dir>/<name>.train.safetensors (see the header comment), creating
-/// `dir`. Throws std::runtime_error naming the file on a failed write (the previous files stay intact).
+/// `dir`. Throws std::runtime_error naming the file and the reason on a failed write; the previous pair
+/// stays in place and loadable.
 void save_train_checkpoint(const std::string& dir, const std::string& name, const nn::Module& model,
                            const std::string& arch, const TrainState& state);
 
 /// Loads the pair written by save_train_checkpoint: the weights into `model` strictly (a mismatch throws
-/// std::runtime_error listing missing / unexpected / wrong-shape keys) and returns the training state.
-/// Throws std::runtime_error naming the file when one is missing or unreadable, or when the two files
-/// come from different saves.
+/// std::runtime_error listing missing / unexpected / wrong-shape keys) and returns the training state of
+/// the same save (<name>.train.safetensors, or <name>.prev.train.safetensors after a save that a crash
+/// interrupted). Throws std::runtime_error naming the file when one is missing or unreadable, or when no
+/// training state comes from the save that wrote the weights.
 TrainState load_train_checkpoint(const std::string& dir, const std::string& name, nn::Module& model);
 
 /// Paths of the pair.
 std::string weights_path(const std::string& dir, const std::string& name);
 std::string train_state_path(const std::string& dir, const std::string& name);
+std::string previous_train_state_path(const std::string& dir, const std::string& name);
 
 }  // namespace depthmot::train

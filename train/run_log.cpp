@@ -134,6 +134,14 @@ EventWriter::EventWriter(const std::string& dir, EventWriterOptions options) : o
   put_double(event, 1, unix_time_now());
   put_bytes(event, 3, "brain.Event:2");
   write_record(event);
+  if (options_.purge_from_step >= 0) {
+    std::string session_log, start;
+    put_int64(session_log, 1, 1);  // status START
+    put_double(start, 1, unix_time_now());
+    put_int64(start, 2, options_.purge_from_step);
+    put_bytes(start, 7, session_log);
+    write_record(start);
+  }
   flush();
 }
 
@@ -211,11 +219,19 @@ CsvLog::CsvLog(const std::string& path, std::vector<std::string> columns, CsvLog
       throw std::runtime_error(path_ + ": cannot append, its header '" + found + "' differs from '" + header +
                                "' (use another file, or append = false to overwrite)");
     // A crash mid-row leaves a line without its '\n': cut it so the next row starts a line of its own. A
-    // header without its '\n' is written again.
-    const size_t keep = existing.rfind('\n') + 1;  // 0 when there is no complete line
+    // header without its '\n' is written again. Rows past keep_until go as well.
+    size_t keep = existing.rfind('\n') + 1;  // 0 when there is no complete line
+    for (size_t at = eol == std::string::npos ? keep : eol + 1; at < keep;) {
+      const size_t end = existing.find('\n', at);
+      if (std::strtod(existing.c_str() + at, nullptr) > options_.keep_until) {
+        keep = at;
+        break;
+      }
+      at = end + 1;
+    }
     if (keep > 0 && keep < existing.size()) {
       fs::resize_file(p, keep, ec);
-      if (ec) throw std::runtime_error(path_ + ": cannot cut a partial last line (" + ec.message() + ")");
+      if (ec) throw std::runtime_error(path_ + ": cannot shorten the log (" + ec.message() + ")");
     }
     resume = keep > 0;
   }

@@ -7,7 +7,9 @@
 // with masked_crc32c(x) = ((c >> 15) | (c << 17)) + 0xa282ead8, c = CRC-32C (Castagnoli) of x, all
 // integers little-endian. Each data is one protobuf Event, encoded by hand with the field numbers of
 // tensorflow/core/util/event.proto and tensorflow/core/framework/summary.proto:
-//   Event         { double wall_time = 1; int64 step = 2; string file_version = 3; Summary summary = 5; }
+//   Event         { double wall_time = 1; int64 step = 2; string file_version = 3; Summary summary = 5;
+//                   SessionLog session_log = 7; }
+//   SessionLog    { SessionStatus status = 1; }  (START = 1)
 //   Summary       { repeated Value value = 1; }
 //   Summary.Value { string tag = 1; float simple_value = 2; }
 // The first record is Event{wall_time, file_version = "brain.Event:2"}; every add_scalar / add_scalars
@@ -18,6 +20,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
+#include <limits>
 #include <memory>
 #include <string>
 #include <utility>
@@ -42,6 +45,10 @@ struct FileCloser {
 struct EventWriterOptions {
   /// Flush to the OS after every this many add_scalar / add_scalars calls (1 = each call).
   int flush_every = 1;
+  /// >= 0: a resumed run's first step. The file then starts with Event{step, session_log{status: START}},
+  /// which makes TensorBoard drop the events of earlier files at this step and later (the steps a crashed
+  /// run logged after its last checkpoint), as PyTorch's SummaryWriter(purge_step=...).
+  int64_t purge_from_step = -1;
 };
 
 /// Appends scalar summaries to a fresh TensorBoard event file in `dir` (created when missing). The file
@@ -77,6 +84,9 @@ struct CsvLogOptions {
   bool append = true;
   /// Flush to the OS after every this many rows.
   int flush_every = 1;
+  /// With append: rows from the first one whose first column (the step) exceeds this on are cut off (the
+  /// steps a crashed run logged after the checkpoint it resumes from).
+  double keep_until = std::numeric_limits<double>::infinity();
 };
 
 /// A CSV step log, append-only and flushed per row by default so a crashed run keeps what it logged. On

@@ -68,10 +68,11 @@ std::string describe_terms(const ObjectiveTerms& t) {
 // the first validation), the TensorBoard scalars val/<name> and OUT/val_curves.png over training minutes.
 class Validation {
  public:
-  Validation(const std::string& out, bool resumed)
+  // A resumed run (resumed_step >= 0) keeps the rows up to that step.
+  Validation(const std::string& out, int64_t resumed_step)
       : csv_path_((fs::path(out) / "val.csv").string()),
         png_((fs::path(out) / "val_curves.png").string()),
-        resumed_(resumed) {}
+        resumed_step_(resumed_step) {}
 
   void add(int64_t step, int64_t epoch, double minutes, const std::vector<std::pair<std::string, double>>& v,
            EventWriter& events) {
@@ -80,11 +81,11 @@ class Validation {
     if (!csv_) {
       std::vector<std::string> cols = {"step", "epoch", "train_minutes"};
       cols.insert(cols.end(), names.begin(), names.end());
-      const bool append = resumed_ && fs::exists(csv_path_);
+      const bool append = resumed_step_ >= 0 && fs::exists(csv_path_);
+      csv_.emplace(csv_path_, cols, CsvLogOptions{.append = append, .keep_until = double(resumed_step_)});
       if (append) curves_ = read_csv_series(csv_path_, "train_minutes", names);
       curves_.resize(names.size());
       for (size_t k = 0; k < names.size(); ++k) curves_[k].name = names[k], curves_[k].panel = int(k);
-      csv_.emplace(csv_path_, cols, CsvLogOptions{.append = append});
     }
     std::vector<double> row = {double(step), double(epoch), minutes};
     std::vector<std::pair<std::string, double>> scalars;
@@ -103,7 +104,7 @@ class Validation {
 
  private:
   std::string csv_path_, png_;
-  bool resumed_;
+  int64_t resumed_step_;
   std::optional<CsvLog> csv_;
   std::vector<Series> curves_;
 };
@@ -261,7 +262,11 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
     }
     gen.set_state(state.rng);
     state.config = o.config_json;
+    std::fprintf(stderr, "depthmot-train: resuming %s at step %lld (epoch %lld, batch %lld)\n",
+                 o.resume.c_str(), static_cast<long long>(state.step),
+                 static_cast<long long>(state.epoch + 1), static_cast<long long>(state.batch_in_epoch));
   }
+  const bool resumed = !o.resume.empty();
   ObjectiveOptions objective = o.objective;
   objective.depth_loss.gen = &gen;
 
@@ -270,8 +275,10 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
     core::io::write_file_atomic((fs::path(o.out) / "config.json").string(), o.config_json + "\n");
   const std::string csv_path = (fs::path(o.out) / "log.csv").string();
   const std::vector<std::string> cols = trainer_log_columns();
-  CsvLog csv(csv_path, cols, {.append = !o.resume.empty()});
-  EventWriter events((fs::path(o.out) / "tensorboard").string());
+  // A resumed run drops what a crashed one logged after its checkpoint.
+  CsvLog csv(csv_path, cols, {.append = resumed, .keep_until = double(state.step)});
+  EventWriter events((fs::path(o.out) / "tensorboard").string(),
+                     {.purge_from_step = resumed ? state.step + 1 : -1});
   // The curves: columns of the step log by panel; a resumed run redraws its whole history.
   const std::vector<std::pair<std::string, int>> curve_panels = {
       {"total", 0}, {"hm", 1}, {"wh", 1}, {"reg", 1}, {"photometric", 2}, {"smoothness", 2}, {"lr", 3}};
@@ -282,7 +289,7 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
     curve_cols.push_back(size_t(std::find(cols.begin(), cols.end(), name) - cols.begin()));
   }
   std::vector<Series> curves(curve_panels.size());
-  if (!o.resume.empty()) curves = read_csv_series(csv_path, "step", curve_names);
+  if (resumed) curves = read_csv_series(csv_path, "step", curve_names);
   for (size_t k = 0; k < curves.size(); ++k)
     curves[k].name = curve_names[k], curves[k].panel = curve_panels[k].second;
   // Training time excludes validation; a resumed run continues the count of the one it resumes.
@@ -316,7 +323,7 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
                         false);
   int64_t done_here = 0;
   bool ended = false;
-  Validation val(o.out, !o.resume.empty());
+  Validation val(o.out, resumed ? state.step : -1);
   int64_t validated_step = -1;
   // Scores checkpoints/last, just written at (epoch, batch); a better score keeps it as best and rewrites
   // last so that a resumed run knows the best score.

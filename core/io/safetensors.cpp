@@ -196,48 +196,75 @@ bool pread_all(int fd, void* buf, size_t n, uint64_t offset, const std::string& 
   return true;
 }
 
+// The header of an open file: its JSON object, and the sizes the data section is checked against.
+struct Header {
+  JsonValue root;
+  uint64_t file_size = 0, header_len = 0;
+};
+
+Header read_header(int fd, const std::string& path) {
+  struct stat st;
+  if (::fstat(fd, &st) != 0) fail_load(path, "stat failed: " + errno_text());
+  if (!S_ISREG(st.st_mode)) fail_load(path, "not a regular file");
+  Header h;
+  h.file_size = uint64_t(st.st_size);
+  if (h.file_size < 8)
+    fail_load(path, "truncated file: " + std::to_string(h.file_size) +
+                        " bytes, expected at least the 8-byte header length");
+  if (!pread_all(fd, &h.header_len, 8, 0, path)) fail_load(path, "truncated file while reading");
+  if (h.header_len > h.file_size - 8)
+    fail_load(path, "header length " + std::to_string(h.header_len) + " runs past the end of the file (" +
+                        std::to_string(h.file_size - 8) + " bytes follow the length field)");
+  std::string header(size_t(h.header_len), '\0');
+  if (!pread_all(fd, header.data(), header.size(), 8, path)) fail_load(path, "truncated file while reading");
+  try {
+    h.root = parse_json(header, kMaxJsonDepth);
+  } catch (const JsonError& e) {
+    fail_load(path, "malformed JSON header at byte " + std::to_string(e.offset()) + ": " + e.what());
+  }
+  if (h.root.kind != JsonValue::Kind::Object) fail_load(path, "the header must be a JSON object");
+  return h;
+}
+
+void read_metadata(const JsonValue& value, const std::string& path, std::map<std::string, std::string>* out) {
+  if (value.kind != JsonValue::Kind::Object) fail_load(path, "__metadata__ must be an object of strings");
+  for (const auto& [key, v] : value.members) {
+    if (v.kind != JsonValue::Kind::String)
+      fail_load(path, "__metadata__ must be an object of strings, but \"" + key + "\" is not a string");
+    if (out) (*out)[key] = v.text;
+  }
+}
+
+Fd open_for_load(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) throw std::runtime_error("[load_safetensors] cannot open '" + path + "': " + errno_text());
+  return Fd(fd);
+}
+
 }  // namespace
+
+std::map<std::string, std::string> load_safetensors_metadata(const std::string& path) {
+  const Fd fd = open_for_load(path);
+  const Header h = read_header(fd.get(), path);
+  std::map<std::string, std::string> metadata;
+  for (const auto& [name, value] : h.root.members)
+    if (name == "__metadata__") read_metadata(value, path, &metadata);
+  return metadata;
+}
 
 std::map<std::string, Tensor> load_safetensors(const std::string& path,
                                                std::map<std::string, std::string>* metadata) {
   if (metadata) metadata->clear();
-  Fd fd(::open(path.c_str(), O_RDONLY | O_CLOEXEC));
-  if (fd.get() < 0)
-    throw std::runtime_error("[load_safetensors] cannot open '" + path + "': " + errno_text());
-  struct stat st;
-  if (::fstat(fd.get(), &st) != 0) fail_load(path, "stat failed: " + errno_text());
-  if (!S_ISREG(st.st_mode)) fail_load(path, "not a regular file");
-  const uint64_t file_size = uint64_t(st.st_size);
-  if (file_size < 8)
-    fail_load(path, "truncated file: " + std::to_string(file_size) +
-                        " bytes, expected at least the 8-byte header length");
-  uint64_t header_len = 0;
-  if (!pread_all(fd.get(), &header_len, 8, 0, path)) fail_load(path, "truncated file while reading");
-  if (header_len > file_size - 8)
-    fail_load(path, "header length " + std::to_string(header_len) + " runs past the end of the file (" +
-                        std::to_string(file_size - 8) + " bytes follow the length field)");
-  std::string header(size_t(header_len), '\0');
-  if (!pread_all(fd.get(), header.data(), header.size(), 8, path))
-    fail_load(path, "truncated file while reading");
-  JsonValue root;
-  try {
-    root = parse_json(header, kMaxJsonDepth);
-  } catch (const JsonError& e) {
-    fail_load(path, "malformed JSON header at byte " + std::to_string(e.offset()) + ": " + e.what());
-  }
-  if (root.kind != JsonValue::Kind::Object) fail_load(path, "the header must be a JSON object");
-
+  const Fd fd = open_for_load(path);
+  const Header h = read_header(fd.get(), path);
+  const JsonValue& root = h.root;
+  const uint64_t file_size = h.file_size, header_len = h.header_len;
   const uint64_t data_start = 8 + header_len;
   const int64_t data_size = int64_t(file_size - data_start);
   std::vector<Entry> entries;
   for (const auto& [name, value] : root.members) {
     if (name == "__metadata__") {
-      if (value.kind != JsonValue::Kind::Object) fail_load(path, "__metadata__ must be an object of strings");
-      for (const auto& [key, v] : value.members) {
-        if (v.kind != JsonValue::Kind::String)
-          fail_load(path, "__metadata__ must be an object of strings, but \"" + key + "\" is not a string");
-        if (metadata) (*metadata)[key] = v.text;
-      }
+      read_metadata(value, path, metadata);
       continue;
     }
     Entry e = parse_entry(name, value, path);

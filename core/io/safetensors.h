@@ -31,6 +31,10 @@ namespace depthmot::core::io {
 std::map<std::string, Tensor> load_safetensors(const std::string& path,
                                                std::map<std::string, std::string>* metadata = nullptr);
 
+/// Reads only the header of the safetensors file at `path` and returns its "__metadata__" (empty when it
+/// has none), with load_safetensors' checks of the header and its errors.
+std::map<std::string, std::string> load_safetensors_metadata(const std::string& path);
+
 /// Writes `tensors` (in key order; views and non-contiguous tensors are written as their contiguous
 /// values, the autograd graph is ignored) and `metadata` to `path`, atomically: the bytes go to a
 /// temporary file in the same directory, which is fsync'ed and renamed over `path`, so `path` holds
