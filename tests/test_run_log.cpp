@@ -217,6 +217,30 @@ TEST_CASE("EventWriter: records, CRCs and protobuf fields read back", "[train-lo
   }
 }
 
+TEST_CASE("EventWriter: a resumed run's file starts with SessionLog START at its first step", "[train-log]") {
+  depthmot::testing::TempDir tmp("run_log_purge");
+  std::string path;
+  {
+    EventWriterOptions o;
+    o.purge_from_step = 41;
+    EventWriter w(tmp.path.string(), o);
+    w.add_scalar("loss", 0.5, 41);
+    path = w.path();
+  }
+  const auto records = read_records(path);
+  REQUIRE(records.size() == 3);
+  // Event{wall_time = 1, step = 2, session_log = 7 {status = 1: START}}, as TensorBoard purges by.
+  const auto fields = parse_message(records[1]);
+  REQUIRE(fields.size() == 3);
+  CHECK((fields[0].number == 1 && fields[0].wire == 1));
+  CHECK((fields[1].number == 2 && fields[1].varint == 41));
+  CHECK((fields[2].number == 7 && fields[2].wire == 2));
+  const auto session_log = parse_message(fields[2].bytes);
+  REQUIRE(session_log.size() == 1);
+  CHECK((session_log[0].number == 1 && session_log[0].varint == 1));
+  CHECK(decode_scalar_event(records[2]).step == 41);
+}
+
 TEST_CASE("EventWriter: flush_every keeps records in the buffer until due", "[train-log]") {
   depthmot::testing::TempDir tmp("run_log_flush");
   EventWriter w(tmp.path.string(), {.flush_every = 3});
@@ -256,6 +280,16 @@ TEST_CASE("CsvLog: header once, rows flushed, resume appends, header mismatch is
       log.row({2, 0.25, 1});
     }
     CHECK(read_bytes(path) == "step,loss,lr\n0,0.333333333,0.0001\n1,0.123456789,nan\n2,0.25,1\n");
+  }
+  SECTION("resume at a step cuts the rows logged after it, and a partial line") {
+    std::ofstream(path, std::ios::app) << "2,0.5,1\n3,0.";
+    {
+      CsvLogOptions at_step;
+      at_step.keep_until = 1;
+      CsvLog log(path, {"step", "loss", "lr"}, at_step);
+      log.row({2, 0.75, 1});
+    }
+    CHECK(read_bytes(path) == "step,loss,lr\n0,0.333333333,0.0001\n1,0.123456789,nan\n2,0.75,1\n");
   }
   SECTION("a different header is a clear error, the file untouched") {
     const std::string before = read_bytes(path);
