@@ -199,9 +199,12 @@ ToolRun run_tool(const std::string& tool, const std::vector<std::string>& args,
   };
   int status = 0;
   bool sent = false;
-  if (options.kill_after_ms >= 0) {
+  if (options.kill_after_ms >= 0 || options.kill_when) {
+    double kill_at = options.kill_after_ms >= 0 ? options.kill_after_ms : INFINITY;
     for (pid_t w = 0; (w = ::waitpid(pid, &status, WNOHANG)) == 0 || (w < 0 && errno == EINTR);) {
-      if (w == 0 && elapsed_ms() >= options.kill_after_ms) {
+      if (w == 0 && options.kill_when && kill_at == INFINITY && options.kill_when())
+        kill_at = elapsed_ms() + options.kill_delay_ms;
+      if (w == 0 && elapsed_ms() >= kill_at) {
         sent = ::kill(pid, SIGKILL) == 0;
         while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
         }

@@ -7,6 +7,7 @@
 // integer parameters are an int64 tensor `c0.params` whose layout the test documents.
 
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <string>
 #include <vector>
@@ -61,7 +62,11 @@ struct ToolRun {
 };
 
 struct ToolRunOptions {
-  double kill_after_ms = -1;     // >= 0: SIGKILL the tool this long after its start, if it still runs
+  double kill_after_ms = -1;  // >= 0: SIGKILL the tool this long after its start, if it still runs
+  // Polled every half millisecond while the tool runs: once it returns true, SIGKILL the tool
+  // kill_delay_ms later.
+  std::function<bool()> kill_when;
+  double kill_delay_ms = 0;
   uint64_t file_size_limit = 0;  // > 0: RLIMIT_FSIZE in bytes, SIGXFSZ ignored (a write past it: EFBIG)
 };
 

@@ -79,12 +79,6 @@ bool interrupted_save(const std::string& dir) {
   return false;
 }
 
-std::vector<std::string> steps_column(const std::string& csv) {
-  std::vector<std::string> steps;
-  for (const std::string& line : testing::lines_of(csv)) steps.push_back(line.substr(0, line.find(',')));
-  return steps;
-}
-
 }  // namespace
 
 TEST_CASE(
@@ -98,12 +92,40 @@ TEST_CASE(
   INFO(ref.err);
   REQUIRE(ref.exit_code == 0);
   const std::string ref_dir = d.file("ref/checkpoints"), dir = d.file("run/checkpoints");
+  const std::vector<std::string> ref_log = testing::lines_of(d.file("ref/log.csv"));
 
-  // Kill moments uniform over the first half of an uninterrupted run's time: start-up, steps and saves.
+  // A run that ends is compared with the uninterrupted one: weights, training state and step log.
+  auto check_against_reference = [&] {
+    std::map<std::string, std::string> ref_meta, run_meta;
+    CHECK(same_tensors(load(train::weights_path(dir, "last"), &run_meta),
+                       load(train::weights_path(ref_dir, "last"), &ref_meta)));
+    CHECK(run_meta.at("step") == ref_meta.at("step"));
+    CHECK(same_tensors(load(train::train_state_path(dir, "last")),
+                       load(train::train_state_path(ref_dir, "last"))));
+    // Nothing is left behind: no kept state, no temporaries of the killed processes.
+    for (const auto& e : fs::directory_iterator(dir)) {
+      const std::string f = e.path().filename().string();
+      CHECK((f == "last.safetensors" || f == "last.train.safetensors"));
+    }
+    // Each step logged once, in order, with the uninterrupted run's values: step, epoch, total, hm, wh,
+    // reg (the columns before the timing ones).
+    const std::vector<std::string> run_log = testing::lines_of(d.file("run/log.csv"));
+    REQUIRE(run_log.size() == ref_log.size());
+    auto head = [](const std::string& l) {
+      size_t at = 0;
+      for (int c = 0; c < 6; ++c) at = l.find(',', at) + 1;
+      return l.substr(0, at);
+    };
+    for (size_t i = 0; i < ref_log.size(); ++i) CHECK(head(run_log[i]) == head(ref_log[i]));
+  };
+
+  // Half the kills fall at a moment uniform over the first half of an uninterrupted run's time (start-up,
+  // steps, saves), the other half a few milliseconds into one of the process's first saves, the moment
+  // that matters most. A run that ends before its kill is compared, and the next kills go to a fresh run.
   std::mt19937_64 rng(20261224);
-  std::uniform_real_distribution<double> moment(0, 0.5 * ref.ms);
-  int kills = 0, mid_save = 0, resumes = 0;
-  for (int run = 0; run < 100; ++run) {
+  std::uniform_real_distribution<double> moment(0, 0.5 * ref.ms), into_save(0, 40);
+  int kills = 0, mid_save = 0, resumes = 0, finished = 0;
+  for (int run = 0; run < 200; ++run) {
     std::vector<std::string> args = train_args(data, d.file("run"));
     const bool resume = fs::exists(train::weights_path(dir, "last"));
     const int64_t expected = resume ? complete_step(dir) : -1;
@@ -112,9 +134,21 @@ TEST_CASE(
       args.insert(args.end(), {"--resume", d.file("run")});
     }
     testing::ToolRunOptions opt;
-    if (kills < 20) opt.kill_after_ms = moment(rng);
+    if (kills < 20 && kills % 2 == 0) {
+      opt.kill_after_ms = moment(rng);
+    } else if (kills < 20) {
+      // Into this process's first, second, third or fourth save (the starts of saves counted).
+      const int nth = std::uniform_int_distribution<int>(1, 4)(rng);
+      opt.kill_when = [&, nth, saves = 0, saving = false]() mutable {
+        const bool now = fs::exists(dir) && interrupted_save(dir);
+        saves += now && !saving;
+        saving = now;
+        return saves >= nth;
+      };
+      opt.kill_delay_ms = into_save(rng);
+    }
     const testing::ToolRun r = testing::run_tool("depthmot-train", args, opt);
-    INFO("run " << run << ", kill after " << opt.kill_after_ms << " ms: " << r.err);
+    INFO("run " << run << ": " << r.err);
     // A resume names the step it continues from, which is the last complete checkpoint's.
     if (r.err.find("resuming") != std::string::npos) {
       ++resumes;
@@ -126,38 +160,16 @@ TEST_CASE(
       continue;
     }
     REQUIRE(r.exit_code == 0);
+    ++finished;
+    check_against_reference();
     if (kills >= 20) break;
+    fs::remove_all(d.file("run"));
   }
-  INFO(kills << " kills, " << mid_save << " of them during a save, " << resumes << " resumes reported");
+  INFO(kills << " kills, " << mid_save << " of them during a save, " << resumes << " resumes, " << finished
+             << " runs to the end");
   REQUIRE(kills == 20);
-  CHECK(mid_save >= 1);  // the hard moments were hit
-  CHECK(resumes >= 1);
-
-  std::map<std::string, std::string> ref_meta, run_meta;
-  CHECK(same_tensors(load(train::weights_path(dir, "last"), &run_meta),
-                     load(train::weights_path(ref_dir, "last"), &ref_meta)));
-  CHECK(run_meta.at("step") == ref_meta.at("step"));
-  CHECK(same_tensors(load(train::train_state_path(dir, "last")),
-                     load(train::train_state_path(ref_dir, "last"))));
-  // Nothing is left behind: no kept state, no temporaries of the killed processes.
-  for (const auto& e : fs::directory_iterator(dir)) {
-    const std::string f = e.path().filename().string();
-    CHECK((f == "last.safetensors" || f == "last.train.safetensors"));
-  }
-  // The step log holds each step once, in order, with the uninterrupted run's values.
-  const std::vector<std::string> ref_log = testing::lines_of(d.file("ref/log.csv"));
-  const std::vector<std::string> run_log = testing::lines_of(d.file("run/log.csv"));
-  CHECK(steps_column(d.file("run/log.csv")) == steps_column(d.file("ref/log.csv")));
-  REQUIRE(run_log.size() == ref_log.size());
-  for (size_t i = 1; i < ref_log.size(); ++i) {
-    // step, epoch, total, hm, wh, reg: the columns before the timing ones.
-    auto head = [](const std::string& l) {
-      size_t at = 0;
-      for (int c = 0; c < 6; ++c) at = l.find(',', at) + 1;
-      return l.substr(0, at);
-    };
-    CHECK(head(run_log[i]) == head(ref_log[i]));
-  }
+  CHECK(mid_save >= 5);  // the hard moments were hit
+  CHECK(resumes >= 10);
 }
 
 TEST_CASE(
