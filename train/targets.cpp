@@ -12,7 +12,11 @@
 
 // GCC contracts a * b + c into an FMA by default in C++ (even with -std=c++20), which changes the last bit
 // of gaussian_radius (and so, at integer boundaries, the radius) compared with numpy.
+#if defined(__clang__)
+#pragma clang fp contract(off)  // clang contracts within an expression by default, and has no GCC optimize
+#else
 #pragma GCC optimize("fp-contract=off")
+#endif
 
 namespace depthmot::train {
 

@@ -14,6 +14,9 @@ namespace depthmot::core::io {
 
 struct JsonValue {
   enum class Kind { Null, Bool, Number, String, Array, Object };
+  // Defined below the class: clang with libstdc++ cannot instantiate std::pair<std::string, JsonValue>
+  // (members) for an implicit default constructor while JsonValue is still incomplete.
+  JsonValue() noexcept;
   Kind kind = Kind::Null;
   bool boolean = false;
   std::string text;  // a string's value, or a number's literal
@@ -21,6 +24,8 @@ struct JsonValue {
   std::vector<std::pair<std::string, JsonValue>> members;  // in file order
   size_t offset = 0;                                       // byte offset of the value in the text
 };
+
+inline JsonValue::JsonValue() noexcept = default;
 
 /// A syntax error: what() says what was expected, offset() where (a byte offset into the text).
 class JsonError : public std::runtime_error {
