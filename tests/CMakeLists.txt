@@ -72,7 +72,9 @@ target_compile_definitions(depthmot_tests PRIVATE DEPTHMOT_FIXTURE_DIR="${CMAKE_
 # Some tests run the tools themselves (exit codes, --help, end-to-end golden cases).
 add_dependencies(depthmot_tests depthmot-selfcheck depthmot-inspect depthmot-infer depthmot-track depthmot-eval
                  depthmot-bench depthmot-synth depthmot-train)
-catch_discover_tests(depthmot_tests)
+# --warn NoTests: a test whose name ctest cannot pass back to Catch (a ';' in it splits the name) fails instead
+# of running nothing and passing.
+catch_discover_tests(depthmot_tests EXTRA_ARGS --warn NoTests)
 
 add_test(NAME gradcheck_coverage
          COMMAND ${CMAKE_COMMAND} -DTEST_EXE=$<TARGET_FILE:depthmot_tests> -P ${CMAKE_CURRENT_SOURCE_DIR}/gradcheck_coverage.cmake)

@@ -287,7 +287,7 @@ TEST_CASE("cli: choices map names to values", "[cli]") {
   CHECK(format == "visdrone");
 }
 
-TEST_CASE("cli: flags store a constant; several flags may share a variable; the last one wins", "[cli]") {
+TEST_CASE("cli: flags store a constant, several flags may share a variable, the last one wins", "[cli]") {
   bool quiet = false, kf_quirk = true;
   int letterbox = -1;
   cli::Parser p("demo", "");

@@ -234,7 +234,7 @@ TEST_CASE("dataset images of any extension, frame numbers from digits, .png trip
   CHECK(s.boxes.size() == 1);
 }
 
-TEST_CASE("dataset errors name the file and line; skip_bad counts them", "[dataset]") {
+TEST_CASE("dataset errors name the file and line, skip_bad counts them", "[dataset]") {
   testing::TempDir dir("ds_errors");
   const std::vector<std::pair<std::string, std::string>> bad_rows = {
       {"1,1,1,1,x,4,1,1,0,0", "non-numeric"},           {"1,1,1,1,4,4,1,1", "columns"},

@@ -216,7 +216,7 @@ TEST_CASE("map_to_image: CenterNet affine, exact letterbox and plain-resize inve
   }
 }
 
-TEST_CASE("map_to_image: the letterbox inverse undoes the letterbox; the affine distorts plain resizes",
+TEST_CASE("map_to_image: the letterbox inverse undoes the letterbox, the affine distorts plain resizes",
           "[decode]") {
   // 1920x1080 letterboxed into 1088x608: r = 608 / 1080, new size 1081x608, left pad round(3.5 - 0.1) = 3.
   const double r = 608.0 / 1080.0;
@@ -402,7 +402,7 @@ TEST_CASE("mot_decode on a hand-made grid: plateaus survive NMS, K is clamped, c
   CHECK(std::min(g[0].x1, g[1].x1) == 0.5);
 }
 
-TEST_CASE("filter_by_score and split_by_score are strict at their thresholds; group_by_class is stable",
+TEST_CASE("filter_by_score and split_by_score are strict at their thresholds, group_by_class is stable",
           "[decode]") {
   std::vector<RawDetection> d = {{0, 0, 1, 1, 0.9, 1}, {0, 0, 2, 2, 0.4, 0}, {0, 0, 3, 3, 0.1, 1},
                                  {0, 0, 4, 4, 0.7, 0}, {0, 0, 5, 5, 0.2, 1}, {0, 0, 6, 6, 0.05, 0}};

@@ -523,7 +523,7 @@ TEST_CASE("elementwise: arithmetic fast paths equal per-element float arithmetic
   }
 }
 
-TEST_CASE("elementwise: int64 clamp with one bound; abs of -0 is +0", "[elementwise]") {
+TEST_CASE("elementwise: int64 clamp with one bound, abs of -0 is +0", "[elementwise]") {
   REQUIRE(!std::signbit(abs(from_vector<float>({-0.0f})).item()));
   REQUIRE(abs(from_vector<int64_t>({-3, 0, 4})).to_vector<int64_t>() == std::vector<int64_t>{3, 0, 4});
   REQUIRE(clamp(arange(5), 1.0, std::nullopt).to_vector<int64_t>() == std::vector<int64_t>{1, 1, 2, 3, 4});

@@ -167,7 +167,7 @@ TEST_CASE("optim: Adam's first step moves every coordinate by lr against the gra
   REQUIRE(state.at("param_groups.0.lr").item() == 0.1);
 }
 
-TEST_CASE("optim: SGD's momentum buffer starts as the gradient; plain SGD keeps no state", "[optim]") {
+TEST_CASE("optim: SGD's momentum buffer starts as the gradient, plain SGD keeps no state", "[optim]") {
   Tensor w = core::from_vector<double>({1.0, 2.0}).set_requires_grad();
   train::SGD sgd({{"w", {w}, 0.5}}, {0.9, 0.5, false});
   w.set_grad(core::from_vector<double>({1.0, -1.0}));

@@ -494,7 +494,7 @@ TEST_CASE("fixtures: load_fixture, fixture_tensor and require_close", "[safetens
   require_close(inf, inf, 0.0, 0.0);
 }
 
-TEST_CASE("parse_json keeps values, member order and offsets; json_line_column counts from 1",
+TEST_CASE("parse_json keeps values, member order and offsets, json_line_column counts from 1",
           "[safetensors]") {
   using depthmot::core::io::JsonValue;
   const std::string text = "{\"b\": [1, -2.5e3, true, null],\n \"a\": \"x\\u00e9\\ud83d\\ude00\"}";

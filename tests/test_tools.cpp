@@ -99,7 +99,7 @@ TEST_CASE("every tool: a bad value is a usage error naming the option, the value
       "depthmot-infer", "--input-size: expected WxH with multiples of 32 in [32, 8192], got '100x60'");
 }
 
-TEST_CASE("every tool: outputs never overwrite an input; generators write their folder fresh", "[tools]") {
+TEST_CASE("every tool: outputs never overwrite an input, generators write their folder fresh", "[tools]") {
   namespace fs = std::filesystem;
   TempDir d("tools_outputs");
   const std::string det = d.write("det.txt", "1,-1,10,10,20,20,0.9\n");
