@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages depthmot builds against. Idempotent: does nothing when all are present.
 set -euo pipefail
-packages=(build-essential cmake ninja-build libeigen3-dev libopencv-dev catch2)
+# scripts/test_tsan.sh: clang-14, its sanitizer runtimes (libclang-rt-14-dev, only recommended by clang-14),
+# LLVM's OpenMP runtime with its Archer tool (libomp-14-dev) and llvm-symbolizer for the reports (llvm-14).
+packages=(build-essential cmake ninja-build libeigen3-dev libopencv-dev catch2
+  clang-14 libclang-rt-14-dev libomp-14-dev llvm-14)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

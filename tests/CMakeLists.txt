@@ -86,3 +86,36 @@ add_test(NAME layering COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DI
 add_test(NAME layering_check_finds_violations
          COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/fixtures/layers_bad
                  -DEXPECT_VIOLATIONS=4 -P ${CMAKE_CURRENT_SOURCE_DIR}/check_layers.cmake)
+
+# ThreadSanitizer subset (preset "tsan", scripts/test_tsan.sh): the OpenMP kernels, the optimisers, the
+# autograd engine and the data loader's worker threads, in a binary of its own so the TSan build stays
+# small. Only defined in a thread-sanitized build; its tests carry the ctest label "tsan".
+if(DEPTHMOT_SANITIZE MATCHES "thread")
+  add_executable(depthmot_tsan_tests
+    gradcheck_helpers.cpp
+    fixtures.cpp
+    test_autograd.cpp
+    test_elementwise.cpp
+    test_reduce.cpp
+    test_softmax.cpp
+    test_gemm.cpp
+    test_pack.cpp
+    test_conv2d.cpp
+    test_conv2d_winograd.cpp
+    test_conv_transpose2d.cpp
+    test_deform_conv2d.cpp
+    test_batch_norm.cpp
+    test_pool.cpp
+    test_resize.cpp
+    test_photometric.cpp
+    test_optim.cpp
+    test_datasets.cpp
+  )
+  target_link_libraries(depthmot_tsan_tests PRIVATE catch_main train depth nn core Catch2::Catch2)
+  target_compile_definitions(depthmot_tsan_tests PRIVATE DEPTHMOT_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures"
+                                                      DEPTHMOT_BIN_DIR="${PROJECT_BINARY_DIR}/apps")
+  catch_discover_tests(depthmot_tsan_tests TEST_PREFIX "tsan/" EXTRA_ARGS --warn NoTests PROPERTIES LABELS tsan)
+  # Proves the setup sees races: "race" must be reported, "clean" must not (scripts/test_tsan.sh).
+  add_executable(depthmot_tsan_selftest tsan_selftest.cpp)
+  target_link_libraries(depthmot_tsan_selftest PRIVATE OpenMP::OpenMP_CXX)
+endif()
