@@ -159,9 +159,11 @@ TEST_CASE("batch_norm2d: training uses batch statistics and updates running ones
 }
 
 TEST_CASE("batch_norm2d: results do not depend on the thread count", "[batch_norm2d]") {
+  // 48 planes of 33 x 31: more planes than the kernels' grain (2^15 / plane elements = 32), so they split
+  // across threads.
   Generator gen(9);
-  Tensor x = randn_f32({3, 5, 31, 29}, gen, 3.0), g = randn_f32({3, 5, 31, 29}, gen);
-  Tensor w = randn_f32({5}, gen), b = randn_f32({5}, gen);
+  Tensor x = randn_f32({6, 8, 33, 31}, gen, 3.0), g = randn_f32({6, 8, 33, 31}, gen);
+  Tensor w = randn_f32({8}, gen), b = randn_f32({8}, gen);
   const int threads = omp_get_max_threads();
   omp_set_num_threads(1);
   BnRun one = run_bn<false>(x, w, b, g, true);

@@ -1,11 +1,15 @@
 #include <omp.h>
 
 #include <catch2/catch.hpp>
+
+#include <algorithm>
 #include <cmath>
 #include <functional>
 #include <limits>
 #include <memory>
 #include <stdexcept>
+#include <string>
+#include <vector>
 
 #include "core/core.h"
 #include "core/io/safetensors.h"
@@ -297,6 +301,42 @@ TEST_CASE("optim: clip_grad_norm's blocked L2 norm matches a plain double sum at
   omp_set_num_threads(threads);
   REQUIRE(one == many);
   REQUIRE(one == Approx(expect).epsilon(1e-13));
+}
+
+TEST_CASE("optim: Adam, AdamW and SGD steps give the same bits at any thread count", "[optim]") {
+  // 100,003 elements is above the parallel threshold (2^15), so the updates split across threads; 7 is not.
+  auto run = [](const std::string& kind, int threads) {
+    core::Generator gen(17);
+    std::vector<Tensor> params;
+    for (int64_t n : {int64_t(100003), int64_t(7)})
+      params.push_back(core::randn({n}, DType::Float32, &gen).set_requires_grad());
+    const std::vector<ParamGroup> groups{{"", params, 0.01, 0.1}};
+    std::unique_ptr<train::Optimizer> opt;
+    if (kind == "adam") opt = std::make_unique<train::Adam>(groups);
+    if (kind == "adamw") opt = std::make_unique<train::AdamW>(groups);
+    if (kind == "sgd") opt = std::make_unique<train::SGD>(groups, train::SgdOptions{0.9, 0.1});
+    if (kind == "nesterov") opt = std::make_unique<train::SGD>(groups, train::SgdOptions{0.9, 0.0, true});
+    const int saved = omp_get_max_threads();
+    omp_set_num_threads(threads);
+    for (int step = 0; step < 3; ++step) {
+      for (Tensor& p : params) p.set_grad(core::randn(p.sizes(), DType::Float32, &gen));
+      opt->step();
+    }
+    omp_set_num_threads(saved);
+    std::vector<float> out;
+    for (const Tensor& p : params) {
+      const std::vector<float> v = values(p);
+      out.insert(out.end(), v.begin(), v.end());
+    }
+    return out;
+  };
+  for (const std::string kind : {"adam", "adamw", "sgd", "nesterov"}) {
+    INFO("optimiser " << kind);
+    const std::vector<float> one = run(kind, 1), many = run(kind, std::max(2, omp_get_max_threads()));
+    REQUIRE(one.size() == 100010);
+    REQUIRE(one == many);
+    REQUIRE(one != run(kind == "sgd" ? "adam" : "sgd", 1));  // the updates differ, so the check can fail
+  }
 }
 
 TEST_CASE("optim: state saved mid-run and loaded into a fresh optimiser continues bit-identically",

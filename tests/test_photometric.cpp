@@ -109,8 +109,9 @@ TEST_CASE("photometric_error: equals the unfused chain, values and gradients", "
 }
 
 TEST_CASE("photometric_error: results do not depend on the thread count", "[photometric]") {
+  // 2 x 3 x 96 x 77 elements: above the kernels' parallel threshold (2^15), so the rows split across threads.
   Generator gen(61);
-  const Tensor x = rand({2, 3, 70, 45}, DType::Float32, &gen), y = rand({2, 3, 70, 45}, DType::Float32, &gen);
+  const Tensor x = rand({2, 3, 96, 77}, DType::Float32, &gen), y = rand({2, 3, 96, 77}, DType::Float32, &gen);
   auto run = [&] {
     const Tensor xl = x.clone().set_requires_grad(), yl = y.clone().set_requires_grad();
     const Tensor o = photometric_error(xl, yl);
