@@ -545,6 +545,45 @@ TEST_CASE("loader started mid-epoch gives the batches an uninterrupted epoch giv
   CHECK_THROWS_WITH(loader.start_epoch(0, 5), Catch::Contains("expected a first batch in [0, 4], got 5"));
 }
 
+TEST_CASE("loader restarted while its workers build gives the single-threaded batches", "[dataset]") {
+  // Each restart discards the batches in flight (built for the previous generation); what is handed out
+  // afterwards must still be exactly what next() builds by itself, in order.
+  testing::TempDir dir("ds_loader_restart");
+  write_loader_data(dir);
+  const DatasetIndex index = load_visdrone(dir.path.string());
+  SampleOptions so = small_options();
+  so.hsv = so.flip = true;
+  so.seed = 3;
+  LoaderOptions lo;
+  lo.batch_size = 2;
+  lo.seed = 7;
+  lo.workers = 0;
+  const std::vector<Batch> serial0 = run_epoch(index, so, lo, 0), serial1 = run_epoch(index, so, lo, 1);
+  REQUIRE(serial0.size() == 4);
+  REQUIRE(serial1.size() == 4);
+  lo.workers = 4;
+  lo.prefetch = 3;
+  DataLoader loader(index, so, lo);
+  Batch b;
+  for (int round = 0; round < 3; ++round) {
+    loader.start_epoch(0);
+    REQUIRE(loader.next(&b));  // the workers are still building batches 1..3 of epoch 0
+    CHECK(b.sample_indices == serial0[0].sample_indices);
+    CHECK(same_bytes(b.images[1], serial0[0].images[1]));
+    loader.start_epoch(1, int64_t(round));
+    for (size_t i = size_t(round); i < serial1.size(); ++i) {
+      REQUIRE(loader.next(&b));
+      CHECK(b.epoch == 1);
+      CHECK(b.index == int64_t(i));
+      CHECK(b.sample_indices == serial1[i].sample_indices);
+      for (size_t k = 0; k < 3; ++k) CHECK(same_bytes(b.images[k], serial1[i].images[k]));
+      CHECK(same_bytes(b.K, serial1[i].K));
+      CHECK(same_bytes(b.det.hm, serial1[i].det.hm));
+    }
+    CHECK_FALSE(loader.next(&b));
+  }
+}
+
 TEST_CASE("loader shuffle by seed and epoch, drop_last, rank sharding", "[dataset]") {
   const DatasetIndex index = one_sequence("s", std::vector<std::string>(12, "unused.png"));  // 10 samples
   SampleOptions so = small_options();
