@@ -109,12 +109,15 @@ if(DEPTHMOT_SANITIZE MATCHES "thread")
     test_resize.cpp
     test_photometric.cpp
     test_optim.cpp
+    test_profiler.cpp
     test_datasets.cpp
   )
   target_link_libraries(depthmot_tsan_tests PRIVATE catch_main train depth nn core Catch2::Catch2)
   target_compile_definitions(depthmot_tsan_tests PRIVATE DEPTHMOT_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures"
                                                       DEPTHMOT_BIN_DIR="${PROJECT_BINARY_DIR}/apps")
-  catch_discover_tests(depthmot_tsan_tests TEST_PREFIX "tsan/" EXTRA_ARGS --warn NoTests PROPERTIES LABELS tsan)
+  # Leaves out the one test that runs a tool (the tools are not built here).
+  catch_discover_tests(depthmot_tsan_tests TEST_SPEC "~*DEPTHMOT_PROFILE=FILE*" TEST_PREFIX "tsan/"
+                       EXTRA_ARGS --warn NoTests PROPERTIES LABELS tsan)
   # Proves the setup sees races: "race" must be reported, "clean" must not (scripts/test_tsan.sh).
   add_executable(depthmot_tsan_selftest tsan_selftest.cpp)
   target_link_libraries(depthmot_tsan_selftest PRIVATE OpenMP::OpenMP_CXX)

@@ -1,10 +1,14 @@
 // The op profiler (core/profiler.h): rows per op and phase, FLOPs, nesting, allocations, the Chrome trace,
-// DEPTHMOT_PROFILE from a binary, and nothing recorded when off.
+// several recording threads, DEPTHMOT_PROFILE from a binary, and nothing recorded when off.
 #include <catch2/catch.hpp>
 
 #include <cstdlib>
 #include <fstream>
+#include <set>
 #include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
 
 #include "core/core.h"
 #include "core/io/json.h"
@@ -117,6 +121,41 @@ TEST_CASE("profiler: optimizer steps are their own phase, and nothing is recorde
   CHECK(again.ops.size() == rows);
   CHECK(find_row(again, "mul", prof::Phase::Forward)->calls == calls);
   CHECK_FALSE(prof::enabled());
+}
+
+TEST_CASE("profiler: ops recorded on several threads at once are all counted", "[profiler]") {
+  // Like data-loader workers running ops while the training thread reads the profile.
+  constexpr int kThreads = 4, kOps = 50;
+  prof::start();
+  std::vector<std::thread> threads;
+  for (int t = 0; t < kThreads; ++t)
+    threads.emplace_back([] {
+      const Tensor a = ones({8});
+      for (int i = 0; i < kOps; ++i) add(a, a);
+    });
+  for (int i = 0; i < 5; ++i) {
+    CHECK(prof::report().wall_ms >= 0);
+    CHECK_FALSE(prof::chrome_trace().empty());
+  }
+  for (std::thread& t : threads) t.join();
+  prof::stop();
+  const prof::Report r = prof::report();
+  const prof::OpStat* row = find_row(r, "add", prof::Phase::Forward);
+  REQUIRE(row);
+  CHECK(row->calls == kThreads * kOps);
+  const io::JsonValue trace = io::parse_json(prof::chrome_trace());
+  const io::JsonValue* events = member(trace, "traceEvents");
+  REQUIRE(events);
+  int slices = 0;
+  std::set<std::string> tids;
+  for (const io::JsonValue& e : events->items) {
+    const io::JsonValue* name = member(e, "name");
+    if (!name || name->text != "add" || member(e, "ph")->text != "X") continue;
+    ++slices;
+    tids.insert(member(e, "tid")->text);
+  }
+  CHECK(slices == kThreads * kOps);
+  CHECK(tids.size() == size_t(kThreads));
 }
 
 TEST_CASE("profiler: DEPTHMOT_PROFILE=FILE makes a binary write the table and a Chrome trace", "[profiler]") {
