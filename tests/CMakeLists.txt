@@ -91,7 +91,9 @@ add_test(NAME layering_check_finds_violations
 # autograd engine and the data loader's worker threads, in a binary of its own so the TSan build stays
 # small. Only defined in a thread-sanitized build; its tests carry the ctest label "tsan".
 if(DEPTHMOT_SANITIZE MATCHES "thread")
+  # The slowest tests first (ctest starts them in this order when it has no timings yet).
   add_executable(depthmot_tsan_tests
+    test_deform_conv2d.cpp
     gradcheck_helpers.cpp
     fixtures.cpp
     test_autograd.cpp
@@ -103,7 +105,6 @@ if(DEPTHMOT_SANITIZE MATCHES "thread")
     test_conv2d.cpp
     test_conv2d_winograd.cpp
     test_conv_transpose2d.cpp
-    test_deform_conv2d.cpp
     test_batch_norm.cpp
     test_pool.cpp
     test_resize.cpp
@@ -115,9 +116,14 @@ if(DEPTHMOT_SANITIZE MATCHES "thread")
   target_link_libraries(depthmot_tsan_tests PRIVATE catch_main train depth nn core Catch2::Catch2)
   target_compile_definitions(depthmot_tsan_tests PRIVATE DEPTHMOT_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures"
                                                       DEPTHMOT_BIN_DIR="${PROJECT_BINARY_DIR}/apps")
-  # Leaves out the one test that runs a tool (the tools are not built here).
-  catch_discover_tests(depthmot_tsan_tests TEST_SPEC "~*DEPTHMOT_PROFILE=FILE*" TEST_PREFIX "tsan/"
-                       EXTRA_ARGS --warn NoTests PROPERTIES LABELS tsan)
+  # Left out: the one test that runs a tool (the tools are not built here), and three that take 30 - 50 s
+  # each under TSan on 2 cores: the two deform_conv2d random-shape sweeps, whose time goes to the serial
+  # reference (the other deform_conv2d tests run the same parallel kernels), and the single-threaded
+  # 10,000-op autograd chain.
+  catch_discover_tests(depthmot_tsan_tests
+                       TEST_SPEC "~*DEPTHMOT_PROFILE=FILE*" "~deform_conv2d: randomized*"
+                                 "~*-op chain runs and frees without recursion"
+                       TEST_PREFIX "tsan/" EXTRA_ARGS --warn NoTests PROPERTIES LABELS tsan)
   # Proves the setup sees races: "race" must be reported, "clean" must not (scripts/test_tsan.sh).
   add_executable(depthmot_tsan_selftest tsan_selftest.cpp)
   target_link_libraries(depthmot_tsan_selftest PRIVATE OpenMP::OpenMP_CXX)
