@@ -2,7 +2,8 @@
 # ThreadSanitizer on the OpenMP kernels, the optimisers, the autograd engine and the data loader's worker
 # threads (CMake preset "tsan": clang-14 with LLVM's OpenMP runtime, -O1, into build-tsan/). Builds only the
 # subset binary depthmot_tsan_tests and the self-test, proves that the setup reports an OpenMP race (and only
-# that), then runs the subset; any report fails its test. Incremental on later runs.
+# that), then runs the subset; any report fails its test. Incremental on later runs. From scratch: 8 minutes
+# on 2 cores shared with other builds, 5.5 minutes of CPU. docs/reliability.md "ThreadSanitizer".
 set -euo pipefail
 cd "$(dirname "$0")/.."
 archer=/usr/lib/llvm-14/lib/libarcher.so
@@ -23,13 +24,15 @@ grep -q "libomp\.so" <<<"$libs" || fail "depthmot_tsan_tests does not link libom
 if grep -q "libgomp" <<<"$libs"; then fail "depthmot_tsan_tests loads libgomp: $(grep libgomp <<<"$libs")"; fi
 
 # Archer, LLVM's OMPT tool for TSan, tells it about libomp's fork / join, barriers, reductions, locks and
-# tasks; TSan ignores the accesses of uninstrumented libraries (libomp, OpenCV, libstdc++'s compiled parts).
+# tasks; TSan ignores the accesses of uninstrumented libraries (libomp, OpenCV, TBB, libstdc++'s compiled
+# parts).
 # The first report ends the process with exit code 66 (so its test fails).
 export OMP_TOOL_LIBRARIES="$archer"
 export TSAN_OPTIONS="halt_on_error=1:ignore_noninstrumented_modules=1:second_deadlock_stack=1"
 TSAN_OPTIONS+=":external_symbolizer_path=$symbolizer"
 export OMP_NUM_THREADS=4        # more threads than CI's 2 cores: more interleavings
-export OPENCV_FOR_THREADS_NUM=1 # OpenCV's own (TBB) thread pool stays off: serial inside each loader worker
+# OpenCV's own thread pool (TBB) is uninstrumented too: its accesses are not checked, so it cannot report.
+# No suppressions file: nothing needed one (uninstrumented libraries are ignored above, not suppressed).
 
 # Self-test: Archer is loaded, the deliberately racy loop is reported, the correctly synchronised ones are not.
 out=$(ARCHER_OPTIONS=verbose=1 "$bin/depthmot_tsan_selftest" clean 2>&1) || fail "self-test 'clean' failed:
