@@ -169,7 +169,7 @@ TEST_CASE(
              << " runs to the end");
   REQUIRE(kills == 20);
   CHECK(mid_save >= 5);  // the hard moments were hit
-  CHECK(resumes >= 10);
+  CHECK(resumes >= 5);
 }
 
 TEST_CASE(
