@@ -118,7 +118,7 @@ class JsonParser {
       expect(':', "':' after an object key");
       skip_ws();
       JsonValue member = parse_value(depth + 1);
-      v.members.emplace_back(std::move(key), std::move(member));
+      v.members.push_back({std::move(key), std::move(member)});
       skip_ws();
       if (at_end()) fail("unexpected end of the text inside an object");
       if (s_[i_] == '}') {

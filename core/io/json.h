@@ -12,14 +12,23 @@
 
 namespace depthmot::core::io {
 
+struct JsonMember;
+
 struct JsonValue {
   enum class Kind { Null, Bool, Number, String, Array, Object };
   Kind kind = Kind::Null;
   bool boolean = false;
   std::string text;  // a string's value, or a number's literal
   std::vector<JsonValue> items;
-  std::vector<std::pair<std::string, JsonValue>> members;  // in file order
-  size_t offset = 0;                                       // byte offset of the value in the text
+  std::vector<JsonMember> members;  // in file order
+  size_t offset = 0;                // byte offset of the value in the text
+};
+
+/// One member of an object: its key and value. (A named struct rather than std::pair: a vector of pairs
+/// holding the still incomplete JsonValue does not compile with clang and libstdc++.)
+struct JsonMember {
+  std::string first;
+  JsonValue second;
 };
 
 /// A syntax error: what() says what was expected, offset() where (a byte offset into the text).
