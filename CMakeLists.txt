@@ -12,6 +12,7 @@ endif()
 option(DEPTHMOT_NATIVE "Compile with -march=native" ON)
 option(DEPTHMOT_BUILD_TESTS "Build the Catch2 test suite" ON)
 set(DEPTHMOT_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,undefined (preset 'sanitize')")
+option(DEPTHMOT_FUZZ "Build only the libFuzzer targets of tests/fuzz (clang; preset 'fuzz', scripts/fuzz.sh)" OFF)
 
 set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 add_compile_options(-Wall -Wextra)
@@ -31,10 +32,17 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_L
   add_compile_options(-fno-tree-slp-vectorize)
 endif()
 
-find_package(OpenMP REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(Threads REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio video calib3d)
+
+# The fuzz build compiles only the readers' sources into its targets (tests/fuzz/CMakeLists.txt), not the
+# libraries below, so that it stays a few minutes long.
+find_package(OpenMP REQUIRED)
+if(DEPTHMOT_FUZZ)
+  add_subdirectory(tests/fuzz)
+  return()
+endif()
 
 add_subdirectory(core)
 add_subdirectory(nn)

@@ -1,0 +1,42 @@
+// libFuzzer target: images through our loaders. The input is an image file:
+//   1. train::image_size (our JPEG / PNG / BMP header parser, with cv::imread as the fallback);
+//   2. the bytes decoded as the frame readers do (cv::imdecode, IMREAD_COLOR) and given to
+//      pipeline::image_to_tensor, the network input of depthmot-track / depthmot-infer (letterbox or plain
+//      resize, picked by the last byte).
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+#include <opencv2/core/utils/logger.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "apps/pipeline/preprocess.h"
+#include "tests/fuzz/fuzz_common.h"
+#include "train/jde_dataset.h"
+
+using namespace depthmot;
+
+extern "C" int LLVMFuzzerInitialize(int*, char***) {
+  // imread / imdecode log every file they cannot read; millions of such lines would only slow the run.
+  cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_SILENT);
+  return 0;
+}
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  if (size < 1) return 0;
+  const std::string path = fuzz::write_scratch("image", data, size);
+  fuzz::expect_errors([&] {
+    const train::ImageSize s = train::image_size(path);
+    if (s.width <= 0 || s.height <= 0) throw std::logic_error("image_size returned a non-positive size");
+  });
+  const std::vector<uint8_t> bytes(data, data + size);
+  cv::Mat bgr;
+  try {
+    bgr = cv::imdecode(bytes, cv::IMREAD_COLOR);
+  } catch (const cv::Exception&) {  // OpenCV's own error for a file it cannot decode
+    return 0;
+  }
+  if (bgr.empty()) return 0;
+  fuzz::expect_errors([&] { (void)pipeline::image_to_tensor(bgr, 32, 24, data[size - 1] & 1); });
+  return 0;
+}
