@@ -65,6 +65,7 @@ add_executable(depthmot_tests
   test_run_log.cpp
   test_trainer.cpp
   test_validation.cpp
+  test_fuzz_regressions.cpp
 )
 target_link_libraries(depthmot_tests PRIVATE catch_main cli bench pipeline tracker_eval train tracker core nn depth Catch2::Catch2)
 target_compile_definitions(depthmot_tests PRIVATE DEPTHMOT_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures"

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <stdexcept>
 
 #include "tracker/eval/text.h"
@@ -33,10 +34,12 @@ SequenceInfo read_seqinfo(const std::string& path) {
                       value = trim(line.substr(eq + 1));
     auto number = [&](bool integer) {
       double v = 0;
-      if (!parse_double(value, v) || !std::isfinite(v) || v < 0 || (integer && v != std::floor(v)))
+      // Integers become an int: above INT_MAX the conversion would be undefined.
+      if (!parse_double(value, v) || !std::isfinite(v) || v < 0 ||
+          (integer && (v != std::floor(v) || v > std::numeric_limits<int>::max())))
         throw std::runtime_error(at_line(path, line_no) + key_raw + ": expected a " +
-                                 (integer ? "non-negative integer" : "non-negative number") + ", got '" +
-                                 value + "'");
+                                 (integer ? "non-negative integer up to 2147483647" : "non-negative number") +
+                                 ", got '" + value + "'");
       return v;
     };
     if (key == "name") {
