@@ -89,9 +89,11 @@ EvalFile read_eval_file(const std::string& path, int min_columns, const std::str
   std::unique_ptr<std::FILE, int (*)(std::FILE*)> closer(fp, &std::fclose);
   EvalFile file;
   file.path = path;
+  size_t file_size = 0;
   if (std::fseek(fp, 0, SEEK_END) == 0) {
     const long size = std::ftell(fp);
-    if (size > 0) file.rows.reserve(static_cast<size_t>(size) / 12 + 1);  // the shortest row has 12 bytes
+    if (size > 0) file_size = static_cast<size_t>(size);
+    file.rows.reserve(file_size / 12 + 1);  // the shortest row has 12 bytes
     std::rewind(fp);
   }
   // frame -> (columns, first line); frames are usually contiguous, so the last one is checked first.
@@ -159,8 +161,9 @@ EvalFile read_eval_file(const std::string& path, int min_columns, const std::str
     file.max_frame = std::max(file.max_frame, r.frame);
   };
 
-  // Reads in chunks into one reused buffer (no page touched per byte of the file).
-  std::vector<char> buf(size_t(1) << 20);
+  // Reads in chunks into one reused buffer (no page touched per byte of the file), of 1 MiB or the file's
+  // size when smaller.
+  std::vector<char> buf(std::clamp<size_t>(file_size + 1, 4096, size_t(1) << 20));
   size_t have = 0;
   while (true) {
     if (have == buf.size()) buf.resize(buf.size() * 2);  // a line longer than the buffer
@@ -223,12 +226,24 @@ void check_unique_ids(const EvalFile& file) {
     lo = std::min(lo, r.frame);
     hi = std::max(hi, r.frame);
   }
-  std::vector<int> start(size_t(hi - lo) + 2, 0);
-  for (const EvalRow& r : file.rows) ++start[size_t(r.frame - lo) + 1];
-  for (size_t k = 1; k < start.size(); ++k) start[k] += start[k - 1];
   std::vector<const EvalRow*> order(file.rows.size());
-  std::vector<int> fill(start.begin(), start.end() - 1);
-  for (const EvalRow& r : file.rows) order[size_t(fill[size_t(r.frame - lo)]++)] = &r;
+  std::vector<int> start;  // order[start[f], start[f + 1]) are the rows of one frame
+  if (size_t(hi - lo) <= 4 * file.rows.size() + 1024) {
+    start.assign(size_t(hi - lo) + 2, 0);
+    for (const EvalRow& r : file.rows) ++start[size_t(r.frame - lo) + 1];
+    for (size_t k = 1; k < start.size(); ++k) start[k] += start[k - 1];
+    std::vector<int> fill(start.begin(), start.end() - 1);
+    for (const EvalRow& r : file.rows) order[size_t(fill[size_t(r.frame - lo)]++)] = &r;
+  } else {
+    // Few rows over a wide frame range (up to 2 * kMaxEvalFrame): a stable sort instead of the counting
+    // sort's table of the whole range.
+    for (size_t k = 0; k < order.size(); ++k) order[k] = &file.rows[k];
+    std::stable_sort(order.begin(), order.end(),
+                     [](const EvalRow* a, const EvalRow* b) { return a->frame < b->frame; });
+    for (size_t k = 0; k < order.size(); ++k)
+      if (k == 0 || order[k]->frame != order[k - 1]->frame) start.push_back(int(k));
+    start.push_back(int(order.size()));
+  }
   Duplicate worst;  // the first duplicate in the file over all frames
   std::vector<const EvalRow*> rows;
   std::vector<std::pair<long long, int>> buf;
