@@ -58,6 +58,8 @@ std::map<int, PoseRow> read_pose_file(const std::string& path) {
     if (v.size() != 13 || v[0] < 1 || v[0] != std::floor(v[0]))
       throw std::runtime_error(where(path, line) + "expected a frame number and 12 pose values, got " +
                                std::to_string(v.size()) + " values");
+    if (v[0] > 2147483647.0)
+      throw std::runtime_error(where(path, line) + "frame number above 2^31 - 1");
     PoseRow row;
     row.line = line;
     for (size_t k = 0; k < 12; ++k) row.pose[k] = v[k + 1];

@@ -7,6 +7,7 @@
 
 #include "fixtures.h"
 #include "tracker/eval/seqinfo.h"
+#include "train/datasets.h"
 
 using namespace depthmot;
 using Catch::Matchers::Contains;
@@ -28,4 +29,56 @@ TEST_CASE("fuzz finding: seqinfo.ini integers beyond INT_MAX are refused, not ca
   const tracker::eval::SequenceInfo ok =
       tracker::eval::read_seqinfo(d.write("ok.ini", "[Sequence]\nseqLength=2147483647\n"));
   CHECK(ok.seq_length == 2147483647);
+}
+
+namespace {
+
+// A one-sequence layout of the training loaders with empty image files of frames 1-3 (the loaders list
+// images, they do not decode them).
+void make_images(const TempDir& d, const std::string& dir, const std::string& prefix, int digits) {
+  for (int f = 1; f <= 3; ++f) {
+    std::string n = std::to_string(f);
+    d.write(dir + "/" + prefix + std::string(size_t(digits) - n.size(), '0') + n + ".jpg", "");
+  }
+}
+
+}  // namespace
+
+TEST_CASE("fuzz finding: dataset rows with values beyond 2^31 are refused, not cast", "[fuzz]") {
+  // fuzz_datasets: a frame of 1e10, an id of 1e30 or a category of 1e20 were converted to int / int64_t
+  // (undefined behaviour, UBSan float-cast-overflow in read_rows' callers).
+  TempDir d("fuzz_datasets");
+  make_images(d, "visdrone/sequences/seq", "", 7);
+  const std::string ann = d.file("visdrone/annotations/seq.txt");
+  const std::string root = d.file("visdrone");
+  for (const char* row : {"1e10,1,10,20,30,40,1,1,0,0", "1,1e30,10,20,30,40,1,1,0,0",
+                          "1,1,10,20,30,40,1,1e20,0,0", "1,1,10,20,30,40,1,1,-2147483648,0"}) {
+    d.write("visdrone/annotations/seq.txt", std::string("1,1,10,20,30,40,1,1,0,0\n") + row + "\n");
+    CHECK_THROWS_WITH(train::load_visdrone(root), Contains(ann + ":2: field '") && Contains("out of range"));
+    train::DatasetOptions skip;
+    skip.skip_bad = true;
+    const train::DatasetIndex index = train::load_visdrone(root, skip);
+    CHECK(index.report.skipped_rows == 1);
+    REQUIRE(index.sequences.size() == 1);
+    CHECK(index.sequences[0].frames[0].boxes.size() == 1);
+  }
+  // UAVDT and MOTChallenge rows go through the same reader.
+  make_images(d, "uavdt/UAV-benchmark-M/M0101", "img", 6);
+  d.write("uavdt/UAV-benchmark-MOTD_v1.0/GT/M0101_gt_whole.txt", "1,1,10,20,30,40,1,0,3e9\n");
+  train::DatasetOptions uavdt;
+  uavdt.sequences = {"M0101"};
+  CHECK_THROWS_WITH(train::load_uavdt(d.file("uavdt"), uavdt), Contains("M0101_gt_whole.txt:1: field '3e9'"));
+  make_images(d, "mot/seq/img1", "", 6);
+  d.write("mot/seq/gt/gt.txt", "1,1,10,20,30,40,1,-1e12,1\n");
+  d.write("mot/seq/seqinfo.ini", "[Sequence]\nimDir=img1\n");
+  CHECK_THROWS_WITH(train::load_mot(d.file("mot")), Contains("gt.txt:1: field '-1e12' out of range"));
+  // The training loader's seqinfo.ini reader and depthmot-synth's pose files.
+  d.write("mot/seq/gt/gt.txt", "1,1,10,20,30,40,1,1,1\n");
+  d.write("mot/seq/seqinfo.ini", "[Sequence]\nimDir=img1\nseqLength=1e20\n");
+  CHECK_THROWS_WITH(
+      train::load_mot(d.file("mot")),
+      Contains("seqinfo.ini:3: expected a non-negative number below 2^31 for seqlength, got '1e20'"));
+  d.write("visdrone/annotations/seq.txt", "1,1,10,20,30,40,1,1,0,0\n");
+  d.write("visdrone/poses/seq.txt", "1e20 1 0 0 0 0 1 0 0 0 0 1 0\n");
+  CHECK_THROWS_WITH(train::load_visdrone(root), Contains("seq.txt:1: frame number above 2^31 - 1"));
 }

@@ -93,6 +93,9 @@ std::vector<Row> read_rows(const std::string& path, size_t min_columns, OnBad ba
         double x = 0;
         if (!core::io::parse_decimal(f, x) || !std::isfinite(x))
           throw BadInput(where(path, line) + "non-numeric field '" + f + "'");
+        // Frames, ids and categories become ints: beyond their range the conversion would be undefined.
+        if (std::abs(x) >= 2147483648.0)
+          throw BadInput(where(path, line) + "field '" + f + "' out of range (|value| >= 2^31)");
         row.v.push_back(x);
       }
       if (row.v.size() < min_columns)
@@ -407,9 +410,9 @@ SeqInfo read_seqinfo_ini(const std::string& path) {
     const std::string key = lower(trim(t.substr(0, eq))), value = trim(t.substr(eq + 1));
     auto number = [&]() {
       double x = 0;
-      if (!core::io::parse_decimal(value, x) || !(x >= 0))
-        throw BadInput(where(path, line) + "expected a non-negative number for " + key + ", got '" + value +
-                       "'");
+      if (!core::io::parse_decimal(value, x) || !(x >= 0) || x >= 2147483648.0)
+        throw BadInput(where(path, line) + "expected a non-negative number below 2^31 for " + key + ", got '" +
+                       value + "'");
       return x;
     };
     if (key == "imdir") info.im_dir = value;
