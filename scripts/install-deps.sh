@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages depthmot builds against. Idempotent: does nothing when all are present.
 set -euo pipefail
-packages=(build-essential cmake ninja-build libeigen3-dev libopencv-dev catch2)
+# clang-14 + libclang-rt-14-dev (libFuzzer, sanitizer runtimes) + libomp-14-dev: the fuzz build (scripts/fuzz.sh).
+packages=(build-essential cmake ninja-build libeigen3-dev libopencv-dev catch2 clang-14 libclang-rt-14-dev libomp-14-dev)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
