@@ -42,6 +42,7 @@ add_library(core STATIC
   kernels/grid_sample.cpp
   kernels/photometric.cpp
   io/json.cpp
+  io/image_header.cpp
   io/atomic_file.cpp
   progress.cpp
   profiler.cpp

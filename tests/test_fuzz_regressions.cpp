@@ -3,11 +3,21 @@
 // the reader now rejects it with a clear error naming the file and line.
 #include <catch2/catch.hpp>
 
+#include <cstdint>
+#include <cstring>
+#include <fstream>
+#include <iterator>
 #include <string>
 
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "apps/pipeline/preprocess.h"
+#include "apps/pipeline/track_io.h"
 #include "fixtures.h"
 #include "tracker/eval/seqinfo.h"
 #include "train/datasets.h"
+#include "train/jde_dataset.h"
 
 using namespace depthmot;
 using Catch::Matchers::Contains;
@@ -81,4 +91,28 @@ TEST_CASE("fuzz finding: dataset rows with values beyond 2^31 are refused, not c
   d.write("visdrone/annotations/seq.txt", "1,1,10,20,30,40,1,1,0,0\n");
   d.write("visdrone/poses/seq.txt", "1e20 1 0 0 0 0 1 0 0 0 0 1 0\n");
   CHECK_THROWS_WITH(train::load_visdrone(root), Contains("seq.txt:1: frame number above 2^31 - 1"));
+}
+
+TEST_CASE("fuzz finding: an image header claiming 30000 x 30000 pixels is refused before decoding",
+          "[fuzz]") {
+  // fuzz_image: an 8 x 6 BMP whose header was changed to 30000 x 30000 made cv::imread allocate 2.7 GB
+  // (libFuzzer out-of-memory under -malloc_limit_mb=2048) before it found the pixel data missing.
+  TempDir d("fuzz_image");
+  const std::string small = d.file("small.bmp"), big = d.file("0001.bmp");
+  REQUIRE(cv::imwrite(small, cv::Mat(6, 8, CV_8UC3, cv::Scalar(1, 2, 3))));
+  std::ifstream in(small, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  REQUIRE(bytes.size() > 26);
+  const int32_t side = 30000;
+  std::memcpy(&bytes[18], &side, 4);  // BITMAPINFOHEADER width and height (little-endian)
+  std::memcpy(&bytes[22], &side, 4);
+  d.write("0001.bmp", bytes);
+  const std::string message = big + ": the image header says 30000 x 30000 pixels, more than the 67108864";
+  CHECK_THROWS_WITH(pipeline::load_image(big, 32, 24), Contains(message));
+  pipeline::FrameSource src = pipeline::FrameSource::open(d.path.string());
+  cv::Mat frame;
+  CHECK_THROWS_WITH(src.next(frame), Contains(message));  // 0001.bmp sorts before small.bmp
+  // The header alone is still read (no pixels are decoded for it), and the 8 x 6 original still loads.
+  CHECK(train::image_size(big).width == 30000);
+  CHECK(pipeline::load_image(small, 32, 24).size(3) == 32);
 }

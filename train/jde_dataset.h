@@ -30,6 +30,7 @@
 #include <utility>
 #include <vector>
 
+#include "core/io/image_header.h"
 #include "train/dataset.h"
 
 namespace depthmot::train {
@@ -62,15 +63,9 @@ DatasetIndex read_jde_list(const std::string& list_path, const std::string& root
 /// The label file of an image (see above). Throws std::runtime_error when the path has no `images` folder.
 std::string jde_label_path(const std::string& image_path);
 
-/// Image width and height in pixels.
-struct ImageSize {
-  int width = 0, height = 0;
-};
-
-/// Width and height from a JPEG (SOF marker), PNG (IHDR) or BMP (BITMAPINFOHEADER) header without decoding
-/// the pixels; false when the file is missing, too short or of another format. EXIF orientation is
-/// ignored (the stored size is returned).
-bool read_image_header(const std::string& path, ImageSize* size);
+/// Image width and height in pixels, and the header reader (core/io/image_header.h).
+using core::io::ImageSize;
+using core::io::read_image_header;
 
 /// read_image_header, falling back to decoding with cv::imread for other formats. Throws
 /// std::runtime_error ("path: ...") for a missing or unreadable image.

@@ -10,6 +10,7 @@
 #include <Eigen/LU>
 #include <opencv2/imgcodecs.hpp>
 
+#include "core/io/image_header.h"
 #include "depth/camera_files.h"
 
 namespace depthmot::pipeline {
@@ -28,6 +29,7 @@ FloatImage CameraTruth::depth(int frame) const {
   const auto it = depth_files.find(frame);
   if (it == depth_files.end())
     throw std::runtime_error("ground-truth depth: no map for frame " + std::to_string(frame));
+  core::io::check_image_size(it->second);
   const cv::Mat png = cv::imread(it->second, cv::IMREAD_UNCHANGED);
   if (png.empty()) throw std::runtime_error(it->second + ": cannot read depth map");
   if (png.type() != CV_16UC1)

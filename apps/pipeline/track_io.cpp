@@ -20,6 +20,7 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
+#include "core/io/image_header.h"
 #include "core/io/text.h"
 #include "tracker/eval/text.h"
 
@@ -202,6 +203,7 @@ bool FrameSource::next(cv::Mat& bgr) {
   } else {
     if (size_t(index_) >= images_.size()) return false;
     const std::string& file = images_[size_t(index_)];
+    core::io::check_image_size(file);
     img = cv::imread(file, cv::IMREAD_COLOR);
     if (img.empty()) throw std::runtime_error(file + ": cannot read image");
   }

@@ -18,6 +18,7 @@ add_library(fuzz_readers STATIC
   ${root}/core/io/pickle.cpp
   ${root}/core/io/pth.cpp
   ${root}/core/io/atomic_file.cpp
+  ${root}/core/io/image_header.cpp
   ${root}/core/shape.cpp
   ${root}/core/storage.cpp
   ${root}/core/tensor.cpp

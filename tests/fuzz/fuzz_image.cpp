@@ -1,10 +1,9 @@
 // libFuzzer target: images through our loaders. The input is an image file:
 //   1. train::image_size (our JPEG / PNG / BMP header parser, with cv::imread as the fallback);
-//   2. the bytes decoded as the frame readers do (cv::imdecode, IMREAD_COLOR) and given to
-//      pipeline::image_to_tensor, the network input of depthmot-track / depthmot-infer (letterbox or plain
-//      resize, picked by the last byte).
+//   2. pipeline::load_image, the network input of depthmot-infer: core::io::check_image_size (the pixel
+//      limit every loader checks before decoding), cv::imread as the frame readers call it, then
+//      image_to_tensor (letterbox or plain resize, picked by the last byte).
 #include <string>
-#include <vector>
 
 #include <opencv2/core.hpp>
 #include <opencv2/core/utils/logger.hpp>
@@ -29,14 +28,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     const train::ImageSize s = train::image_size(path);
     if (s.width <= 0 || s.height <= 0) throw std::logic_error("image_size returned a non-positive size");
   });
-  const std::vector<uint8_t> bytes(data, data + size);
-  cv::Mat bgr;
-  try {
-    bgr = cv::imdecode(bytes, cv::IMREAD_COLOR);
-  } catch (const cv::Exception&) {  // OpenCV's own error for a file it cannot decode
-    return 0;
-  }
-  if (bgr.empty()) return 0;
-  fuzz::expect_errors([&] { (void)pipeline::image_to_tensor(bgr, 32, 24, data[size - 1] & 1); });
+  fuzz::expect_errors([&] {
+    const core::Tensor t = pipeline::load_image(path, 32, 24, data[size - 1] & 1);
+    if (t.dim() != 4 || t.size(2) != 24 || t.size(3) != 32) throw std::logic_error("load_image: wrong shape");
+  });
   return 0;
 }

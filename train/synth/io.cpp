@@ -16,6 +16,7 @@
 #include <tuple>
 
 #include "core/io/atomic_file.h"
+#include "core/io/image_header.h"
 #include "core/io/json.h"
 #include "core/progress.h"
 #include "train/synth/detector.h"
@@ -55,6 +56,7 @@ std::string encode(const std::string& ext, const cv::Mat& image, const std::vect
 synth::GroundImage load_ground(const std::string& path) {
   std::error_code ec;
   if (!std::filesystem::is_regular_file(path, ec)) throw std::runtime_error(path + ": missing ground image");
+  core::io::check_image_size(path);
   const cv::Mat bgr = cv::imread(path, cv::IMREAD_COLOR);
   if (bgr.empty()) throw std::runtime_error(path + ": cannot read the ground image");
   cv::Mat rgb;
