@@ -112,6 +112,15 @@ TEST_CASE("fuzz finding: an image header claiming 30000 x 30000 pixels is refuse
   pipeline::FrameSource src = pipeline::FrameSource::open(d.path.string());
   cv::Mat frame;
   CHECK_THROWS_WITH(src.next(frame), Contains(message));  // 0001.bmp sorts before small.bmp
+  // fuzz_image: a BMP header of 3473416 x 6 pixels (under the pixel limit) made cv::imread throw
+  // cv::Exception (its sides stop at 2^20), which is no std::runtime_error naming the file.
+  const int32_t wide = 0x00350008, rows = 6;
+  std::memcpy(&bytes[18], &wide, 4);
+  std::memcpy(&bytes[22], &rows, 4);
+  const std::string wide_bmp = d.write("wide.bmp", bytes);
+  CHECK_THROWS_WITH(
+      pipeline::load_image(wide_bmp, 32, 24),
+      Contains(wide_bmp + ": the image header says 3473416 x 6 pixels, a side above the 65535"));
   // The header alone is still read (no pixels are decoded for it), and the 8 x 6 original still loads.
   CHECK(train::image_size(big).width == 30000);
   CHECK(pipeline::load_image(small, 32, 24).size(3) == 32);

@@ -175,7 +175,12 @@ TEST_CASE("jde dataset: label paths and image header sizes for JPEG / PNG / BMP"
   CHECK(train::image_size(tmp.file("e.ppm")).height == 11);
   tmp.write("junk.jpg", "\xFF\xD8 not really a jpeg");
   CHECK_FALSE(train::read_image_header(tmp.file("junk.jpg"), &s));
-  CHECK(contains(error_of([&] { train::image_size(tmp.file("junk.jpg")); }), "junk.jpg: unreadable image"));
+  // A JPEG / PNG / BMP signature without a readable size is refused before OpenCV sees it
+  // (core::io::check_image_size), other content that OpenCV cannot decode is an unreadable image.
+  CHECK(contains(error_of([&] { train::image_size(tmp.file("junk.jpg")); }),
+                 "junk.jpg: a JPEG, PNG or BMP file whose header gives no valid image size"));
+  tmp.write("junk.png", "not an image at all");
+  CHECK(contains(error_of([&] { train::image_size(tmp.file("junk.png")); }), "junk.png: unreadable image"));
   CHECK(contains(error_of([&] { train::image_size(tmp.file("none.png")); }), "none.png: missing image"));
 }
 

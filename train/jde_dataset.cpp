@@ -212,7 +212,8 @@ ImageSize image_size(const std::string& path) {
   ImageSize s;
   if (read_image_header(path, &s)) return s;
   if (!fs::is_regular_file(path)) throw std::runtime_error(path + ": missing image");
-  const cv::Mat m = cv::imread(path, cv::IMREAD_UNCHANGED);
+  const cv::Mat m =
+      core::io::decode_image(path, [](const std::string& p) { return cv::imread(p, cv::IMREAD_UNCHANGED); });
   if (m.empty())
     throw std::runtime_error(path + ": unreadable image (no JPEG / PNG / BMP header, OpenCV failed)");
   return {m.cols, m.rows};

@@ -252,8 +252,8 @@ TrainingSample load_sample(const DatasetIndex& index, const SampleRef& ref, cons
   for (int k = 0; k < 3; ++k) {
     const FrameRecord& fr = seq.frames[size_t(ref.frames[size_t(k)])];
     out.frame_numbers[size_t(k)] = fr.frame;
-    core::io::check_image_size(fr.image);
-    cv::Mat img = cv::imread(fr.image, cv::IMREAD_COLOR);
+    cv::Mat img = core::io::decode_image(
+        fr.image, [](const std::string& p) { return cv::imread(p, cv::IMREAD_COLOR); });
     if (img.empty()) throw std::runtime_error(fr.image + ": cannot read image");
     if (o.hsv) hsv_jitter(img, d.hsv_s, d.hsv_v);
     const ResizeMap m = resize_map(img.cols, img.rows, o.resize, o.width, o.height);

@@ -29,8 +29,8 @@ FloatImage CameraTruth::depth(int frame) const {
   const auto it = depth_files.find(frame);
   if (it == depth_files.end())
     throw std::runtime_error("ground-truth depth: no map for frame " + std::to_string(frame));
-  core::io::check_image_size(it->second);
-  const cv::Mat png = cv::imread(it->second, cv::IMREAD_UNCHANGED);
+  const cv::Mat png = core::io::decode_image(
+      it->second, [](const std::string& p) { return cv::imread(p, cv::IMREAD_UNCHANGED); });
   if (png.empty()) throw std::runtime_error(it->second + ": cannot read depth map");
   if (png.type() != CV_16UC1)
     throw std::runtime_error(it->second + ": expected a 16-bit single-channel depth PNG (cm)");

@@ -12,8 +12,8 @@
 namespace depthmot::pipeline {
 
 core::Tensor load_image(const std::string& path, int64_t width, int64_t height, bool letterbox) {
-  core::io::check_image_size(path);
-  const cv::Mat bgr = cv::imread(path, cv::IMREAD_COLOR);
+  const cv::Mat bgr =
+      core::io::decode_image(path, [](const std::string& p) { return cv::imread(p, cv::IMREAD_COLOR); });
   if (bgr.empty()) throw std::runtime_error("[load_image] cannot read '" + path + "' as an image");
   return image_to_tensor(bgr, width, height, letterbox);
 }

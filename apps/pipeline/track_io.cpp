@@ -203,8 +203,7 @@ bool FrameSource::next(cv::Mat& bgr) {
   } else {
     if (size_t(index_) >= images_.size()) return false;
     const std::string& file = images_[size_t(index_)];
-    core::io::check_image_size(file);
-    img = cv::imread(file, cv::IMREAD_COLOR);
+    img = core::io::decode_image(file, [](const std::string& p) { return cv::imread(p, cv::IMREAD_COLOR); });
     if (img.empty()) throw std::runtime_error(file + ": cannot read image");
   }
   if (img.depth() != CV_8U) img.convertTo(img, CV_8U);

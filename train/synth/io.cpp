@@ -56,8 +56,8 @@ std::string encode(const std::string& ext, const cv::Mat& image, const std::vect
 synth::GroundImage load_ground(const std::string& path) {
   std::error_code ec;
   if (!std::filesystem::is_regular_file(path, ec)) throw std::runtime_error(path + ": missing ground image");
-  core::io::check_image_size(path);
-  const cv::Mat bgr = cv::imread(path, cv::IMREAD_COLOR);
+  const cv::Mat bgr =
+      core::io::decode_image(path, [](const std::string& p) { return cv::imread(p, cv::IMREAD_COLOR); });
   if (bgr.empty()) throw std::runtime_error(path + ": cannot read the ground image");
   cv::Mat rgb;
   cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
