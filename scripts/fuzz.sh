@@ -59,8 +59,8 @@ for t in "${targets[@]}"; do
   fi
   # The last status line: executions, coverage, features, corpus, exec/s, RSS.
   last=$(grep -E '^#[0-9]+' "$build/logs/$t.log" | tail -n 1 || true)
-  execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$build/logs/$t.log")
-  rss=$(sed -n 's/^stat::peak_rss_mb: *//p' "$build/logs/$t.log")
+  execs=$(sed -n "s/^stat::number_of_executed_units: *//p" "$build/logs/$t.log" | tail -n 1)
+  rss=$(sed -n "s/^stat::peak_rss_mb: *//p" "$build/logs/$t.log" | tail -n 1)
   printf 'fuzz %-12s %-7s %6ss  %s execs, peak %s MB  [%s]\n' "$t" "$result" "$(($(date +%s) - start))" \
     "${execs:-?}" "${rss:-?}" "$last"
   if [ "$result" = FINDING ]; then
