@@ -125,3 +125,25 @@ TEST_CASE("fuzz finding: an image header claiming 30000 x 30000 pixels is refuse
   CHECK(train::image_size(big).width == 30000);
   CHECK(pipeline::load_image(small, 32, 24).size(3) == 32);
 }
+
+TEST_CASE("fuzz finding: content that is no JPEG, PNG or BMP never reaches OpenCV's other decoders",
+          "[fuzz]") {
+  // fuzz_image: 140 bytes with a broken PNG signature and "DICM" at offset 128. image_size fell back to
+  // cv::imread, which handed it to libgdcm's DICOM reader, whose assert aborted the process.
+  const std::string crash(
+      "\x89\x50\x4e\x47\x0d\x82\x00\xf5\xe5\xf5\xff\xff\xff\x0d\x49\x48\x44\x52\x00\x00\x44\x49\x50\x4e"
+      "\x47\x0d\x76\xff\x0a\x1a\x0a\x00\x00\x00\x0d\x49\x48\x44\x52\x00\x00\x44\x49\x43\x4d\x00\x05\x08"
+      "\x00\x00\x02\x00\xa5\x1a\x09\x7e\x00\x00\x00\x1d\x49\xb5\x37\x54\x08\x1b\x63\x94\xfc\xf1\x9d\x71"
+      "\xd9\xb9\xbb\x8c\x7b\x42\xae\x31\x8a\x25\x1a\x30\x9e\xe2\xcb\x06\x00\x5d\xd0\x08\x2f\x3c\xda\x2e"
+      "\x42\xb1\x00\x00\x00\x00\x4d\xc6\xff\xff\x00\x00\x00\x5d\x49\x44\x41\x54\x08\xff\xdb\x50\x4e\x47"
+      "\x0d\x76\x00\x00\x05\x08\x00\x00\x44\x49\x43\x4d\x09\x00\x00\x00\x44\x54\x45\x44",
+      140);
+  TempDir d("fuzz_dicom");
+  const std::string p = d.write("0001.png", crash);
+  const std::string message = p + ": not a JPEG, PNG or BMP image";
+  CHECK_THROWS_WITH(train::image_size(p), Contains(message));
+  CHECK_THROWS_WITH(pipeline::load_image(p, 32, 24), Contains(message));
+  pipeline::FrameSource src = pipeline::FrameSource::open(d.path.string());
+  cv::Mat frame;
+  CHECK_THROWS_WITH(src.next(frame), Contains(message));
+}

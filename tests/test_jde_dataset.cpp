@@ -167,12 +167,13 @@ TEST_CASE("jde dataset: label paths and image header sizes for JPEG / PNG / BMP"
   REQUIRE(train::read_image_header(tmp.file("p.jpg"), &p));
   CHECK(p.width == 34);
   CHECK(p.height == 21);
-  // A format without a header parser falls back to OpenCV; garbage and missing files throw with the path.
+  // Other formats are refused (OpenCV would try all its decoders on them, see core/io/image_header.h);
+  // garbage and missing files throw with the path.
   write_image(tmp.file("e.ppm"), 13, 11);
   train::ImageSize s;
   CHECK_FALSE(train::read_image_header(tmp.file("e.ppm"), &s));
-  CHECK(train::image_size(tmp.file("e.ppm")).width == 13);
-  CHECK(train::image_size(tmp.file("e.ppm")).height == 11);
+  CHECK(contains(error_of([&] { train::image_size(tmp.file("e.ppm")); }),
+                 "e.ppm: not a JPEG, PNG or BMP image"));
   tmp.write("junk.jpg", "\xFF\xD8 not really a jpeg");
   CHECK_FALSE(train::read_image_header(tmp.file("junk.jpg"), &s));
   // A JPEG / PNG / BMP signature without a readable size is refused before OpenCV sees it
@@ -180,7 +181,8 @@ TEST_CASE("jde dataset: label paths and image header sizes for JPEG / PNG / BMP"
   CHECK(contains(error_of([&] { train::image_size(tmp.file("junk.jpg")); }),
                  "junk.jpg: a JPEG, PNG or BMP file whose header gives no valid image size"));
   tmp.write("junk.png", "not an image at all");
-  CHECK(contains(error_of([&] { train::image_size(tmp.file("junk.png")); }), "junk.png: unreadable image"));
+  CHECK(contains(error_of([&] { train::image_size(tmp.file("junk.png")); }),
+                 "junk.png: not a JPEG, PNG or BMP image"));
   CHECK(contains(error_of([&] { train::image_size(tmp.file("none.png")); }), "none.png: missing image"));
 }
 

@@ -9,7 +9,6 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
-#include <opencv2/imgcodecs.hpp>
 #include <sstream>
 #include <stdexcept>
 
@@ -212,11 +211,8 @@ ImageSize image_size(const std::string& path) {
   ImageSize s;
   if (read_image_header(path, &s)) return s;
   if (!fs::is_regular_file(path)) throw std::runtime_error(path + ": missing image");
-  const cv::Mat m =
-      core::io::decode_image(path, [](const std::string& p) { return cv::imread(p, cv::IMREAD_UNCHANGED); });
-  if (m.empty())
-    throw std::runtime_error(path + ": unreadable image (no JPEG / PNG / BMP header, OpenCV failed)");
-  return {m.cols, m.rows};
+  core::io::check_image_size(path);  // throws for every file whose header gave no size
+  throw std::runtime_error(path + ": unreadable image");
 }
 
 std::string jde_label_path(const std::string& image_path) {

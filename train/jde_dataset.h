@@ -67,8 +67,9 @@ std::string jde_label_path(const std::string& image_path);
 using core::io::ImageSize;
 using core::io::read_image_header;
 
-/// read_image_header, falling back to decoding with cv::imread for other formats. Throws
-/// std::runtime_error ("path: ...") for a missing or unreadable image.
+/// read_image_header. Throws std::runtime_error ("path: ...") for a missing image, and the errors of
+/// core::io::check_image_size for any other file (a JPEG / PNG / BMP header without a valid size, any other
+/// format, a size above the limits).
 ImageSize image_size(const std::string& path);
 
 }  // namespace depthmot::train

@@ -80,17 +80,20 @@ bool read_image_header(const std::string& path, ImageSize* size) {
 void check_image_size(const std::string& path) {
   ImageSize s;
   if (!read_image_header(path, &s)) {
-    // A JPEG / PNG / BMP signature whose size cannot be read: the decoders are more lenient than
-    // read_image_header (libjpeg skips junk before the frame header), so its size would go unchecked.
     std::ifstream f(path, std::ios::binary);
+    if (!f) return;  // missing: the caller's decoder reports it
     unsigned char h[8] = {};
     f.read(reinterpret_cast<char*>(h), sizeof(h));
     const std::streamsize n = f.gcount();
     static const unsigned char kPng[8] = {0x89, 'P', 'N', 'G', 0x0D, 0x0A, 0x1A, 0x0A};
+    // A JPEG / PNG / BMP signature whose size cannot be read: the decoders are more lenient than
+    // read_image_header (libjpeg skips junk before the frame header), so its size would go unchecked.
     if ((n >= 2 && h[0] == 0xFF && h[1] == 0xD8) || (n >= 2 && h[0] == 'B' && h[1] == 'M') ||
         (n == 8 && std::equal(kPng, kPng + 8, h)))
       throw std::runtime_error(path + ": a JPEG, PNG or BMP file whose header gives no valid image size");
-    return;
+    // Anything else would reach every decoder OpenCV has (DICOM, GDAL, EXR, TIFF, ...), whose sizes are
+    // unchecked and some of which abort the process on a malformed file.
+    throw std::runtime_error(path + ": not a JPEG, PNG or BMP image (the formats the loaders read)");
   }
   if (s.width > kMaxImageSide || s.height > kMaxImageSide)
     throw std::runtime_error(path + ": the image header says " + std::to_string(s.width) + " x " +

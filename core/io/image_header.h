@@ -26,10 +26,12 @@ inline constexpr int64_t kMaxImagePixels = int64_t(1) << 26;
 inline constexpr int kMaxImageSide = 65535;
 
 /// Throws std::runtime_error "path: the image header says W x H pixels, ..." when the file's JPEG / PNG /
-/// BMP header claims more than kMaxImagePixels pixels or a side above kMaxImageSide, and "path: a JPEG, PNG
-/// or BMP file whose header gives no valid image size" when it has one of their signatures but
-/// read_image_header cannot read its size. Files of other formats (and missing files) pass: OpenCV decodes
-/// them with its own limit (2^30 pixels). Call it before cv::imread.
+/// BMP header claims more than kMaxImagePixels pixels or a side above kMaxImageSide, "path: a JPEG, PNG or
+/// BMP file whose header gives no valid image size" when it has one of their signatures but
+/// read_image_header cannot read its size, and "path: not a JPEG, PNG or BMP image ..." for any other
+/// content (OpenCV would try every decoder it has on it: DICOM, GDAL, EXR, ..., with unchecked sizes, and
+/// libgdcm aborts on a malformed file). A missing file passes (the decoder reports it). Call it before
+/// cv::imread.
 void check_image_size(const std::string& path);
 
 /// How every loader decodes an image file: check_image_size(path), then decode(path) (a cv::imread call;
