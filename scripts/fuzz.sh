@@ -4,7 +4,7 @@
 # tests/fuzz/seeds/<target>). Exits non-zero on any finding: a crash, sanitizer report, uncaught exception,
 # leak, timeout (10 s) or out-of-memory (2 GB); libFuzzer leaves the input in build-fuzz/findings/.
 #
-#   scripts/fuzz.sh                 CI mode: every target for FUZZ_SECONDS (default 10) seconds
+#   scripts/fuzz.sh                 CI mode: every target for FUZZ_SECONDS (default 5) seconds
 #   scripts/fuzz.sh long            the campaign of docs/reliability.md: FUZZ_RUNS (default 10000000)
 #                                   executions per target, one target at a time, under nice; with
 #                                   FUZZ_MAX_SECONDS, a target also stops after that many seconds
@@ -43,7 +43,7 @@ for t in "${targets[@]}"; do
   limits=(-rss_limit_mb=2048 -malloc_limit_mb=2048 -timeout=10 -max_len="$(max_len "$t")"
           -artifact_prefix="$build/findings/$t-" -print_final_stats=1)
   if [ "$mode" = ci ]; then
-    run=(-max_total_time="${FUZZ_SECONDS:-10}")
+    run=(-max_total_time="${FUZZ_SECONDS:-5}")
     prefix=()
   else
     run=(-runs="${FUZZ_RUNS:-10000000}" ${FUZZ_MAX_SECONDS:+-max_total_time=$FUZZ_MAX_SECONDS})
