@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages depthmot builds against. Idempotent: does nothing when all are present.
 set -euo pipefail
-# scripts/test_tsan.sh: clang-14, its sanitizer runtimes (libclang-rt-14-dev, only recommended by clang-14),
-# LLVM's OpenMP runtime with its Archer tool (libomp-14-dev) and llvm-symbolizer for the reports (llvm-14).
+# clang-14 with its sanitizer runtimes and libFuzzer (libclang-rt-14-dev, only recommended by clang-14), LLVM's
+# OpenMP runtime with its Archer tool (libomp-14-dev) and llvm-symbolizer (llvm-14): scripts/test_tsan.sh and
+# scripts/fuzz.sh.
 packages=(build-essential cmake ninja-build libeigen3-dev libopencv-dev catch2
   clang-14 libclang-rt-14-dev libomp-14-dev llvm-14)
 missing=()
