@@ -34,7 +34,7 @@ endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(Threads REQUIRED)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio video calib3d)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio video calib3d objdetect)
 
 # The fuzz build compiles only the readers' sources into its targets (tests/fuzz/CMakeLists.txt), not the
 # libraries below, so that it stays a few minutes long.

@@ -15,6 +15,9 @@ target_link_libraries(depthmot-infer PRIVATE cli pipeline)
 add_executable(depthmot-track track_main.cpp)
 target_link_libraries(depthmot-track PRIVATE cli pipeline)
 
+add_executable(depthmot-hog hog_main.cpp)
+target_link_libraries(depthmot-hog PRIVATE cli pipeline)
+
 add_executable(depthmot-eval eval_main.cpp)
 target_link_libraries(depthmot-eval PRIVATE cli tracker_eval core)
 

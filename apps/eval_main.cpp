@@ -5,6 +5,7 @@
 
 #include "apps/cli/cli.h"
 #include "apps/cli/heap.h"
+#include "core/frame_range.h"
 #include "core/io/atomic_file.h"
 #include "tracker/eval/protocols.h"
 #include "tracker/eval/readers.h"
@@ -15,7 +16,7 @@ namespace {
 using namespace depthmot::tracker::eval;
 
 struct EvalOptions {
-  std::string gt, res, gt_root, res_root, seqinfo, ignore, name, json, csv;
+  std::string gt, res, gt_root, res_root, seqinfo, ignore, name, json, csv, frames;
   int seq_length = 0;
   bool quiet = false;
   ProtocolOptions proto;
@@ -45,6 +46,10 @@ void declare(depthmot::cli::Parser& p, EvalOptions& o) {
       .must_exist(PathKind::kDirectory);
   p.option("--res-root", o.res_root, "DIR", "results RESDIR/<seq>.txt of every sequence")
       .must_exist(PathKind::kDirectory);
+  p.option("--frames", o.frames, "A-B",
+           "evaluate frames A..B alone (A-: to the end), as a sequence of their own: the held-out frames "
+           "of a sequence trained on in part")
+      .default_text("all");
   p.group("protocol");
   p.choice(
       "--protocol", o.proto.protocol,
@@ -83,10 +88,17 @@ void check(const EvalOptions& o) {
 
 int evaluate(const EvalOptions& o) {
   check(o);
-  const std::vector<SequenceFiles> files =
+  depthmot::core::FrameRange range;
+  try {
+    if (!o.frames.empty()) range = depthmot::core::parse_frame_range(o.frames);
+  } catch (const std::invalid_argument& e) {
+    throw depthmot::cli::UsageError(std::string("--frames: ") + e.what());
+  }
+  std::vector<SequenceFiles> files =
       o.gt.empty() ? discover_sequences(o.gt_root, o.res_root, o.proto.protocol)
                    : std::vector<SequenceFiles>{sequence_files(o.gt, o.res, o.proto.protocol, o.name,
                                                                o.seq_length, o.seqinfo, o.ignore)};
+  for (SequenceFiles& f : files) f.first_frame = range.first, f.last_frame = range.last;
   std::vector<std::string> notes;
   const EvalReport rep = evaluate_sequences(files, o.proto, &notes);
   if (!o.json.empty()) depthmot::core::io::write_file_atomic(o.json, format_report_json(rep));

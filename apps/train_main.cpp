@@ -23,6 +23,7 @@ using depthmot::train::TrainOptions;
 struct ValOptions {
   std::string data;  // "" = --data
   std::vector<std::string> sequences;
+  std::string frames;  // core::SequenceFrameRanges text
   CmcMode cmc = CmcMode::kNone;
   int depth_stride = 5;
 };
@@ -38,6 +39,10 @@ void declare(depthmot::cli::Parser& p, TrainOptions& o, ValOptions& v, int& thre
   p.choice("--layout", o.layout, {"visdrone", "uavdt", "mot", "jde"},
            "the dataset's layout (train/datasets.h, train/jde_dataset.h)");
   p.option("--sequences", o.sequences, "LIST", "training sequences").default_text("all");
+  p.option("--frames", o.frames, "RANGES",
+           "frames trained on: A-B for every sequence, or SEQ:A-B items, comma-separated (A-: to the end); "
+           "triplets never reach outside them")
+      .default_text("all");
   p.option("--split", o.split, "NAME",
            "uavdt: official-train | official-test | depthmot-train | depthmot-test | all; jde: the data "
            "config's key")
@@ -127,6 +132,10 @@ void declare(depthmot::cli::Parser& p, TrainOptions& o, ValOptions& v, int& thre
   p.option("--val-sequences", v.sequences, "LIST",
            "validation sequences; they must not be training sequences of the same root")
       .default_text("all of --val-data; none without --val-data");
+  p.option("--val-frames", v.frames, "RANGES",
+           "frames validated on, as --frames (e.g. PETS09-S2L1:601-795): each sequence's range is tracked "
+           "and scored as a sequence of its own; on a training sequence they must not meet its --frames")
+      .default_text("all");
   p.choice("--val-cmc", v.cmc, {{"none", CmcMode::kNone}, {"gmc", CmcMode::kGmc}, {"pose", CmcMode::kPose}},
            "camera-motion compensation when tracking them (pose: the network's own depth and pose)");
   p.option("--val-depth-stride", v.depth_stride, "K", "score the depth of every K-th frame (synthetic data)")
@@ -158,16 +167,24 @@ std::optional<ValidationSetup> validation_setup(const TrainOptions& o, const Val
   s.depth_images_dir = (std::filesystem::path(o.out) / "val" / "depth").string();
   if (s.cmc == CmcMode::kPose && o.arch != "depthmot-dla34")
     throw std::invalid_argument("--val-cmc pose needs --arch depthmot-dla34");
+  s.frames = depthmot::core::parse_sequence_frame_ranges(v.frames);
+  const depthmot::core::SequenceFrameRanges trained = depthmot::core::parse_sequence_frame_ranges(o.frames);
   std::error_code ec;
-  if (std::filesystem::equivalent(s.root, o.data, ec)) {
+  const bool same_root = std::filesystem::equivalent(s.root, o.data, ec);
+  // A missing sequence or annotation file stops us now.
+  for (const std::string& seq : depthmot::pipeline::validation_sequences(s)) {
+    if (!same_root) break;
+    const bool is_trained =
+        o.sequences.empty() || std::find(o.sequences.begin(), o.sequences.end(), seq) != o.sequences.end();
+    if (!is_trained || !trained.of(seq).overlaps(s.frames.of(seq))) continue;
+    const std::string apart = " (training frames " + trained.of(seq).text() + ", validation frames " +
+                              s.frames.of(seq).text() + "; --frames / --val-frames can keep them apart)";
     if (o.sequences.empty())
       throw std::invalid_argument(
-          "--val-sequences of the training root need --sequences for training (else they are trained on)");
-    for (const std::string& seq : v.sequences)
-      if (std::find(o.sequences.begin(), o.sequences.end(), seq) != o.sequences.end())
-        throw std::invalid_argument("validation sequence '" + seq + "' is also a training sequence");
+          "--val-sequences of the training root need --sequences for training (else they are trained on)" +
+          apart);
+    throw std::invalid_argument("validation sequence '" + seq + "' is also a training sequence" + apart);
   }
-  depthmot::pipeline::validation_sequences(s);  // a missing sequence or annotation file stops us now
   return s;
 }
 

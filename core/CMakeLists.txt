@@ -43,7 +43,9 @@ add_library(core STATIC
   kernels/photometric.cpp
   io/json.cpp
   io/image_header.cpp
+  io/media_files.cpp
   io/atomic_file.cpp
+  frame_range.cpp
   progress.cpp
   profiler.cpp
   selfcheck.cpp

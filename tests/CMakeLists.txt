@@ -67,13 +67,14 @@ add_executable(depthmot_tests
   test_train_crash.cpp
   test_validation.cpp
   test_fuzz_regressions.cpp
+  test_real_video.cpp
 )
 target_link_libraries(depthmot_tests PRIVATE catch_main cli bench pipeline tracker_eval train tracker core nn depth Catch2::Catch2)
 target_compile_definitions(depthmot_tests PRIVATE DEPTHMOT_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures"
                                                  DEPTHMOT_BIN_DIR="${PROJECT_BINARY_DIR}/apps")
 # Some tests run the tools themselves (exit codes, --help, end-to-end golden cases).
 add_dependencies(depthmot_tests depthmot-selfcheck depthmot-inspect depthmot-infer depthmot-track depthmot-eval
-                 depthmot-bench depthmot-synth depthmot-train)
+                 depthmot-bench depthmot-synth depthmot-train depthmot-hog)
 # --warn NoTests: a test whose name ctest cannot pass back to Catch (a ';' in it splits the name) fails instead
 # of running nothing and passing.
 catch_discover_tests(depthmot_tests EXTRA_ARGS --warn NoTests)

@@ -219,6 +219,34 @@ TEST_CASE("depthmot-train refuses validation options that cannot work before any
       {"--data", data, "--out", d.file("c"), "--sequences", "synth_0001", "--val-sequences", "synth_0001"});
   CHECK(same.exit_code == 2);
   CHECK_THAT(same.err, Contains("'synth_0001' is also a training sequence"));
+  // Frames apart on one sequence: 1-3 for training (one triplet), 4 for validation; meeting ranges are
+  // refused.
+  const testing::ToolRun meet = testing::run_tool(
+      "depthmot-train", {"--data", data, "--out", d.file("f"), "--sequences", "synth_0000", "--frames",
+                         "synth_0000:1-3", "--val-sequences", "synth_0000", "--val-frames", "3-"});
+  CHECK(meet.exit_code == 2);
+  CHECK_THAT(meet.err, Contains("'synth_0000' is also a training sequence") &&
+                           Contains("training frames 1-3, validation frames 3-"));
+  const testing::ToolRun apart =
+      testing::run_tool("depthmot-train", {"--data",          data,
+                                           "--out",           d.file("g"),
+                                           "--sequences",     "synth_0000,synth_0001",
+                                           "--frames",        "1-3",
+                                           "--val-sequences", "synth_0000,synth_0001",
+                                           "--val-frames",    "synth_0000:4-,synth_0001:4-4",
+                                           "--input-size",    "128x96",
+                                           "--batch-size",    "1",
+                                           "--max-steps",     "1",
+                                           "--threads",       "2",
+                                           "--quiet"});
+  INFO(apart.err);
+  CHECK(apart.exit_code == 0);
+  const std::vector<std::string> val = lines_of(d.file("g/val.csv"));
+  REQUIRE(val.size() == 2);
+  CHECK_THAT(val[0], Contains(",HOTA:synth_0000,HOTA:synth_0001"));
+  // The results hold the validation frames alone.
+  for (const std::string& line : lines_of(d.file("g/val/results/synth_0000.txt")))
+    CHECK(std::stoi(line.substr(0, line.find(','))) == 4);
   const testing::ToolRun missing = testing::run_tool(
       "depthmot-train", {"--data", data, "--out", d.file("e"), "--val-data", data + "/sequences"});
   CHECK(missing.exit_code == 1);
@@ -227,4 +255,5 @@ TEST_CASE("depthmot-train refuses validation options that cannot work before any
   CHECK(!fs::exists(d.file("a")));
   CHECK(!fs::exists(d.file("b")));
   CHECK(!fs::exists(d.file("c")));
+  CHECK(!fs::exists(d.file("f")));
 }

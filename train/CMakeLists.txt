@@ -5,6 +5,7 @@ add_library(train STATIC
   datasets.cpp
   jde_dataset.cpp
   samples.cpp
+  video_frames.cpp
   loader.cpp
   optim.cpp
   synth/world.cpp

@@ -26,7 +26,10 @@ struct Annotation {
 /// category 0 / 11 boxes, UAVDT _gt_ignore.txt rows); they are not in `boxes`.
 struct FrameRecord {
   int frame = 0;      // 1-based frame number
-  std::string image;  // path of the image file
+  std::string image;  // path of the image file, or of the video holding the frame (video_frame > 0)
+  /// > 0: `image` is a video and this frame is its video_frame-th decoded frame (1-based); the pixels come
+  /// from train/video_frames.h's cache, which verify_images fills.
+  int video_frame = 0;
   std::vector<Annotation> boxes;
   std::vector<Annotation> ignore;
   /// Ground truth that only depthmot-synth output has (empty / false otherwise): the depth map (16-bit

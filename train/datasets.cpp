@@ -12,9 +12,11 @@
 #include <string>
 #include <vector>
 
+#include "core/io/media_files.h"
 #include "core/io/text.h"
 #include "depth/camera_files.h"
 #include "train/jde_dataset.h"
+#include "train/video_frames.h"
 
 namespace depthmot::train {
 
@@ -390,6 +392,7 @@ namespace {
 // The few seqinfo.ini keys the MOT reader needs (tracker/eval/seqinfo.h is in a library `train` does not
 // link).
 struct SeqInfo {
+  std::string name;
   std::string im_dir = "img1";
   double frame_rate = 30;
   int seq_length = 0, width = 0, height = 0;
@@ -411,10 +414,11 @@ SeqInfo read_seqinfo_ini(const std::string& path) {
     auto number = [&]() {
       double x = 0;
       if (!core::io::parse_decimal(value, x) || !(x >= 0) || x >= 2147483648.0)
-        throw BadInput(where(path, line) + "expected a non-negative number below 2^31 for " + key + ", got '" +
-                       value + "'");
+        throw BadInput(where(path, line) + "expected a non-negative number below 2^31 for " + key +
+                       ", got '" + value + "'");
       return x;
     };
+    if (key == "name") info.name = value;
     if (key == "imdir") info.im_dir = value;
     if (key == "framerate") info.frame_rate = number();
     if (key == "seqlength") info.seq_length = int(number());
@@ -443,7 +447,23 @@ DatasetIndex load_mot(const std::string& root, const DatasetOptions& options) {
     seq.width = info.width;
     seq.height = info.height;
     FrameTable table;
-    table.build(seq, images_or_bad(seq.dir));
+    if (fs::is_directory(seq.dir) || !fs::exists(dir / "seqinfo.ini")) {
+      table.build(seq, images_or_bad(seq.dir));
+    } else {
+      try {
+        seq.dir =
+            core::io::find_sequence_video(dir.string(), info.name.empty() ? name : info.name, info.im_dir);
+      } catch (const std::runtime_error& e) {
+        throw BadInput(e.what());
+      }
+      if (info.seq_length < 1)
+        throw BadInput((dir / "seqinfo.ini").string() +
+                       ": seqLength is needed for a sequence given as a video (" + seq.dir + ")");
+      std::vector<std::pair<int, std::string>> frames;
+      for (int f = 1; f <= info.seq_length; ++f) frames.emplace_back(f, seq.dir);
+      table.build(seq, frames);
+      for (FrameRecord& f : seq.frames) f.video_frame = f.frame;
+    }
     const std::string path = (dir / "gt" / "gt.txt").string();
     if (!fs::is_regular_file(path)) throw BadInput(path + ": missing annotation file");
     auto bad = row_policy(rep);
@@ -452,9 +472,10 @@ DatasetIndex load_mot(const std::string& root, const DatasetOptions& options) {
         FrameRecord& f = table.frame_of(seq, r, path);
         Annotation a = box_of(r);
         a.score = float(r.v[6]);
-        a.cls = r.v.size() > 7 ? int(r.v[7]) : 1;
-        // MOT15 files carry world coordinates (-1) in columns 8-10: a negative visibility means unknown.
-        const bool has_vis = r.v.size() > 8 && r.v[8] >= 0;
+        // MOT15 rows have 10 columns, the last three world coordinates (or -1): no class, no visibility.
+        const bool mot15 = r.v.size() == 10;
+        a.cls = r.v.size() > 7 && !mot15 ? int(r.v[7]) : 1;
+        const bool has_vis = r.v.size() > 8 && !mot15 && r.v[8] >= 0;
         const double vis = has_vis ? r.v[8] : 1.0;
         a.visibility_pct = has_vis ? int(std::lround(vis * 100)) : -1;
         const bool class_ok = options.mot_classes.empty() ||
@@ -479,6 +500,23 @@ void verify_images(DatasetIndex& index, const DatasetOptions& options) {
   };
   std::vector<SequenceRecord> kept;
   for (SequenceRecord& seq : index.sequences) {
+    if (!seq.frames.empty() && seq.frames.front().video_frame > 0) {
+      // A sequence given as a video: its frames are decoded now, once, into the cache.
+      std::vector<int> wanted;
+      for (const FrameRecord& f : seq.frames) wanted.push_back(f.video_frame);
+      try {
+        VideoFrameCache::instance().load(seq.frames.front().image, wanted);
+      } catch (const std::runtime_error& e) {
+        if (!options.skip_bad) throw;
+        ++rep.skipped_sequences;
+        warn(e.what());
+        continue;
+      }
+      const cv::Mat first = VideoFrameCache::instance().get(seq.frames.front().image, wanted.front());
+      seq.width = first.cols, seq.height = first.rows;
+      kept.push_back(std::move(seq));
+      continue;
+    }
     std::vector<FrameRecord> frames;
     int w = -1, h = -1;
     for (FrameRecord& f : seq.frames) {
@@ -505,6 +543,19 @@ void verify_images(DatasetIndex& index, const DatasetOptions& options) {
     kept.push_back(std::move(seq));
   }
   index.sequences = std::move(kept);
+}
+
+void keep_frames(DatasetIndex& index, const core::SequenceFrameRanges& ranges) {
+  for (SequenceRecord& seq : index.sequences) {
+    const core::FrameRange& r = ranges.of(seq.name);
+    if (r.whole() || seq.frames.empty()) continue;
+    const std::string all =
+        std::to_string(seq.frames.front().frame) + "-" + std::to_string(seq.frames.back().frame);
+    std::erase_if(seq.frames, [&](const FrameRecord& f) { return !r.contains(f.frame); });
+    if (seq.frames.empty())
+      throw std::runtime_error(seq.name + ": no frame in --frames " + r.text() + " (its frames are " + all +
+                               ")");
+  }
 }
 
 DatasetIndex load_dataset(const std::string& layout, const std::string& root, const DatasetOptions& options) {

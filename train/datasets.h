@@ -15,7 +15,11 @@
 //   `frame,id,x,y,w,h,conf,class,visibility`; conf 0 rows go to ignore, as do rows whose class is not in
 //   `mot_classes` (when given) or whose visibility is below `mot_min_visibility`. frameRate, imWidth,
 //   imHeight come from seqinfo.ini. A negative visibility (MOT15's -1 world coordinates) counts as unknown
-//   (never below mot_min_visibility, visibility_pct -1).
+//   (never below mot_min_visibility, visibility_pct -1). MOT15 rows (10 columns: frame,id,x,y,w,h,conf,X,Y,Z
+//   with world coordinates, TUD / PETS as distributed) have no class or visibility: class 1, visibility
+//   unknown. A sequence folder with seqinfo.ini but no <imDir>/ is read from its video
+//   (core::io::find_sequence_video: <name>.avi / .mp4 / ...): frames 1..seqLength, FrameRecord::video_frame
+//   set, the pixels decoded by verify_images into train/video_frames.h's cache.
 //
 // Common rules. Image files: extensions .jpg .jpeg .png .bmp (any case); the frame number is the last run of
 // digits of the file name ("img000012.jpg" -> 12); two files with one frame number are an error. Annotation
@@ -31,6 +35,7 @@
 #include <string>
 #include <vector>
 
+#include "core/frame_range.h"
 #include "train/dataset.h"
 
 namespace depthmot::train {
@@ -76,6 +81,11 @@ DatasetIndex load_mot(const std::string& root, const DatasetOptions& options = {
 /// index.report.skipped_frames (a sequence left without frames is dropped and counted too). Run it once
 /// before training so that a bad file stops the job at the start, not hours in.
 void verify_images(DatasetIndex& index, const DatasetOptions& options = {});
+
+/// Keeps the frames of every sequence inside its range (ranges.of(name)), before verify_images so that only
+/// those frames are read. Throws std::runtime_error "SEQ: no frame in --frames RANGE (its frames are F-L)"
+/// for a sequence left without frames.
+void keep_frames(DatasetIndex& index, const core::SequenceFrameRanges& ranges);
 
 /// Dispatch by layout name: "visdrone", "uavdt" or "mot" (std::invalid_argument otherwise).
 DatasetIndex load_dataset(const std::string& layout, const std::string& root,

@@ -11,6 +11,7 @@
 
 #include "core/io/image_header.h"
 #include "core/random.h"
+#include "train/video_frames.h"
 
 namespace depthmot::train {
 
@@ -252,8 +253,11 @@ TrainingSample load_sample(const DatasetIndex& index, const SampleRef& ref, cons
   for (int k = 0; k < 3; ++k) {
     const FrameRecord& fr = seq.frames[size_t(ref.frames[size_t(k)])];
     out.frame_numbers[size_t(k)] = fr.frame;
-    cv::Mat img = core::io::decode_image(
-        fr.image, [](const std::string& p) { return cv::imread(p, cv::IMREAD_COLOR); });
+    // A video frame is copied: the HSV jitter works in place, and the cache's pixels are shared.
+    cv::Mat img = fr.video_frame > 0 ? VideoFrameCache::instance().get(fr.image, fr.video_frame).clone()
+                                     : core::io::decode_image(fr.image, [](const std::string& p) {
+                                         return cv::imread(p, cv::IMREAD_COLOR);
+                                       });
     if (img.empty()) throw std::runtime_error(fr.image + ": cannot read image");
     if (o.hsv) hsv_jitter(img, d.hsv_s, d.hsv_v);
     const ResizeMap m = resize_map(img.cols, img.rows, o.resize, o.width, o.height);

@@ -145,7 +145,8 @@ void check_train_options(const TrainOptions& o) {
   if (o.val_every < 0 || o.val_every_steps < 0)
     bad("expected --val-every and --val-every-steps >= 0, got " + std::to_string(o.val_every) + " and " +
         std::to_string(o.val_every_steps));
-  LrSchedule::parse_lr_step(o.lr_step);  // throws on a malformed list
+  LrSchedule::parse_lr_step(o.lr_step);         // throws on a malformed list
+  core::parse_sequence_frame_ranges(o.frames);  // and on a malformed --frames
 }
 
 TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, const Validator& validate) {
@@ -166,6 +167,7 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
   DatasetOptions dopt;
   dopt.sequences = o.sequences;
   if (o.layout == "uavdt" && !o.split.empty()) dopt.uavdt_split = o.split;
+  if (o.layout == "mot") dopt.mot_classes = {1};  // FairMOT's MOT labels: pedestrians; the rest is ignored
   DatasetIndex index;
   if (o.layout == "jde") {
     JdeOptions jo;
@@ -174,6 +176,7 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
   } else {
     index = load_dataset(o.layout, o.data, dopt);
   }
+  keep_frames(index, core::parse_sequence_frame_ranges(o.frames));
   verify_images(index, dopt);  // a bad image stops the run now, not hours in
   const bool reid = o.objective.reid;
   const int64_t num_ids = reid ? assign_global_ids(index) : 0;
@@ -193,6 +196,7 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
     so.class_map = depthmot_visdrone_class_map();
     so.num_classes = 2;
   }
+  if (o.layout == "mot") so.class_map = {{1, 0}};
   if (o.num_classes > 0) so.num_classes = o.num_classes;
   LoaderOptions lo;
   lo.batch_size = o.batch_size;

@@ -36,6 +36,7 @@ struct TrainOptions {
                                        // (data = FairMOT's data config JSON)
   std::string data;                    // dataset root
   std::vector<std::string> sequences;  // training sequences (all when empty)
+  std::string frames;                  // frames trained on, per sequence (core/frame_range.h; "" = all)
   std::string split;                   // uavdt: a uavdt_split() name; jde: the config's key ("" = default)
   std::string jde_base;                // jde: the folder the config's paths are relative to ("" = its own)
   int num_classes = 0;                 // 0: 2 for visdrone (DepthMOT's pedestrian / vehicle), else 1

@@ -10,6 +10,7 @@ add_library(pipeline STATIC
   tracking.cpp
   track_options.cpp
   validate.cpp
+  hog.cpp
 )
 target_include_directories(pipeline PUBLIC ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(pipeline PUBLIC cli tracker_eval tracker depth nn core ${OpenCV_LIBS})

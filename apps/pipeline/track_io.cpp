@@ -21,6 +21,7 @@
 #include <opencv2/videoio.hpp>
 
 #include "core/io/image_header.h"
+#include "core/io/media_files.h"
 #include "core/io/text.h"
 #include "tracker/eval/text.h"
 
@@ -37,12 +38,6 @@ using tracker::Detection;
 using tracker::TrackOutput;
 
 namespace {
-
-bool is_video_file(const fs::path& p) {
-  static const char* kExt[] = {".mp4", ".avi", ".mkv", ".mov", ".mpg", ".mpeg", ".webm", ".m4v", ".wmv"};
-  std::string e = lower(p.extension().string());
-  return std::any_of(std::begin(kExt), std::end(kExt), [&](const char* k) { return e == k; });
-}
 
 // Natural order: digit runs compare by value (then by length, so "01" < "1" stays deterministic), other
 // characters by byte.
@@ -133,20 +128,7 @@ FrameSource FrameSource::open(const std::string& path) {
         media = im_dir;
       } else {
         // No image folder: MOT15 as distributed here ships the sequence as <name>.avi / .mp4 instead.
-        std::vector<fs::path> videos;
-        for (fs::directory_iterator it(p, ec), end; !ec && it != end; it.increment(ec))
-          if (it->is_regular_file(ec) && is_video_file(it->path())) videos.push_back(it->path());
-        std::sort(videos.begin(), videos.end());
-        auto named = std::find_if(videos.begin(), videos.end(),
-                                  [&](const fs::path& v) { return v.stem() == src.seqinfo_.name; });
-        if (named != videos.end()) {
-          media = *named;
-        } else if (videos.size() == 1) {
-          media = videos[0];
-        } else {
-          throw std::runtime_error(path + ": has seqinfo.ini but no image folder '" + src.seqinfo_.im_dir +
-                                   "' and " + (videos.empty() ? "no video file" : "several video files"));
-        }
+        media = core::io::find_sequence_video(p.string(), src.seqinfo_.name, src.seqinfo_.im_dir);
         is_video = true;
       }
     } else if (fs::is_directory(p / "img1", ec)) {

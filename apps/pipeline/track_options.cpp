@@ -4,6 +4,7 @@
 
 #include "apps/pipeline/render.h"
 #include "apps/pipeline/track_io.h"
+#include "core/frame_range.h"
 #include "depth/models.h"
 
 namespace depthmot::pipeline {
@@ -123,6 +124,10 @@ void declare_track_options(cli::Parser& p, TrackOptions& o) {
   p.flag("--skip-empty-frames", o.skip_empty_frames,
          "do not call the tracker on frames without detections (official evaluators)");
   p.option("--max-frames", o.max_frames, "N", "stop after N frames").range(1, kMaxFrames).no_default();
+  p.option("--frames", o.frames, "A-B",
+           "track frames A..B only (A-: to the end; the trackers start at A, rows keep the frame numbers): "
+           "held-out frames of a sequence trained on in part")
+      .default_text("all");
 
   p.group("output");
   p.option("--out", o.out, "FILE", "results").writes().default_text("stdout");
@@ -165,6 +170,11 @@ void check_track_options(const TrackOptions& o) {
   if (o.tracker == TrackerKind::kSort && o.cmc != CmcMode::kNone)
     bad("--tracker sort has no camera-motion compensation");
   if (!o.render.empty() && o.input.empty()) bad("--render needs the INPUT frames");
+  try {
+    if (!o.frames.empty()) core::parse_frame_range(o.frames);
+  } catch (const std::invalid_argument& e) {
+    bad(std::string("--frames: ") + e.what());
+  }
   if (!o.save_detections.empty() && !network) bad("--save-detections needs the network (--weights CKPT)");
   if ((o.depth_levels > 1 || o.depth_levels_low > 1) && o.depth_source == DepthSourceKind::kNetwork &&
       o.arch != "depthmot-dla34")

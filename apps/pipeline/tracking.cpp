@@ -20,6 +20,7 @@
 #include "apps/pipeline/render.h"
 #include "apps/pipeline/track_io.h"
 #include "core/autograd/grad_mode.h"
+#include "core/frame_range.h"
 #include "core/progress.h"
 #include "depth/dla_depth.h"
 #include "depth/models.h"
@@ -230,6 +231,11 @@ TrackSummary run_tracking(const TrackOptions& o) {
   if (!o.detections.empty() && file_dets.empty() && !o.quiet)
     std::fprintf(stderr, "depthmot-track: note: %s holds no detections\n", o.detections.c_str());
   if (o.max_frames > 0 && (frames == 0 || frames > o.max_frames)) frames = o.max_frames;
+  const core::FrameRange range = o.frames.empty() ? core::FrameRange{} : core::parse_frame_range(o.frames);
+  if (frames > 0 && range.first > frames)
+    throw std::invalid_argument("[track] expected --frames within the sequence's " + std::to_string(frames) +
+                                " frames, got " + o.frames);
+  if (range.last > 0 && (frames == 0 || frames > range.last)) frames = range.last;
   double frame_rate = o.frame_rate;
   if (frame_rate <= 0 && info != nullptr) frame_rate = info->frame_rate;
   if (frame_rate <= 0 && source) frame_rate = source->fps();
@@ -271,7 +277,7 @@ TrackSummary run_tracking(const TrackOptions& o) {
 
   std::set<std::pair<int, int>> ids;
   FloatImage prev_depth;
-  ProgressBar progress("tracking", frames, false);
+  ProgressBar progress("tracking", frames > 0 ? frames - range.first + 1 : 0, false);
   cv::Mat bgr;
   for (int f = 1; (frames == 0 && source) || f <= frames; ++f) {
     if (source) {
@@ -281,6 +287,7 @@ TrackSummary run_tracking(const TrackOptions& o) {
                                  std::to_string(frames));
       }
     }
+    if (f < range.first) continue;
     std::vector<Detection> dets;
     Network::Frame net;
     if (network) {
@@ -358,7 +365,7 @@ TrackSummary run_tracking(const TrackOptions& o) {
       renderer->draw(canvas, f, out, depth_vis.empty() ? nullptr : &depth_vis);
       renderer->write(canvas);
     }
-    if (!o.quiet) progress.update(f, std::to_string(out.size()) + " tracks");
+    if (!o.quiet) progress.update(f - range.first + 1, std::to_string(out.size()) + " tracks");
   }
   if (!o.quiet) progress.finish();
   if (o.out.empty())

@@ -53,6 +53,9 @@ struct TrackOptions {
   int seq_length = 0;
   bool skip_empty_frames = false;
   int max_frames = 0;
+  /// "A-B" / "A-" (core/frame_range.h): frames before A are read and skipped (the trackers start at A),
+  /// frames after B are not read; result rows keep the sequence's frame numbers. "" = every frame.
+  std::string frames;
 
   std::string out;
   ResultFormat format = ResultFormat::kMot;

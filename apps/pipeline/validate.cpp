@@ -79,14 +79,16 @@ void write_depth_image(const std::string& path, const cv::Mat& bgr, const FloatI
 }  // namespace
 
 std::vector<std::pair<std::string, double>> ValidationScores::named() const {
-  return {{"HOTA", hota},
-          {"MOTA", mota},
-          {"IDF1", idf1},
-          {"IDSW", double(idsw)},
-          {"depth_abs_rel", depth_abs_rel},
-          {"depth_a1", depth_a1},
-          {"depth_abs_rel_flat", depth_abs_rel_flat},
-          {"pose_ate", pose_ate}};
+  std::vector<std::pair<std::string, double>> out = {{"HOTA", hota},
+                                                     {"MOTA", mota},
+                                                     {"IDF1", idf1},
+                                                     {"IDSW", double(idsw)},
+                                                     {"depth_abs_rel", depth_abs_rel},
+                                                     {"depth_a1", depth_a1},
+                                                     {"depth_abs_rel_flat", depth_abs_rel_flat},
+                                                     {"pose_ate", pose_ate}};
+  for (const auto& [seq, h] : sequence_hota) out.emplace_back("HOTA:" + seq, h);
+  return out;
 }
 
 std::vector<std::string> validation_sequences(const ValidationSetup& s) {
@@ -139,6 +141,8 @@ ValidationScores validate_checkpoint(const std::string& weights, const Validatio
     o.out = (fs::path(s.results_dir) / (seq + ".txt")).string();
     o.format = ResultFormat::kMot;  // class -1: every evaluated category counts (class-agnostic)
     o.quiet = true;
+    const core::FrameRange& range = s.frames.of(seq);
+    if (!range.whole()) o.frames = range.text();
     const int stride = std::max(s.depth_stride, 1);
     auto score_depth = [&](int frame, const cv::Mat& bgr, const FloatImage& disp) {
       const bool scored = (frame - 1) % stride == 0;
@@ -174,6 +178,8 @@ ValidationScores validate_checkpoint(const std::string& weights, const Validatio
       ates.push_back(
           depth::pose_errors_relative(gt_poses, pred_relative, depth::RelativePose::kCurrentToNext).ate_mean);
     files.push_back(tracker::eval::sequence_files(gt_path(s, seq).string(), o.out, protocol, seq));
+    files.back().first_frame = range.first;
+    files.back().last_frame = range.last;
   }
 
   tracker::eval::ProtocolOptions popt;
@@ -185,6 +191,10 @@ ValidationScores validate_checkpoint(const std::string& weights, const Validatio
   r.mota = f.at("MOTA");
   r.idf1 = f.at("IDF1");
   r.idsw = static_cast<int64_t>(f.at("IDSW"));
+  if (names.size() > 1)
+    for (size_t k = 0; k < names.size(); ++k)
+      r.sequence_hota.emplace_back(names[k],
+                                   tracker::eval::summary_fields(rep.blocks.at(0).rows[k].second).at("HOTA"));
   const depth::DepthErrors de = depth_eval.mean();
   r.depth_abs_rel = de.abs_rel;
   r.depth_a1 = de.a1;

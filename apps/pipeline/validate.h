@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "apps/pipeline/tracking.h"
+#include "core/frame_range.h"
 
 namespace depthmot::pipeline {
 
@@ -20,7 +21,9 @@ struct ValidationSetup {
   std::string root;
   std::string layout = "visdrone";     // visdrone | mot
   std::vector<std::string> sequences;  // empty: every sequence of ROOT
-  std::string arch;                    // depthmot-dla34 | fairmot-dla34
+  /// Frames tracked and scored per sequence (each range as a sequence of its own, frame A its frame 1).
+  core::SequenceFrameRanges frames;
+  std::string arch;  // depthmot-dla34 | fairmot-dla34
   int input_w = 576, input_h = 320;
   CmcMode cmc = CmcMode::kNone;  // kNone, kGmc or kPose (DepthMOT)
   int depth_stride = 5;          // frames between two depth evaluations
@@ -39,8 +42,10 @@ struct ValidationScores {
   /// learned no structure scores; depth_abs_rel means something only below it.
   double depth_abs_rel_flat = 0;
   double seconds = 0;  // wall time of the validation
+  /// With more than one sequence: (name, HOTA) of each, in validation order.
+  std::vector<std::pair<std::string, double>> sequence_hota;
   /// (name, value) pairs in a fixed order: HOTA MOTA IDF1 IDSW depth_abs_rel depth_a1
-  /// depth_abs_rel_flat pose_ate.
+  /// depth_abs_rel_flat pose_ate, then HOTA:<sequence> for each of sequence_hota.
   std::vector<std::pair<std::string, double>> named() const;
 };
 

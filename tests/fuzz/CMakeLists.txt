@@ -19,6 +19,8 @@ add_library(fuzz_readers STATIC
   ${root}/core/io/pth.cpp
   ${root}/core/io/atomic_file.cpp
   ${root}/core/io/image_header.cpp
+  ${root}/core/io/media_files.cpp
+  ${root}/core/frame_range.cpp
   ${root}/core/shape.cpp
   ${root}/core/storage.cpp
   ${root}/core/tensor.cpp
@@ -44,6 +46,7 @@ add_library(fuzz_readers STATIC
   ${root}/apps/pipeline/preprocess.cpp
   # train: the dataset layouts and their camera files
   ${root}/train/datasets.cpp
+  ${root}/train/video_frames.cpp
   ${root}/train/jde_dataset.cpp
   ${root}/depth/camera_files.cpp
 )

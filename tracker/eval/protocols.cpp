@@ -297,7 +297,36 @@ std::vector<size_t> mot_distractor_matches(const std::vector<EvalRow>& gt, const
   return drop;
 }
 
-PreparedSequence prepare_sequence(const SequenceFiles& files, const ProtocolOptions& opt) {
+namespace {
+
+// Keeps frames first..last of every class's sequence (see SequenceFiles::first_frame).
+void keep_window(PreparedSequence& p, const SequenceFiles& f) {
+  if (f.first_frame < 1 || (f.last_frame != 0 && f.last_frame < f.first_frame))
+    throw std::invalid_argument("[prepare_sequence] expected 1 <= first frame <= last frame, got " +
+                                std::to_string(f.first_frame) + "-" + std::to_string(f.last_frame));
+  if (f.first_frame == 1 && f.last_frame == 0) return;
+  const std::string range =
+      std::to_string(f.first_frame) + "-" + (f.last_frame ? std::to_string(f.last_frame) : std::string());
+  for (size_t c = 0; c < p.classes.size(); ++c) {
+    EvalSequence& s = p.classes[c];
+    if (f.first_frame > s.seq_length)
+      throw std::runtime_error(f.gt_path + ": frames " + range + " start after the sequence's " +
+                               std::to_string(s.seq_length) + " frames (" + p.length_source + ")");
+    const int end = f.last_frame ? std::min(f.last_frame, s.seq_length) : s.seq_length;
+    const size_t b = size_t(f.first_frame - 1), e = size_t(end);
+    if (c == 0)
+      for (size_t t = 0; t < s.res.size(); ++t)
+        if (t < b || t >= e) p.dropped_outside += (long long)s.res[t].size();
+    for (auto* frames : {&s.gt, &s.res}) {
+      frames->resize(std::min(frames->size(), e));
+      frames->erase(frames->begin(), frames->begin() + long(std::min(b, frames->size())));
+    }
+    s.seq_length = end - f.first_frame + 1;
+  }
+  p.length_source += ", frames " + range;
+}
+
+PreparedSequence prepare_whole_sequence(const SequenceFiles& files, const ProtocolOptions& opt) {
   if (opt.preproc && opt.protocol != EvalProtocol::kMot)
     throw std::invalid_argument(std::string("[prepare_sequence] expected --preproc with protocol mot, got ") +
                                 protocol_name(opt.protocol));
@@ -314,6 +343,14 @@ PreparedSequence prepare_sequence(const SequenceFiles& files, const ProtocolOpti
       return prepare_uavdt(files);
   }
   throw std::invalid_argument("[prepare_sequence] unknown protocol");
+}
+
+}  // namespace
+
+PreparedSequence prepare_sequence(const SequenceFiles& files, const ProtocolOptions& opt) {
+  PreparedSequence p = prepare_whole_sequence(files, opt);
+  keep_window(p, files);
+  return p;
 }
 
 std::vector<SequenceFiles> discover_sequences(const std::string& gt_root, const std::string& res_root,
@@ -487,6 +524,8 @@ EvalReport evaluate_sequences(const std::vector<SequenceFiles>& files, const Pro
              std::to_string(p.dropped_in_ignore_res) + " result boxes dropped";
       if (p.dropped_after_end)
         n += ", " + std::to_string(p.dropped_after_end) + " result rows after the end dropped";
+      if (p.dropped_outside)
+        n += ", " + std::to_string(p.dropped_outside) + " result rows outside the frames dropped";
       notes->push_back(n);
     }
   }

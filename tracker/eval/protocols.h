@@ -72,6 +72,10 @@ struct SequenceFiles {
   std::string seqinfo_path;  // optional (kMot / kUavdt)
   std::string ignore_path;   // kUavdt: the *_gt_ignore.txt; empty = no ignore regions
   int seq_length = 0;        // > 0: explicit length
+  /// Frames first..last (1-based, last 0 = the end) alone are evaluated, as a sequence of their own (frame
+  /// `first` becomes frame 1): held-out frames of a sequence trained on in part. Rows outside are dropped
+  /// (PreparedSequence::dropped_outside).
+  int first_frame = 1, last_frame = 0;
 };
 
 /// One sequence ready for the metrics: one EvalSequence per evaluated class.
@@ -83,6 +87,7 @@ struct PreparedSequence {
   long long dropped_after_end = 0;       // kVisDrone: result rows after the sequence length
   long long dropped_by_preproc = 0;      // kMot + preproc: result rows removed as distractor matches
   long long dropped_in_ignore_gt = 0, dropped_in_ignore_res = 0;  // kVisDrone / kUavdt ignore regions
+  long long dropped_outside = 0;  // result rows outside SequenceFiles' first_frame..last_frame
 };
 
 /// Reads and filters one sequence according to `opt` (see the header comment). Throws std::runtime_error
