@@ -18,6 +18,9 @@ target_link_libraries(depthmot-track PRIVATE cli pipeline)
 add_executable(depthmot-hog hog_main.cpp)
 target_link_libraries(depthmot-hog PRIVATE cli pipeline)
 
+add_executable(depthmot-montage montage_main.cpp)
+target_link_libraries(depthmot-montage PRIVATE cli pipeline)
+
 add_executable(depthmot-eval eval_main.cpp)
 target_link_libraries(depthmot-eval PRIVATE cli tracker_eval core)
 

@@ -55,6 +55,11 @@ void declare(depthmot::cli::Parser& p, TrainOptions& o, ValOptions& v, int& thre
       .default_text("2 for visdrone (pedestrian / vehicle), else 1");
   p.size("--input-size", o.width, o.height, "WxH", "network input").range(32, 8192).multiple_of(32);
   p.flag("--no-augment", o.augment, false, "no HSV jitter or flips");
+  p.option("--zoom", o.zoom, "Z",
+           "random zoom-in: a crop of 1/z of the frame, z log-uniform in [1, Z], the same for the three "
+           "frames (boxes and K follow), so that near objects are seen too (1: off)")
+      .range(1, 16);
+  p.option("--zoom-prob", o.zoom_prob, "P", "probability of a zoomed sample").range(0, 1);
   p.option("--frame-gap", o.frame_gap, "G",
            "triplets (t - G, t, t + G): a wider baseline for the depth and pose networks on high-frame-rate "
            "video")

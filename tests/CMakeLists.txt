@@ -74,7 +74,7 @@ target_compile_definitions(depthmot_tests PRIVATE DEPTHMOT_FIXTURE_DIR="${CMAKE_
                                                  DEPTHMOT_BIN_DIR="${PROJECT_BINARY_DIR}/apps")
 # Some tests run the tools themselves (exit codes, --help, end-to-end golden cases).
 add_dependencies(depthmot_tests depthmot-selfcheck depthmot-inspect depthmot-infer depthmot-track depthmot-eval
-                 depthmot-bench depthmot-synth depthmot-train depthmot-hog)
+                 depthmot-bench depthmot-synth depthmot-train depthmot-hog depthmot-montage)
 # --warn NoTests: a test whose name ctest cannot pass back to Catch (a ';' in it splits the name) fails instead
 # of running nothing and passing.
 catch_discover_tests(depthmot_tests EXTRA_ARGS --warn NoTests)

@@ -4,12 +4,14 @@
 #include <catch2/catch.hpp>
 #include <filesystem>
 #include <fstream>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 #include <string>
 #include <vector>
 
 #include "apps/pipeline/hog.h"
+#include "apps/pipeline/render.h"
 #include "apps/pipeline/tracking.h"
 #include "core/frame_range.h"
 #include "tests/fixtures.h"
@@ -266,4 +268,87 @@ TEST_CASE("the HOG baseline tightens boxes as OpenCV's sample and writes detecti
   const testing::ToolRun help = testing::run_tool("depthmot-hog", {"--help"});
   CHECK(help.exit_code == 0);
   CHECK_THAT(help.out, Contains("--tighten"));
+}
+
+TEST_CASE("depthmot-montage puts labelled images side by side", "[render]") {
+  const cv::Mat a(40, 60, CV_8UC3, cv::Scalar(0, 0, 255)), b(20, 20, CV_8UC3, cv::Scalar(255, 0, 0));
+  const cv::Mat m = pipeline::side_by_side({a, b}, {"left", "right"});
+  CHECK(m.rows == 40 + 36);  // the label band
+  CHECK(m.cols == 60 + 40);  // b scaled to the first image's height
+  CHECK(m.at<cv::Vec3b>(36 + 20, 30) == cv::Vec3b(0, 0, 255));
+  CHECK(m.at<cv::Vec3b>(36 + 20, 80) == cv::Vec3b(255, 0, 0));
+  CHECK_THROWS_WITH(pipeline::side_by_side({a, b}, {"one"}), Contains("expected 2 labels, got 1"));
+  CHECK_THROWS_AS(pipeline::side_by_side({}, {}), std::invalid_argument);
+
+  testing::TempDir d("montage");
+  REQUIRE(cv::imwrite(d.file("a.png"), a));
+  REQUIRE(cv::imwrite(d.file("b.png"), b));
+  const testing::ToolRun ok = testing::run_tool(
+      "depthmot-montage", {d.file("a.png"), d.file("b.png"), "--labels", "A,B", "--out", d.file("m.png")});
+  CHECK(ok.exit_code == 0);
+  const cv::Mat back = cv::imread(d.file("m.png"));
+  CHECK(back.size() == m.size());
+  const testing::ToolRun missing =
+      testing::run_tool("depthmot-montage", {d.file("a.png"), "--out", d.file("a.png")});
+  CHECK(missing.exit_code == 2);  // the output would overwrite an input
+}
+
+TEST_CASE("a zoomed sample crops the three frames alike, and boxes and K follow the crop",
+          "[samples][video]") {
+  testing::TempDir d("zoom");
+  train::VideoFrameCache::instance().clear();
+  // 8 frames of a red 12x30 box at (10, 10) on grey (as video_sequence, recoloured per frame).
+  const fs::path dir = d.path / "mot" / "seq";
+  fs::create_directories(dir / "gt");
+  cv::VideoWriter w((dir / "seq.avi").string(), cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 7,
+                    cv::Size(160, 120));
+  REQUIRE(w.isOpened());
+  for (int k = 1; k <= 4; ++k) {
+    cv::Mat f(120, 160, CV_8UC3, cv::Scalar::all(128));
+    cv::rectangle(f, cv::Rect(60, 40, 24, 40), cv::Scalar(0, 0, 255), cv::FILLED);
+    w.write(f);
+  }
+  w.release();
+  d.write("mot/seq/seqinfo.ini", "[Sequence]\nname=seq\nimDir=img1\nframeRate=7\nseqLength=4\n");
+  std::string gt;
+  for (int k = 1; k <= 4; ++k) gt += std::to_string(k) + ",1,60,40,24,40,1,1,1\n";
+  d.write("mot/seq/gt/gt.txt", gt);
+  train::DatasetIndex index = train::load_mot((d.path / "mot").string());
+  train::verify_images(index);
+  train::SampleOptions so;
+  so.width = 96;
+  so.height = 64;  // a different aspect: the plain resize is anisotropic
+  so.class_map = {{1, 0}};
+  const train::SampleRef ref = train::make_sample_refs(index, so).at(0);
+  const train::TrainingSample plain = train::load_sample(index, ref, so, 0, 0);
+  so.zoom_max = 4;
+  so.zoom_prob = 1;
+  int zoomed = 0;
+  for (int64_t i = 0; i < 12; ++i) {
+    const train::TrainingSample s = train::load_sample(index, ref, so, 0, i);
+    if (s.boxes.empty()) continue;  // the crop missed the box's centre
+    const train::InputBox& b = s.boxes[0];
+    const double scale = double(b.w) / 24;  // input pixels per original pixel
+    if (scale < 96.0 / 160 * 1.01) continue;
+    ++zoomed;
+    // (the crop's sides are rounded to whole pixels separately)
+    CHECK(double(b.h) / 40 == Approx(scale * (160.0 / 96) * (64.0 / 120)).epsilon(0.02));
+    // K: the principal point through the same map as the box corner.
+    const float* K = s.K.data<float>();
+    const double cx0 = 0.5 * 160, tx = b.x - 60 * scale;
+    CHECK(K[2] == Approx(cx0 * scale + tx).epsilon(1e-4));
+    CHECK(K[0] == Approx(plain.K.data<float>()[0] * scale / (96.0 / 160)).epsilon(1e-4));
+    // The box's centre is red in all three frames.
+    const int cx = int(b.x + b.w / 2), cy = int(b.y + b.h / 2);
+    if (cx < 0 || cy < 0 || cx >= 96 || cy >= 64) continue;
+    for (const core::Tensor& img : s.images) {
+      const float* p = img.data<float>();
+      CHECK(p[cy * 96 + cx] > 0.8f);                // R
+      CHECK(p[2 * 96 * 64 + cy * 96 + cx] < 0.2f);  // B
+    }
+  }
+  CHECK(zoomed >= 6);
+  so.zoom_max = 20;
+  CHECK_THROWS_WITH(train::load_sample(index, ref, so, 0, 0), Contains("zoom_max in [1, 16]"));
+  train::VideoFrameCache::instance().clear();
 }

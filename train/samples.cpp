@@ -24,6 +24,7 @@ struct Draws {
   double hsv_s = 1, hsv_v = 1;
   double angle = 0, scale = 1, tx = 0, ty = 0, shear_x = 0, shear_y = 0;
   bool flip = false;
+  double zoom = 1, crop_x = 0, crop_y = 0;  // crop_x, crop_y in [0, 1): the corner within the free range
 };
 
 Draws draw(const SampleOptions& o, uint64_t seed) {
@@ -38,6 +39,11 @@ Draws draw(const SampleOptions& o, uint64_t seed) {
   d.shear_x = std::tan((rng.uniform() * 2 * o.affine_shear - o.affine_shear) * kPi / 180);
   d.shear_y = std::tan((rng.uniform() * 2 * o.affine_shear - o.affine_shear) * kPi / 180);
   d.flip = rng.uniform() < o.flip_prob;
+  const bool zoom = rng.uniform() < o.zoom_prob;
+  const double z = std::exp(rng.uniform() * std::log(std::max(o.zoom_max, 1.0)));
+  d.crop_x = rng.uniform();
+  d.crop_y = rng.uniform();
+  if (zoom && o.zoom_max > 1) d.zoom = z;
   return d;
 }
 
@@ -173,6 +179,8 @@ void check_sample_options(const SampleOptions& o) {
     if (to < 0 || to >= o.num_classes)
       bad_option("class_map targets in [0, num_classes = " + std::to_string(o.num_classes) + ")",
                  std::to_string(from) + " -> " + std::to_string(to));
+  if (!(o.zoom_max >= 1 && o.zoom_max <= 16)) bad_option("zoom_max in [1, 16]", std::to_string(o.zoom_max));
+  if (!(o.zoom_prob >= 0 && o.zoom_prob <= 1)) bad_option("zoom_prob in [0, 1]", std::to_string(o.zoom_prob));
   if (o.affine && o.for_depth)
     bad_option("affine off for a depth sample (for_depth: the random affine breaks the pinhole model)",
                "affine = true");
@@ -260,9 +268,20 @@ TrainingSample load_sample(const DatasetIndex& index, const SampleRef& ref, cons
                                        });
     if (img.empty()) throw std::runtime_error(fr.image + ": cannot read image");
     if (o.hsv) hsv_jitter(img, d.hsv_s, d.hsv_v);
-    const ResizeMap m = resize_map(img.cols, img.rows, o.resize, o.width, o.height);
     if (k == 1) out.orig_w = img.cols, out.orig_h = img.rows;
+    cv::Rect crop(0, 0, img.cols, img.rows);
+    if (d.zoom > 1) {
+      crop.width = std::max(1, int(std::lround(img.cols / d.zoom)));
+      crop.height = std::max(1, int(std::lround(img.rows / d.zoom)));
+      crop.x = std::min(int(d.crop_x * (img.cols - crop.width + 1)), img.cols - crop.width);
+      crop.y = std::min(int(d.crop_y * (img.rows - crop.height + 1)), img.rows - crop.height);
+      img = img(crop);
+    }
+    ResizeMap m = resize_map(img.cols, img.rows, o.resize, o.width, o.height);
     img = resize_frame(img, m, o);
+    // The map of the original frame's pixels: the crop's offset folded into the translation.
+    m.tx -= m.sx * crop.x;
+    m.ty -= m.sy * crop.y;
     if (o.affine) {
       cv::Mat warped;
       const cv::Matx33d mm(M.data());

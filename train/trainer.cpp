@@ -147,6 +147,9 @@ void check_train_options(const TrainOptions& o) {
         std::to_string(o.val_every_steps));
   LrSchedule::parse_lr_step(o.lr_step);         // throws on a malformed list
   core::parse_sequence_frame_ranges(o.frames);  // and on a malformed --frames
+  if (!(o.zoom >= 1 && o.zoom <= 16) || !(o.zoom_prob >= 0 && o.zoom_prob <= 1))
+    bad("expected --zoom in [1, 16] and --zoom-prob in [0, 1], got " + std::to_string(o.zoom) + " and " +
+        std::to_string(o.zoom_prob));
 }
 
 TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, const Validator& validate) {
@@ -189,6 +192,8 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
   const bool depthmot = o.arch == "depthmot-dla34";
   so.resize = depthmot ? ResizeMode::Plain : ResizeMode::Letterbox;
   so.hsv = so.flip = o.augment;
+  so.zoom_max = o.zoom;
+  so.zoom_prob = o.zoom_prob;
   so.frame_gap = o.frame_gap;
   so.for_depth = o.objective.depth;
   so.seed = o.seed;

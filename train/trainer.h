@@ -42,6 +42,7 @@ struct TrainOptions {
   int num_classes = 0;                 // 0: 2 for visdrone (DepthMOT's pedestrian / vehicle), else 1
   int width = 576, height = 320;       // network input
   bool augment = true;                 // HSV jitter and horizontal flips
+  double zoom = 1, zoom_prob = 0.5;    // random zoom-in crops (SampleOptions::zoom_max; 1 = off)
   int frame_gap = 1;                   // triplets (t - gap, t, t + gap), in frame numbers
   int workers = 2;
   // Optimisation.

@@ -268,4 +268,26 @@ cv::Mat Renderer::colorize_depth(const cv::Mat& disp_float) {
   return out;
 }
 
+cv::Mat side_by_side(const std::vector<cv::Mat>& images, const std::vector<std::string>& labels) {
+  if (images.empty()) throw std::invalid_argument("[side_by_side] expected at least one image, got none");
+  if (!labels.empty() && labels.size() != images.size())
+    throw std::invalid_argument("[side_by_side] expected " + std::to_string(images.size()) + " labels, got " +
+                                std::to_string(labels.size()));
+  const int h = images[0].rows, band = labels.empty() ? 0 : 36;
+  std::vector<cv::Mat> columns;
+  for (size_t i = 0; i < images.size(); ++i) {
+    if (images[i].empty()) throw std::invalid_argument("[side_by_side] expected non-empty images");
+    cv::Mat img = images[i];
+    if (img.rows != h) cv::resize(img, img, cv::Size(int(std::lround(double(img.cols) * h / img.rows)), h));
+    cv::Mat col(h + band, img.cols, CV_8UC3, cv::Scalar::all(0));
+    img.copyTo(col(cv::Rect(0, band, img.cols, h)));
+    if (band)
+      cv::putText(col, labels[i], cv::Point(8, 26), cv::FONT_HERSHEY_SIMPLEX, 0.8, cv::Scalar::all(255), 2);
+    columns.push_back(col);
+  }
+  cv::Mat out;
+  cv::hconcat(columns, out);
+  return out;
+}
+
 }  // namespace depthmot::pipeline

@@ -109,4 +109,9 @@ class Renderer {
   std::map<int, Trail> trails_;
 };
 
+/// Images side by side (left to right), each with its label in a black band above it; images of other
+/// heights are scaled to the first one's height. Throws std::invalid_argument for no image, an empty image
+/// or a label count that is neither 0 nor the image count.
+cv::Mat side_by_side(const std::vector<cv::Mat>& images, const std::vector<std::string>& labels);
+
 }  // namespace depthmot::pipeline
