@@ -102,7 +102,7 @@ rm -rf "$out/render_hog" "$out/render_fairmot"
 for f in 620 700 780; do
   n=$(printf '%06d.jpg' $((f - 600)))
   "$bin/depthmot-montage" "$out/render_hog/$n" "$out/render_fairmot/$n" \
-    --labels "HOG (tightened) + ByteTrack, frame $f,depthmot-train FairMOT mode + ByteTrack, frame $f" \
+    --labels "HOG (tightened) + ByteTrack: frame $f,depthmot-train FairMOT mode + ByteTrack: frame $f" \
     --scale 0.6 --out "$out/side_by_side_$f.jpg"
 done
 

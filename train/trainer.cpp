@@ -99,7 +99,15 @@ class Validation {
     csv_->flush();
     events.add_scalars(step, scalars);
     events.flush();
-    plot_curves(png_, curves_, {.title = "validation over training minutes", .columns = 3, .smoothing = 0});
+    // Values never measured (depth in FairMOT mode, on real video) get no panel.
+    std::vector<Series> shown;
+    for (const Series& c : curves_)
+      if (std::any_of(c.y.begin(), c.y.end(), [](double y) { return std::isfinite(y); })) {
+        shown.push_back(c);
+        shown.back().panel = int(shown.size()) - 1;
+      }
+    if (!shown.empty())
+      plot_curves(png_, shown, {.title = "validation over training minutes", .columns = 3, .smoothing = 0});
   }
 
  private:
