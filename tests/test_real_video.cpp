@@ -138,7 +138,7 @@ TEST_CASE("depthmot-track --frames starts the trackers at A and keeps the frame 
   // Detections of frames 1..10: one box walking right, a second one from frame 5 on.
   std::string dets, shifted;
   for (int f = 1; f <= 10; ++f) {
-    std::string rows = "," + std::string("-1,") + std::to_string(10 + 3 * f) + ",20,20,40,0.9\n";
+    const std::string rows = ",-1," + std::to_string(10 + 3 * f) + ",20,20,40,0.9\n";
     std::string all = std::to_string(f) + rows;
     if (f >= 5) all += std::to_string(f) + ",-1,100,20,20,40,0.8\n";
     dets += all;
