@@ -11,6 +11,9 @@ endif()
 
 option(DEPTHMOT_NATIVE "Compile with -march=native" ON)
 option(DEPTHMOT_BUILD_TESTS "Build the Catch2 test suite" ON)
+# OpenCV's videoio pulls in FFmpeg and, through it, GCC's libgomp: the ThreadSanitizer build (LLVM's libomp
+# alone) turns video decoding in training off.
+option(DEPTHMOT_VIDEO "Decode training sequences given as a video (train/video_frames.h)" ON)
 set(DEPTHMOT_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,undefined (preset 'sanitize')")
 option(DEPTHMOT_FUZZ "Build only the libFuzzer targets of tests/fuzz (clang; preset 'fuzz', scripts/fuzz.sh)" OFF)
 

@@ -16,6 +16,9 @@ add_library(train STATIC
   run_log.cpp
   trainer.cpp
 )
+if(NOT DEPTHMOT_VIDEO)
+  target_compile_definitions(train PRIVATE DEPTHMOT_NO_VIDEO=1)
+endif()
 target_include_directories(train PUBLIC ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
 # OpenCV decodes and warps the training images (datasets, samples); the synthetic world needs only Eigen.
 target_link_libraries(train PUBLIC depth nn core Eigen3::Eigen Threads::Threads ${OpenCV_LIBS})

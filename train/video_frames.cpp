@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <opencv2/imgproc.hpp>
+#ifndef DEPTHMOT_NO_VIDEO
 #include <opencv2/videoio.hpp>
+#endif
 #include <stdexcept>
 
 namespace depthmot::train {
@@ -27,10 +29,13 @@ void VideoFrameCache::load(const std::string& path, std::vector<int> frames) {
   if (wanted.empty()) return;
   // Decoding runs unlocked: the frames asked for are only published at the end.
   lock.unlock();
+  std::map<int, cv::Mat> decoded;
+#ifdef DEPTHMOT_NO_VIDEO
+  throw std::runtime_error(path + ": this build decodes no video (CMake option DEPTHMOT_VIDEO=OFF)");
+#else
   cv::VideoCapture video;
   if (!video.open(path, cv::CAP_FFMPEG) && !video.open(path, cv::CAP_ANY))
     throw std::runtime_error(path + ": cannot open video");
-  std::map<int, cv::Mat> decoded;
   size_t frame_bytes = 0;
   cv::Mat img;
   size_t next = 0;
@@ -60,6 +65,7 @@ void VideoFrameCache::load(const std::string& path, std::vector<int> frames) {
     decoded.emplace(f, img.clone());
     ++next;
   }
+#endif
   lock.lock();
   std::map<int, cv::Mat>& dst = videos_[path];
   for (auto& [f, m] : decoded)

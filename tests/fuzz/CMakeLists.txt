@@ -51,6 +51,8 @@ add_library(fuzz_readers STATIC
   ${root}/depth/camera_files.cpp
 )
 target_include_directories(fuzz_readers PUBLIC ${root} ${OpenCV_INCLUDE_DIRS})
+# No video decoding (and so no libgomp beside libomp): the readers fuzzed list files, they decode none.
+target_compile_definitions(fuzz_readers PRIVATE DEPTHMOT_NO_VIDEO=1)
 target_compile_options(fuzz_readers PUBLIC ${sanitizers} PRIVATE -fsanitize=fuzzer-no-link)
 target_link_options(fuzz_readers PUBLIC -fsanitize=address,undefined)
 target_link_libraries(fuzz_readers PUBLIC OpenMP::OpenMP_CXX Eigen3::Eigen Threads::Threads ${OpenCV_LIBS})
