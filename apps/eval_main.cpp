@@ -49,6 +49,7 @@ void declare(depthmot::cli::Parser& p, EvalOptions& o) {
   p.option("--frames", o.frames, "A-B",
            "evaluate frames A..B alone (A-: to the end), as a sequence of their own: the held-out frames "
            "of a sequence trained on in part")
+      .validate([](const std::string& t) { depthmot::core::parse_frame_range(t); })
       .default_text("all");
   p.group("protocol");
   p.choice(
@@ -88,12 +89,8 @@ void check(const EvalOptions& o) {
 
 int evaluate(const EvalOptions& o) {
   check(o);
-  depthmot::core::FrameRange range;
-  try {
-    if (!o.frames.empty()) range = depthmot::core::parse_frame_range(o.frames);
-  } catch (const std::invalid_argument& e) {
-    throw depthmot::cli::UsageError(std::string("--frames: ") + e.what());
-  }
+  const depthmot::core::FrameRange range =
+      o.frames.empty() ? depthmot::core::FrameRange{} : depthmot::core::parse_frame_range(o.frames);
   std::vector<SequenceFiles> files =
       o.gt.empty() ? discover_sequences(o.gt_root, o.res_root, o.proto.protocol)
                    : std::vector<SequenceFiles>{sequence_files(o.gt, o.res, o.proto.protocol, o.name,

@@ -19,7 +19,9 @@ int main(int argc, char** argv) {
       .must_exist()
       .required();
   p.option("--out", o.out, "FILE", "the detection file").writes().required();
-  p.option("--frames", o.frames, "A-B", "detect on frames A..B only (A-: to the end)").default_text("all");
+  p.option("--frames", o.frames, "A-B", "detect on frames A..B only (A-: to the end)")
+      .validate([](const std::string& t) { core::parse_frame_range(t); })
+      .default_text("all");
   p.flag("--tighten", o.tighten,
          "OpenCV's people-detect sample: drop boxes inside another, shrink the rest to 0.8 w x 0.8 h "
          "(x + 0.1 w, y + 0.07 h)");
@@ -27,11 +29,6 @@ int main(int argc, char** argv) {
   p.flag("--quiet", o.quiet, "no progress bar or summary");
   p.allow_config();
   return cli::run(argc, argv, p, [&] {
-    try {
-      if (!o.frames.empty()) core::parse_frame_range(o.frames);
-    } catch (const std::invalid_argument& e) {
-      throw cli::UsageError(std::string("--frames: ") + e.what());
-    }
     if (threads > 0) cv::setNumThreads(threads);
     const long long n = pipeline::run_hog(o);
     if (!o.quiet) std::fprintf(stderr, "depthmot-hog: %lld detections -> %s\n", n, o.out.c_str());

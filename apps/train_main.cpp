@@ -42,6 +42,7 @@ void declare(depthmot::cli::Parser& p, TrainOptions& o, ValOptions& v, int& thre
   p.option("--frames", o.frames, "RANGES",
            "frames trained on: A-B for every sequence, or SEQ:A-B items, comma-separated (A-: to the end); "
            "triplets never reach outside them")
+      .validate([](const std::string& t) { depthmot::core::parse_sequence_frame_ranges(t); })
       .default_text("all");
   p.option("--split", o.split, "NAME",
            "uavdt: official-train | official-test | depthmot-train | depthmot-test | all; jde: the data "
@@ -140,6 +141,7 @@ void declare(depthmot::cli::Parser& p, TrainOptions& o, ValOptions& v, int& thre
   p.option("--val-frames", v.frames, "RANGES",
            "frames validated on, as --frames (e.g. PETS09-S2L1:601-795): each sequence's range is tracked "
            "and scored as a sequence of its own; on a training sequence they must not meet its --frames")
+      .validate([](const std::string& t) { depthmot::core::parse_sequence_frame_ranges(t); })
       .default_text("all");
   p.choice("--val-cmc", v.cmc, {{"none", CmcMode::kNone}, {"gmc", CmcMode::kGmc}, {"pose", CmcMode::kPose}},
            "camera-motion compensation when tracking them (pose: the network's own depth and pose)");

@@ -31,6 +31,13 @@ int FrameRange::count_in(int length) const {
   return end >= first ? end - first + 1 : 0;
 }
 
+int FrameRange::last_in(int length, const std::string& op) const {
+  if (length > 0 && first > length)
+    throw std::invalid_argument("[" + op + "] expected --frames within the input's " +
+                                std::to_string(length) + " frames, got '" + text() + "'");
+  return last == 0 || (length > 0 && length < last) ? length : last;
+}
+
 bool FrameRange::overlaps(const FrameRange& o) const {
   const long a_end = last == 0 ? long(kMaxRangeFrame) : last,
              b_end = o.last == 0 ? long(kMaxRangeFrame) : o.last;

@@ -21,6 +21,10 @@ struct FrameRange {
   bool whole() const { return first == 1 && last == 0; }
   /// Frames of a sequence of `length` frames inside the range (0 when none).
   int count_in(int length) const;
+  /// The last frame to read of an input of `length` frames (0: length unknown, read to its end): the
+  /// nearer of the two ends, 0 when both are open. Throws std::invalid_argument "[op] expected --frames
+  /// within the input's N frames, got 'A-B'" when the range starts after the input's last frame.
+  int last_in(int length, const std::string& op = "frames") const;
   /// True when the two ranges share a frame.
   bool overlaps(const FrameRange& other) const;
   /// "A-B", "A-" (A-B with B = 0) or "all".

@@ -69,6 +69,14 @@ TEST_CASE("frame ranges parse, compare and print back", "[frames]") {
   CHECK(open.text() == "5-");
   CHECK(open.count_in(9) == 5);
   CHECK(core::parse_frame_range("7").text() == "7-7");
+  CHECK(a.last_in(795) == 795);
+  CHECK(a.last_in(900) == 795);
+  CHECK(a.last_in(700) == 700);
+  CHECK(a.last_in(0) == 795);  // length unknown: the range's end
+  CHECK(open.last_in(0) == 0);
+  CHECK(open.last_in(9) == 9);
+  CHECK_THROWS_WITH(a.last_in(600, "op"),
+                    Contains("[op] expected --frames within the input's 600 frames, got '601-795'"));
   CHECK(core::parse_frame_range("1-600").overlaps(core::parse_frame_range("600-")));
   CHECK(!core::parse_frame_range("1-600").overlaps(core::parse_frame_range("601-")));
   CHECK(core::FrameRange{}.whole());
@@ -172,11 +180,22 @@ TEST_CASE("depthmot-track --frames starts the trackers at A and keeps the frame 
   CHECK(got.front().rfind("4,", 0) == 0);  // a track born at the window's first frame is reported there
 
   o.frames = "11-12";
-  CHECK_THROWS_WITH(pipeline::run_tracking(o), Contains("within the sequence's 10 frames"));
+  CHECK_THROWS_WITH(pipeline::run_tracking(o), Contains("within the input's 10 frames"));
   const testing::ToolRun bad =
       testing::run_tool("depthmot-track", {"--detections", d.file("det.txt"), "--frames", "x"});
   CHECK(bad.exit_code == 2);
   CHECK_THAT(bad.err, Contains("--frames") && Contains("'x'"));
+  // The other binaries refuse a malformed range as a usage error too, before any work.
+  const testing::ToolRun hog =
+      testing::run_tool("depthmot-hog", {d.path.string(), "--out", d.file("h.txt"), "--frames", "9-2"});
+  CHECK(hog.exit_code == 2);
+  CHECK_THAT(hog.err, Contains("--frames: [frames] expected A-B") && Contains("'9-2'"));
+  CHECK(!fs::exists(d.file("h.txt")));
+  const testing::ToolRun train = testing::run_tool(
+      "depthmot-train", {"--data", d.path.string(), "--out", d.file("run"), "--val-frames", "s:1-2,s:3-4"});
+  CHECK(train.exit_code == 2);
+  CHECK_THAT(train.err, Contains("--val-frames: ") && Contains("'s' twice"));
+  CHECK(!fs::exists(d.file("run")));
 }
 
 TEST_CASE("a MOT15 sequence given as a video trains from its decoded frames", "[datasets][video]") {

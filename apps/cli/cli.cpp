@@ -180,6 +180,12 @@ Option& Option::must_exist(PathKind kind) {
   return *this;
 }
 
+Option& Option::validate(std::function<void(const std::string&)> check) {
+  require(binding_.kind == Kind::kString, "validate() needs a string option");
+  validate_ = std::move(check);
+  return *this;
+}
+
 Option& Option::empty_as(std::string word) {
   require(binding_.list && !positional(), "empty_as() needs a list option");
   empty_word_ = std::move(word);
@@ -326,6 +332,11 @@ void Option::check(const Items& items, const std::string& where, const std::stri
           fail();
         break;
       case Kind::kString: {
+        if (validate_ && !item.empty()) try {
+            validate_(item);
+          } catch (const std::invalid_argument& e) {
+            throw UsageError(where + ": " + e.what());
+          }
         // "" never exists, also without check_paths: to_json() writes an unset path as null.
         if (!must_exist_ || (!check_paths && !item.empty())) break;
         namespace fs = std::filesystem;

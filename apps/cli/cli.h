@@ -218,6 +218,9 @@ class Option {
   /// ("--weights: no such file 'x'"; "" never exists). Relative paths are relative to the working
   /// directory, also in a config file. Checked when the value is set.
   Option& must_exist(PathKind kind = PathKind::kAny);
+  /// Strings: `check(text)` throws std::invalid_argument for a malformed value, reported as the usage
+  /// error "--frames: <its message>" when the value is set (not called for "").
+  Option& validate(std::function<void(const std::string&)> check);
   /// Strings: the path is an output of the run, a file or (kDirectory) a folder it fills; `kind_of`
   /// decides per value instead (a video file or a frame folder). parse() refuses, before any work, an
   /// output that is the same file as an input of the run (an option with must_exist(); hard and symbolic
@@ -278,6 +281,7 @@ class Option {
   int64_t multiple_ = 1;
   std::optional<PathKind> must_exist_;
   std::function<PathKind(const std::string&)> writes_;  // set: an output path (see writes())
+  std::function<void(const std::string&)> validate_;
   bool updated_by_outputs_ = false;
   std::string empty_word_;
   size_t max_count_ = std::numeric_limits<size_t>::max();

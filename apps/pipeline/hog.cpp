@@ -42,11 +42,7 @@ std::vector<HogBox> detect_people(const cv::Mat& bgr, bool tighten) {
 long long run_hog(const HogOptions& o) {
   const core::FrameRange range = o.frames.empty() ? core::FrameRange{} : core::parse_frame_range(o.frames);
   FrameSource source = FrameSource::open(o.input);
-  int frames = source.frame_count();
-  if (frames > 0 && range.first > frames)
-    throw std::invalid_argument("[hog] expected --frames within the input's " + std::to_string(frames) +
-                                " frames, got " + o.frames);
-  if (range.last > 0 && (frames == 0 || frames > range.last)) frames = range.last;
+  const int frames = range.last_in(source.frame_count(), "hog");
   DetectionWriter writer(o.out);
   core::ProgressBar progress("HOG", frames > 0 ? frames - range.first + 1 : 0);
   long long count = 0;

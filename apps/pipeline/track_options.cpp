@@ -127,6 +127,7 @@ void declare_track_options(cli::Parser& p, TrackOptions& o) {
   p.option("--frames", o.frames, "A-B",
            "track frames A..B only (A-: to the end; the trackers start at A, rows keep the frame numbers): "
            "held-out frames of a sequence trained on in part")
+      .validate([](const std::string& t) { core::parse_frame_range(t); })
       .default_text("all");
 
   p.group("output");
@@ -170,11 +171,6 @@ void check_track_options(const TrackOptions& o) {
   if (o.tracker == TrackerKind::kSort && o.cmc != CmcMode::kNone)
     bad("--tracker sort has no camera-motion compensation");
   if (!o.render.empty() && o.input.empty()) bad("--render needs the INPUT frames");
-  try {
-    if (!o.frames.empty()) core::parse_frame_range(o.frames);
-  } catch (const std::invalid_argument& e) {
-    bad(std::string("--frames: ") + e.what());
-  }
   if (!o.save_detections.empty() && !network) bad("--save-detections needs the network (--weights CKPT)");
   if ((o.depth_levels > 1 || o.depth_levels_low > 1) && o.depth_source == DepthSourceKind::kNetwork &&
       o.arch != "depthmot-dla34")

@@ -232,10 +232,7 @@ TrackSummary run_tracking(const TrackOptions& o) {
     std::fprintf(stderr, "depthmot-track: note: %s holds no detections\n", o.detections.c_str());
   if (o.max_frames > 0 && (frames == 0 || frames > o.max_frames)) frames = o.max_frames;
   const core::FrameRange range = o.frames.empty() ? core::FrameRange{} : core::parse_frame_range(o.frames);
-  if (frames > 0 && range.first > frames)
-    throw std::invalid_argument("[track] expected --frames within the sequence's " + std::to_string(frames) +
-                                " frames, got " + o.frames);
-  if (range.last > 0 && (frames == 0 || frames > range.last)) frames = range.last;
+  frames = range.last_in(frames, "track");
   double frame_rate = o.frame_rate;
   if (frame_rate <= 0 && info != nullptr) frame_rate = info->frame_rate;
   if (frame_rate <= 0 && source) frame_rate = source->fps();
