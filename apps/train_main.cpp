@@ -16,6 +16,7 @@
 namespace {
 
 using depthmot::pipeline::CmcMode;
+using depthmot::pipeline::TrackerKind;
 using depthmot::pipeline::ValidationSetup;
 using depthmot::train::TrainOptions;
 
@@ -25,6 +26,7 @@ struct ValOptions {
   std::vector<std::string> sequences;
   std::string frames;  // core::SequenceFrameRanges text
   CmcMode cmc = CmcMode::kNone;
+  TrackerKind tracker = TrackerKind::kByteTrack;
   int depth_stride = 5;
 };
 
@@ -145,6 +147,9 @@ void declare(depthmot::cli::Parser& p, TrainOptions& o, ValOptions& v, int& thre
       .default_text("all");
   p.choice("--val-cmc", v.cmc, {{"none", CmcMode::kNone}, {"gmc", CmcMode::kGmc}, {"pose", CmcMode::kPose}},
            "camera-motion compensation when tracking them (pose: the network's own depth and pose)");
+  p.choice("--val-tracker", v.tracker,
+           {{"bytetrack", TrackerKind::kByteTrack}, {"depthmot", TrackerKind::kDepthMot}},
+           "the tracker, at its defaults (depthmot: DepthMOT's update_depth, conf_thres 0.4)");
   p.option("--val-depth-stride", v.depth_stride, "K", "score the depth of every K-th frame (synthetic data)")
       .range(1, 100000);
   p.option("--threads", threads, "N", "OpenMP threads").range(1, 1024).default_text("all cores");
@@ -169,6 +174,7 @@ std::optional<ValidationSetup> validation_setup(const TrainOptions& o, const Val
   s.input_w = o.width;
   s.input_h = o.height;
   s.cmc = v.cmc;
+  s.tracker = v.tracker;
   s.depth_stride = v.depth_stride;
   s.results_dir = (std::filesystem::path(o.out) / "val" / "results").string();
   s.depth_images_dir = (std::filesystem::path(o.out) / "val" / "depth").string();

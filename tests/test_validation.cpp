@@ -137,6 +137,21 @@ TEST_CASE("the validator tracks held-out sequences, scores them and draws the de
       {.protocol = tracker::eval::EvalProtocol::kVisDrone});
   CHECK(tracker::eval::summary_fields(rep.blocks.at(0).rows.back().second).at("HOTA") == v.hota);
 
+  // Each sequence is tracked with the setup's tracker (at its defaults) on the setup's frames.
+  CHECK(pipeline::validation_track_options(r.checkpoint, s, "synth_0001").tracker ==
+        pipeline::TrackerKind::kByteTrack);
+  s.tracker = pipeline::TrackerKind::kDepthMot;
+  s.frames = core::parse_sequence_frame_ranges("synth_0001:2-5");
+  const pipeline::TrackOptions t = pipeline::validation_track_options(r.checkpoint, s, "synth_0001");
+  CHECK(t.tracker == pipeline::TrackerKind::kDepthMot);
+  CHECK(t.frames == "2-5");
+  CHECK(pipeline::validation_track_options(r.checkpoint, s, "synth_0000").frames.empty());
+  CHECK(t.weights == r.checkpoint);
+  CHECK(fs::path(t.input) == fs::path(data) / "sequences" / "synth_0001");
+  CHECK(fs::path(t.out) == fs::path(d.file("val/results")) / "synth_0001.txt");
+  CHECK(t.arch == "depthmot-dla34");
+  CHECK((t.input_w == 128 && t.input_h == 96));
+
   // Every sequence of the root when none is named; a missing one is named.
   s.sequences = {};
   CHECK(pipeline::validation_sequences(s) == std::vector<std::string>{"synth_0000", "synth_0001"});

@@ -111,6 +111,24 @@ std::vector<std::string> validation_sequences(const ValidationSetup& s) {
   return names;
 }
 
+TrackOptions validation_track_options(const std::string& weights, const ValidationSetup& s,
+                                      const std::string& seq) {
+  TrackOptions o;
+  o.input = sequence_dir(s, seq).string();
+  o.weights = weights;
+  o.arch = s.arch;
+  o.input_w = s.input_w;
+  o.input_h = s.input_h;
+  o.cmc = s.cmc;
+  o.tracker = s.tracker;
+  o.out = (fs::path(s.results_dir) / (seq + ".txt")).string();
+  o.format = ResultFormat::kMot;  // class -1: every evaluated category counts (class-agnostic)
+  o.quiet = true;
+  const core::FrameRange& range = s.frames.of(seq);
+  if (!range.whole()) o.frames = range.text();
+  return o;
+}
+
 ValidationScores validate_checkpoint(const std::string& weights, const ValidationSetup& s) {
   const double t0 = core::now_ms();
   const std::vector<std::string> names = validation_sequences(s);
@@ -131,18 +149,8 @@ ValidationScores validate_checkpoint(const std::string& weights, const Validatio
       truth = read_camera_truth_for_sequence(dir.string());
     std::vector<Eigen::Matrix4d> gt_poses, pred_relative;
 
-    TrackOptions o;
-    o.input = dir.string();
-    o.weights = weights;
-    o.arch = s.arch;
-    o.input_w = s.input_w;
-    o.input_h = s.input_h;
-    o.cmc = s.cmc;
-    o.out = (fs::path(s.results_dir) / (seq + ".txt")).string();
-    o.format = ResultFormat::kMot;  // class -1: every evaluated category counts (class-agnostic)
-    o.quiet = true;
+    TrackOptions o = validation_track_options(weights, s, seq);
     const core::FrameRange& range = s.frames.of(seq);
-    if (!range.whole()) o.frames = range.text();
     const int stride = std::max(s.depth_stride, 1);
     auto score_depth = [&](int frame, const cv::Mat& bgr, const FloatImage& disp) {
       const bool scored = (frame - 1) % stride == 0;

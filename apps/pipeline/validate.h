@@ -25,9 +25,10 @@ struct ValidationSetup {
   core::SequenceFrameRanges frames;
   std::string arch;  // depthmot-dla34 | fairmot-dla34
   int input_w = 576, input_h = 320;
-  CmcMode cmc = CmcMode::kNone;  // kNone, kGmc or kPose (DepthMOT)
-  int depth_stride = 5;          // frames between two depth evaluations
-  std::string results_dir;       // tracker results <dir>/<seq>.txt (replaced by every validation)
+  CmcMode cmc = CmcMode::kNone;                   // kNone, kGmc or kPose (DepthMOT)
+  TrackerKind tracker = TrackerKind::kByteTrack;  // at its default thresholds
+  int depth_stride = 5;                           // frames between two depth evaluations
+  std::string results_dir;  // tracker results <dir>/<seq>.txt (replaced by every validation)
   /// With depth truth: <dir>/<seq>_<frame>.png of frames 1, 51, 101 (frame | predicted | true depth,
   /// inverse depth on one colour scale, the prediction median-scaled); "" = none.
   std::string depth_images_dir;
@@ -53,6 +54,10 @@ struct ValidationScores {
 /// Throws std::runtime_error naming the folder when one is missing or none is found, and
 /// std::invalid_argument for another layout.
 std::vector<std::string> validation_sequences(const ValidationSetup& setup);
+
+/// The depthmot-track options validate_checkpoint() tracks sequence `seq` with.
+TrackOptions validation_track_options(const std::string& weights, const ValidationSetup& setup,
+                                      const std::string& seq);
 
 /// Tracks and scores every sequence with the weights in `weights` (see the header comment). Throws what
 /// run_tracking and the evaluation throw (naming the file).
