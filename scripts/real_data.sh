@@ -2,10 +2,12 @@
 # The real-video comparison of docs/real-data.md: OpenCV's HOG people detector + ByteTrack against the
 # network depthmot-train trains here, in FairMOT mode (--no-depth) and in DepthMOT mode (the
 # self-supervised depth on the same frames), on MOT15 video read in place from DATA:
-#   - training: PETS09-S2L1 frames 1-600, pedestrians, from scratch; validation (the learning curve) on
-#     PETS09-S2L1 frames 601-795 and all of TUD-Campus, never trained on;
+#   - training: PETS09-S2L1 frames 1-600, pedestrians; FairMOT mode from scratch, DepthMOT mode from the
+#     FairMOT-mode weights; validation (the learning curve) on PETS09-S2L1 frames 601-795 and all of
+#     TUD-Campus, never trained on;
 #   - test: PETS09-S2L1 frames 601-795 (the trackers start at frame 601) and TUD-Campus 1-71, tracked with
-#     ByteTrack's defaults and scored with depthmot-eval (MOTChallenge protocol);
+#     ByteTrack's defaults (DepthMOT mode: DepthMOT's tracker at its defaults) and scored with
+#     depthmot-eval (MOTChallenge protocol);
 #   - pictures: frames 620, 700 and 780 of both trackers side by side.
 # Usage: bash scripts/real_data.sh [--minutes M]   (training minutes per mode, default 20)
 # Environment: DATA (default ../shared/data/mot15), OUT (default output/real_data), SIZE (default 384x288).
@@ -17,7 +19,7 @@ minutes=20
 while [ $# -gt 0 ]; do
   case "$1" in
     --minutes) minutes="$2"; shift 2 ;;
-    -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
     *) echo "real_data.sh: unknown argument '$1' (expected --minutes M)" >&2; exit 2 ;;
   esac
 done
@@ -83,16 +85,19 @@ train() {
 }
 step "depthmot-train, FairMOT mode (DLA-34, detection loss only), $minutes min"
 train fairmot fairmot-dla34 --no-depth
+# As the released DepthMOT starts from a detection checkpoint, DepthMOT mode starts from the FairMOT-mode
+# weights (the shared layers load by name; the depth decoder and PoseNet start fresh) and is validated
+# with DepthMOT's own tracker.
 step "depthmot-train, DepthMOT mode (+ depth decoder, PoseNet, self-supervised depth loss), $minutes min"
-train depthmot depthmot-dla34
+train depthmot depthmot-dla34 --init "$out/fairmot/checkpoints/last.safetensors" --val-tracker depthmot
 
 step "the trained networks + ByteTrack on the test frames; pictures"
 for mode in fairmot depthmot; do
-  arch=fairmot-dla34
-  [ "$mode" = depthmot ] && arch=depthmot-dla34
+  net=(--arch fairmot-dla34)
+  [ "$mode" = depthmot ] && net=(--arch depthmot-dla34 --tracker depthmot)
   for seq in PETS09-S2L1 TUD-Campus; do
     track_and_score "$mode" "$seq" "${test_frames[$seq]}" --weights "$out/$mode/checkpoints/last.safetensors" \
-      --arch "$arch" --input-size "$size"
+      "${net[@]}" --input-size "$size"
   done
 done
 rm -rf "$out/render_hog" "$out/render_fairmot"
