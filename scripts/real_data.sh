@@ -19,7 +19,7 @@ minutes=20
 while [ $# -gt 0 ]; do
   case "$1" in
     --minutes) minutes="$2"; shift 2 ;;
-    -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,15p' "$0"; exit 0 ;;
     *) echo "real_data.sh: unknown argument '$1' (expected --minutes M)" >&2; exit 2 ;;
   esac
 done
