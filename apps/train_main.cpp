@@ -105,6 +105,11 @@ void declare(depthmot::cli::Parser& p, TrainOptions& o, ValOptions& v, int& thre
   p.option("--weight-decay", o.weight_decay, "WD", "L2 (adam, sgd) or decoupled (adamw) weight decay")
       .range(0, 1);
   p.option("--momentum", o.momentum, "M", "sgd momentum").range(0, 1);
+  p.option("--ema", o.ema, "DECAY",
+           "keep an average of the weights, as ByteTrack's ModelEMA (decay 0.9998 there), with TensorFlow's "
+           "warm-up min(DECAY, (1 + n) / (10 + n)) at step n; checkpoints, validation and depthmot-track use "
+           "the average (0: off)")
+      .range(0, 0.999999);
   p.option("--clip-grad", o.clip_grad, "NORM", "clip the global gradient norm (0: no clipping)").min(0);
   p.group("run");
   p.option("--out", o.out, "DIR", "run folder: config, logs, TensorBoard, curves, checkpoints")

@@ -187,7 +187,9 @@ TEST_CASE(
   // The training state (157 MB) no longer fits; the weights (81 MB) and the logs would.
   args = train_args(data, d.file("run"));
   args.insert(args.end(), {"--resume", d.file("run"), "--max-steps", "3"});
-  const testing::ToolRun full = testing::run_tool("depthmot-train", args, {.file_size_limit = 100u << 20});
+  testing::ToolRunOptions limit;
+  limit.file_size_limit = 100u << 20;
+  const testing::ToolRun full = testing::run_tool("depthmot-train", args, limit);
   INFO(full.err);
   CHECK(full.exit_code == 1);
   CHECK_THAT(full.err,

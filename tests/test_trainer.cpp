@@ -10,11 +10,15 @@
 #include <vector>
 
 #include "core/autograd/anomaly.h"
+#include "core/autograd/grad_mode.h"
 #include "core/io/safetensors.h"
+#include "core/random.h"
 #include "depth/models.h"
+#include "nn/layers.h"
 #include "tests/fixtures.h"
 #include "tests/train_fixtures.h"
 #include "train/checkpoint.h"
+#include "train/ema.h"
 #include "train/trainer.h"
 
 using namespace depthmot;
@@ -245,4 +249,83 @@ TEST_CASE("depthmot-train reads FairMOT's JDE layout (data config, lists, labels
   CHECK_THROWS_WITH(train::run_training(o), Contains("val"));
   o.layout = "visdrone";
   CHECK_THROWS_WITH(train::check_train_options(o), Contains("--split only with"));
+}
+
+TEST_CASE("an average of the weights: TensorFlow's warm-up, swapped in place, integer buffers copied",
+          "[trainer][ema]") {
+  nn::Sequential m;
+  nn::Linear& lin = *m.push_back(std::make_shared<nn::Linear>(3, 2));
+  nn::BatchNorm2d& bn = *m.push_back(std::make_shared<nn::BatchNorm2d>(2));
+  train::WeightAverage avg(m, 0.9);
+  CHECK(avg.decay_at(1) == Approx(2.0 / 11.0));
+  CHECK(avg.decay_at(80) == Approx(81.0 / 90.0));
+  CHECK(avg.decay_at(1000) == 0.9);  // the decay once the warm-up is past it
+  std::vector<double> ref = lin.weight.to_vector<double>();
+  core::Generator gen(5);
+  for (int64_t n = 1; n <= 4; ++n) {
+    {
+      core::NoGradGuard g;
+      lin.weight.copy_(core::randn(lin.weight.sizes(), core::DType::Float32, &gen));
+      bn.num_batches_tracked.add_(core::scalar_tensor(1.0, core::DType::Int64));
+    }
+    avg.update(n);
+    const std::vector<double> w = lin.weight.to_vector<double>();
+    const double d = avg.decay_at(n);
+    for (size_t i = 0; i < ref.size(); ++i) ref[i] = d * ref[i] + (1 - d) * w[i];
+  }
+  const std::map<std::string, core::Tensor> held = avg.held();
+  const std::vector<double> got = held.at("0.weight").to_vector<double>();
+  for (size_t i = 0; i < ref.size(); ++i) CHECK(got[i] == Approx(ref[i]).epsilon(1e-5));
+  CHECK(held.at("1.num_batches_tracked").item() == 4);
+  CHECK(held.at("1.running_var").to_vector<float>() == bn.running_var.to_vector<float>());
+
+  // swap() puts the average in the model and the weights in held(); twice restores both bitwise.
+  const std::vector<float> weights = lin.weight.to_vector<float>();
+  const std::vector<float> average = held.at("0.weight").to_vector<float>();
+  avg.swap();
+  CHECK(lin.weight.to_vector<float>() == average);
+  CHECK(avg.held().at("0.weight").to_vector<float>() == weights);
+  avg.swap();
+  CHECK(lin.weight.to_vector<float>() == weights);
+  CHECK(avg.held().at("0.weight").to_vector<float>() == average);
+  CHECK_THROWS_WITH(train::WeightAverage(m, 1.0), Contains("[ema] expected a decay in (0, 1)"));
+}
+
+TEST_CASE("depthmot-train --ema: checkpoints hold the average, and a resume continues exactly",
+          "[trainer][ema]") {
+  testing::TempDir d("trainer_ema");
+  const std::string data = tiny_dataset(d);
+  train::TrainOptions a = tiny_run(data, d.file("a"));
+  a.ema = 0.99;
+  a.max_steps = 3;
+  const train::TrainResult ra = train::run_training(a);
+  REQUIRE(ra.losses.size() == 3);
+  const std::string ckpt = d.file("a/checkpoints");
+  const auto weights = core::io::load_safetensors(train::weights_path(ckpt, "last"));
+  const auto state = core::io::load_safetensors(train::train_state_path(ckpt, "last"));
+  // The weights file holds the average, the training state the trained weights: after 3 steps they differ.
+  const std::string key = "base.base_layer.0.weight";
+  REQUIRE(weights.count(key));
+  REQUIRE(state.count("extra.ema_live." + key));
+  CHECK(weights.at(key).to_vector<float>() != state.at("extra.ema_live." + key).to_vector<float>());
+
+  // One step, stop, resume to three: the same losses, average and trained weights.
+  train::TrainOptions b = tiny_run(data, d.file("b"));
+  b.ema = 0.99;
+  b.max_steps = 1;
+  REQUIRE(train::run_training(b).losses.size() == 1);
+  b.resume = d.file("b");
+  b.max_steps = 3;
+  const train::TrainResult rb = train::run_training(b);
+  REQUIRE(rb.losses.size() == 2);
+  for (size_t i = 0; i < 2; ++i) CHECK(rb.losses[i] == ra.losses[i + 1]);
+  const auto weights_b = core::io::load_safetensors(train::weights_path(d.file("b/checkpoints"), "last"));
+  const auto state_b = core::io::load_safetensors(train::train_state_path(d.file("b/checkpoints"), "last"));
+  for (const auto& [name, t] : weights) {
+    CHECK(weights_b.at(name).to_vector<double>() == t.to_vector<double>());
+    CHECK(state_b.at("extra.ema_live." + name).to_vector<double>() ==
+          state.at("extra.ema_live." + name).to_vector<double>());
+  }
+  a.ema = 1;
+  CHECK_THROWS_WITH(train::check_train_options(a), Contains("--ema in [0, 1)"));
 }

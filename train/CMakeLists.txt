@@ -8,6 +8,7 @@ add_library(train STATIC
   video_frames.cpp
   loader.cpp
   optim.cpp
+  ema.cpp
   synth/world.cpp
   synth/render.cpp
   synth/detector.cpp

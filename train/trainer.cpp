@@ -16,6 +16,7 @@
 #include "depth/models.h"
 #include "train/checkpoint.h"
 #include "train/datasets.h"
+#include "train/ema.h"
 #include "train/jde_dataset.h"
 #include "train/loader.h"
 #include "train/optim.h"
@@ -158,6 +159,7 @@ void check_train_options(const TrainOptions& o) {
   if (!(o.zoom >= 1 && o.zoom <= 16) || !(o.zoom_prob >= 0 && o.zoom_prob <= 1))
     bad("expected --zoom in [1, 16] and --zoom-prob in [0, 1], got " + std::to_string(o.zoom) + " and " +
         std::to_string(o.zoom_prob));
+  if (!(o.ema >= 0 && o.ema < 1)) bad("expected --ema in [0, 1), got " + std::to_string(o.ema));
 }
 
 TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, const Validator& validate) {
@@ -284,6 +286,24 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
                  static_cast<long long>(state.epoch + 1), static_cast<long long>(state.batch_in_epoch));
   }
   const bool resumed = !o.resume.empty();
+  // With an average, the loaded weights are the average and the training state holds the trained ones.
+  const std::string live_prefix = "ema_live.";
+  std::optional<WeightAverage> average;
+  if (o.ema > 0) average.emplace(*model.module, o.ema);
+  if (resumed && std::any_of(state.extra.begin(), state.extra.end(),
+                             [&](const auto& e) { return e.first.rfind(live_prefix, 0) == 0; })) {
+    core::NoGradGuard g;
+    for (auto& [name, t] : model.module->state_dict()) {
+      const auto it = state.extra.find(live_prefix + name);
+      if (it == state.extra.end() || it->second.sizes() != t.sizes())
+        throw std::runtime_error(o.resume + ": the training state has no trained weights for " + name);
+      t.copy_(it->second);
+    }
+    if (!average)
+      std::fprintf(stderr,
+                   "depthmot-train: note: the run kept an average of the weights (--ema); this one "
+                   "continues from the trained weights without one\n");
+  }
   ObjectiveOptions objective = o.objective;
   objective.depth_loss.gen = &gen;
 
@@ -324,7 +344,16 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
                           {"classifier.weight", classifier->weight.detach()},
                           {"classifier.bias", classifier->bias.detach()}});
     state.rng = gen.state();
-    save_train_checkpoint(ckpt_dir, name, *model.module, o.arch, state);
+    if (!average) return save_train_checkpoint(ckpt_dir, name, *model.module, o.arch, state);
+    average->swap();  // the weights file gets the average
+    for (auto& [key, t] : average->held()) state.extra.emplace(live_prefix + key, t);
+    try {
+      save_train_checkpoint(ckpt_dir, name, *model.module, o.arch, state);
+    } catch (...) {
+      average->swap();
+      throw;
+    }
+    average->swap();
   };
   auto plot = [&] {
     if (!curves[0].x.empty())
@@ -410,6 +439,7 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
       opt->set_lr_factor(factor);
       opt->step();
       ++state.step;
+      if (average) average->update(state.step);
       ++done_here;
       step_epoch = epoch;
       result.losses.push_back(total);

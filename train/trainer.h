@@ -13,6 +13,9 @@
 //                                                                 and at a stop
 //   OUT/checkpoints/best.safetensors (+ best.train.safetensors)   the checkpoint of the best validation
 //                                                                 score so far (with a validator)
+//   With an average of the weights (TrainOptions::ema), the weights files hold the average, which
+//   validation, depthmot-track and the official code then use; the training state holds the trained
+//   weights as "extra.ema_live.<name>", so that a resume continues exactly.
 //   OUT/val.csv, OUT/val_curves.png  one row per validation: step, epoch (of that step, 0-based, as in
 //                                    log.csv), train_minutes, the validator's values; the curves over
 //                                    training minutes
@@ -57,6 +60,7 @@ struct TrainOptions {
   double momentum = 0.9;            // SGD only
   double clip_grad = 0;             // max global gradient norm; 0 = no clipping (the norm is still logged)
   std::vector<std::string> freeze;  // parameter-name prefixes kept fixed
+  double ema = 0;  // > 0: an average of the weights with this decay (train/ema.h), which checkpoints hold
   ObjectiveOptions objective;       // loss weights, depth on / off, reid (the ID head, classifier and loss)
   int64_t reid_dim = 128;           // with objective.reid: the ID head's embedding size (FairMOT's reid_dim)
   // Run.
