@@ -277,7 +277,7 @@ TEST_CASE("an average of the weights: TensorFlow's warm-up, swapped in place, in
   const std::vector<double> got = held.at("0.weight").to_vector<double>();
   for (size_t i = 0; i < ref.size(); ++i) CHECK(got[i] == Approx(ref[i]).epsilon(1e-5));
   CHECK(held.at("1.num_batches_tracked").item() == 4);
-  CHECK(held.at("1.running_var").to_vector<float>() == bn.running_var.to_vector<float>());
+  for (double v : held.at("1.running_var").to_vector<double>()) CHECK(v == Approx(1.0));  // average of ones
 
   // swap() puts the average in the model and the weights in held(); twice restores both bitwise.
   const std::vector<float> weights = lin.weight.to_vector<float>();
