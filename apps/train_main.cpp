@@ -27,6 +27,7 @@ struct ValOptions {
   std::string frames;  // core::SequenceFrameRanges text
   CmcMode cmc = CmcMode::kNone;
   TrackerKind tracker = TrackerKind::kByteTrack;
+  int width = 0, height = 0;  // 0: the training input size
   int depth_stride = 5;
 };
 
@@ -59,8 +60,12 @@ void declare(depthmot::cli::Parser& p, TrainOptions& o, ValOptions& v, int& thre
   p.size("--input-size", o.width, o.height, "WxH", "network input").range(32, 8192).multiple_of(32);
   p.flag("--no-augment", o.augment, false, "no HSV jitter or flips");
   p.option("--zoom", o.zoom, "Z",
-           "random zoom-in: a crop of 1/z of the frame, z log-uniform in [1, Z], the same for the three "
-           "frames (boxes and K follow), so that near objects are seen too (1: off)")
+           "random zoom-in: a crop of 1/z of the frame, z log-uniform in [--zoom-min, Z], the same for the "
+           "three frames (boxes and K follow), so that near objects are seen too (1: off)")
+      .range(1, 16);
+  p.option("--zoom-min", o.zoom_min, "Z",
+           "the smallest zoom: with --zoom-prob 1, a network trained on crops of a frame at --input-size "
+           "sees it at Z to --zoom times the scale of the whole frame")
       .range(1, 16);
   p.option("--zoom-prob", o.zoom_prob, "P", "probability of a zoomed sample").range(0, 1);
   p.option("--frame-gap", o.frame_gap, "G",
@@ -155,6 +160,11 @@ void declare(depthmot::cli::Parser& p, TrainOptions& o, ValOptions& v, int& thre
   p.choice("--val-tracker", v.tracker,
            {{"bytetrack", TrackerKind::kByteTrack}, {"depthmot", TrackerKind::kDepthMot}},
            "the tracker, at its defaults (depthmot: DepthMOT's update_depth, conf_thres 0.4)");
+  p.size("--val-input-size", v.width, v.height, "WxH",
+         "network input when validating, e.g. the frames' own size for a network trained on --zoom crops")
+      .range(32, 8192)
+      .multiple_of(32)
+      .default_text("--input-size");
   p.option("--val-depth-stride", v.depth_stride, "K", "score the depth of every K-th frame (synthetic data)")
       .range(1, 100000);
   p.option("--threads", threads, "N", "OpenMP threads").range(1, 1024).default_text("all cores");
@@ -176,8 +186,8 @@ std::optional<ValidationSetup> validation_setup(const TrainOptions& o, const Val
   s.layout = o.layout;
   s.sequences = v.sequences;
   s.arch = o.arch;
-  s.input_w = o.width;
-  s.input_h = o.height;
+  s.input_w = v.width > 0 ? v.width : o.width;
+  s.input_h = v.height > 0 ? v.height : o.height;
   s.cmc = v.cmc;
   s.tracker = v.tracker;
   s.depth_stride = v.depth_stride;

@@ -103,8 +103,9 @@ TEST_CASE("an evaluation window scores frames A..B as a sequence of their own", 
     const std::string g = ",1,10,10,20,40,1,1,1\n", h = ",2,60,10,20,40,1,1,1\n";
     gt += std::to_string(f) + g + std::to_string(f) + h;
     const int dx = f > 4 ? 6 : 0, id = f > 4 ? 3 : 1;
-    const std::string r1 =
-        "," + std::to_string(id) + "," + std::to_string(10 + dx) + ",10,20,40,0.9,-1,-1,-1\n";
+    std::string r1 = ",";  // appended piecewise: GCC 12 warns falsely (-Wrestrict) on "," + std::string
+    r1 += std::to_string(id) + ",";
+    r1 += std::to_string(10 + dx) + ",10,20,40,0.9,-1,-1,-1\n";
     res += std::to_string(f) + r1 + (f % 3 ? std::to_string(f) + ",2,60,10,20,40,0.8,-1,-1,-1\n" : "");
     if (f >= 3 && f <= 6) {
       gt_cut += std::to_string(f - 2) + g + std::to_string(f - 2) + h;
@@ -367,6 +368,21 @@ TEST_CASE("a zoomed sample crops the three frames alike, and boxes and K follow 
     }
   }
   CHECK(zoomed >= 6);
+  // A fixed zoom (zoom_min = zoom_max = 2): every crop is half the frame, so the box is twice the plain
+  // sample's size.
+  so.zoom_min = so.zoom_max = 2;
+  int fixed = 0;
+  for (int64_t i = 0; i < 12; ++i) {
+    const train::TrainingSample s = train::load_sample(index, ref, so, 0, i);
+    if (s.boxes.empty()) continue;
+    ++fixed;
+    CHECK(double(s.boxes[0].w) == Approx(2 * plain.boxes.at(0).w).epsilon(0.03));
+    CHECK(double(s.boxes[0].h) == Approx(2 * plain.boxes.at(0).h).epsilon(0.03));
+  }
+  CHECK(fixed >= 3);
+  so.zoom_min = 3;
+  CHECK_THROWS_WITH(train::load_sample(index, ref, so, 0, 0), Contains("zoom_min in [1, zoom_max = 2"));
+  so.zoom_min = 1;
   so.zoom_max = 20;
   CHECK_THROWS_WITH(train::load_sample(index, ref, so, 0, 0), Contains("zoom_max in [1, 16]"));
   train::VideoFrameCache::instance().clear();

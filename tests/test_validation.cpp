@@ -242,23 +242,37 @@ TEST_CASE("depthmot-train refuses validation options that cannot work before any
   CHECK(meet.exit_code == 2);
   CHECK_THAT(meet.err, Contains("'synth_0000' is also a training sequence") &&
                            Contains("training frames 1-3, validation frames 3-"));
-  const testing::ToolRun apart =
-      testing::run_tool("depthmot-train", {"--data",          data,
-                                           "--out",           d.file("g"),
-                                           "--sequences",     "synth_0000,synth_0001",
-                                           "--frames",        "1-3",
-                                           "--val-sequences", "synth_0000,synth_0001",
-                                           "--val-frames",    "synth_0000:4-,synth_0001:4-4",
-                                           "--input-size",    "128x96",
-                                           "--batch-size",    "1",
-                                           "--max-steps",     "1",
-                                           "--threads",       "2",
-                                           "--quiet"});
+  const testing::ToolRun apart = testing::run_tool("depthmot-train", {"--data",
+                                                                      data,
+                                                                      "--out",
+                                                                      d.file("g"),
+                                                                      "--sequences",
+                                                                      "synth_0000,synth_0001",
+                                                                      "--frames",
+                                                                      "1-3",
+                                                                      "--val-sequences",
+                                                                      "synth_0000,synth_0001",
+                                                                      "--val-frames",
+                                                                      "synth_0000:4-,synth_0001:4-4",
+                                                                      "--val-input-size",
+                                                                      "160x128",
+                                                                      "--input-size",
+                                                                      "128x96",
+                                                                      "--batch-size",
+                                                                      "1",
+                                                                      "--max-steps",
+                                                                      "1",
+                                                                      "--threads",
+                                                                      "2",
+                                                                      "--quiet"});
   INFO(apart.err);
   CHECK(apart.exit_code == 0);
   const std::vector<std::string> val = lines_of(d.file("g/val.csv"));
   REQUIRE(val.size() == 2);
   CHECK_THAT(val[0], Contains(",HOTA:synth_0000,HOTA:synth_0001"));
+  std::string config;
+  for (const std::string& line : lines_of(d.file("g/config.json"))) config += line + "\n";
+  CHECK_THAT(config, Contains("\"val-input-size\": \"160x128\""));
   // Each sequence was tracked on its validation frames (an untrained network may leave the rows empty:
   // the ranges given to the tracker are checked in "the validator tracks held-out sequences").
   CHECK(fs::exists(d.file("g/val/results/synth_0000.txt")));

@@ -40,7 +40,8 @@ Draws draw(const SampleOptions& o, uint64_t seed) {
   d.shear_y = std::tan((rng.uniform() * 2 * o.affine_shear - o.affine_shear) * kPi / 180);
   d.flip = rng.uniform() < o.flip_prob;
   const bool zoom = rng.uniform() < o.zoom_prob;
-  const double z = std::exp(rng.uniform() * std::log(std::max(o.zoom_max, 1.0)));
+  const double lo = std::log(std::max(o.zoom_min, 1.0)), hi = std::log(std::max(o.zoom_max, 1.0));
+  const double z = std::exp(lo + rng.uniform() * (hi - lo));
   d.crop_x = rng.uniform();
   d.crop_y = rng.uniform();
   if (zoom && o.zoom_max > 1) d.zoom = z;
@@ -180,6 +181,8 @@ void check_sample_options(const SampleOptions& o) {
       bad_option("class_map targets in [0, num_classes = " + std::to_string(o.num_classes) + ")",
                  std::to_string(from) + " -> " + std::to_string(to));
   if (!(o.zoom_max >= 1 && o.zoom_max <= 16)) bad_option("zoom_max in [1, 16]", std::to_string(o.zoom_max));
+  if (!(o.zoom_min >= 1 && o.zoom_min <= o.zoom_max))
+    bad_option("zoom_min in [1, zoom_max = " + std::to_string(o.zoom_max) + "]", std::to_string(o.zoom_min));
   if (!(o.zoom_prob >= 0 && o.zoom_prob <= 1)) bad_option("zoom_prob in [0, 1]", std::to_string(o.zoom_prob));
   if (o.affine && o.for_depth)
     bad_option("affine off for a depth sample (for_depth: the random affine breaks the pinhole model)",

@@ -18,10 +18,11 @@
 //      model);
 //   5. horizontal flip (`flip`, probability flip_prob) of the three frames and the boxes (x -> W - x);
 //   (between 2 and 3) a random zoom (`zoom_max` > 1, with probability zoom_prob): the same crop of
-//      1 / z of the frame's width and height from the three frames, z log-uniform in [1, zoom_max], its
-//      top-left corner uniform over the frame, then resized as the whole frame would be. Boxes and K follow
-//      the crop exactly (a crop and a scale are a change of intrinsics), so it is allowed with for_depth;
-//      it shows a detector trained on small people what near ones look like (PETS09 -> TUD-Campus);
+//      1 / z of the frame's width and height from the three frames, z log-uniform in [zoom_min, zoom_max],
+//      its top-left corner uniform over the frame, then resized as the whole frame would be. Boxes and K
+//      follow the crop exactly (a crop and a scale are a change of intrinsics), so it is allowed with
+//      for_depth; it shows a detector trained on small people what near ones look like (PETS09 ->
+//      TUD-Campus);
 //   6. BGR -> RGB, / 255 (no mean / std).
 // Boxes follow the image geometry exactly: letterboxed boxes scale by new_w / w, new_h / h and shift by the
 // integer border of the image (FairMOT uses ratio and the fractional dw, dh: up to 0.5 px off). Boxes are not
@@ -65,7 +66,7 @@ struct SampleOptions {
   double hsv_fraction = 0.5;
   bool flip = false;
   double flip_prob = 0.5;
-  double zoom_max = 1, zoom_prob = 0.5;  // zoom_max 1: no zoom
+  double zoom_min = 1, zoom_max = 1, zoom_prob = 0.5;  // zoom_max 1: no zoom
   bool affine = false;
   double affine_degrees = 5, affine_translate = 0.1, affine_scale_min = 0.5, affine_scale_max = 1.2,
          affine_shear = 2;

@@ -159,6 +159,9 @@ void check_train_options(const TrainOptions& o) {
   if (!(o.zoom >= 1 && o.zoom <= 16) || !(o.zoom_prob >= 0 && o.zoom_prob <= 1))
     bad("expected --zoom in [1, 16] and --zoom-prob in [0, 1], got " + std::to_string(o.zoom) + " and " +
         std::to_string(o.zoom_prob));
+  if (!(o.zoom_min >= 1 && o.zoom_min <= o.zoom))
+    bad("expected --zoom-min in [1, --zoom = " + std::to_string(o.zoom) + "], got " +
+        std::to_string(o.zoom_min));
   if (!(o.ema >= 0 && o.ema < 1)) bad("expected --ema in [0, 1), got " + std::to_string(o.ema));
 }
 
@@ -203,6 +206,7 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
   so.resize = depthmot ? ResizeMode::Plain : ResizeMode::Letterbox;
   so.hsv = so.flip = o.augment;
   so.zoom_max = o.zoom;
+  so.zoom_min = o.zoom_min;
   so.zoom_prob = o.zoom_prob;
   so.frame_gap = o.frame_gap;
   so.for_depth = o.objective.depth;

@@ -46,6 +46,7 @@ struct TrainOptions {
   int width = 576, height = 320;       // network input
   bool augment = true;                 // HSV jitter and horizontal flips
   double zoom = 1, zoom_prob = 0.5;    // random zoom-in crops (SampleOptions::zoom_max; 1 = off)
+  double zoom_min = 1;                 // the smallest zoom of a crop (SampleOptions::zoom_min)
   int frame_gap = 1;                   // triplets (t - gap, t, t + gap), in frame numbers
   int workers = 2;
   // Optimisation.
@@ -61,8 +62,8 @@ struct TrainOptions {
   double clip_grad = 0;             // max global gradient norm; 0 = no clipping (the norm is still logged)
   std::vector<std::string> freeze;  // parameter-name prefixes kept fixed
   double ema = 0;  // > 0: an average of the weights with this decay (train/ema.h), which checkpoints hold
-  ObjectiveOptions objective;       // loss weights, depth on / off, reid (the ID head, classifier and loss)
-  int64_t reid_dim = 128;           // with objective.reid: the ID head's embedding size (FairMOT's reid_dim)
+  ObjectiveOptions objective;  // loss weights, depth on / off, reid (the ID head, classifier and loss)
+  int64_t reid_dim = 128;      // with objective.reid: the ID head's embedding size (FairMOT's reid_dim)
   // Run.
   std::string init;             // checkpoint to start from (non-strict: what fits is loaded)
   std::string resume;           // run folder to continue (its checkpoints/last)
