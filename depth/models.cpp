@@ -71,7 +71,7 @@ std::string load_tensors(Model& model, const std::map<std::string, core::Tensor>
     for (const auto& p : unused_prefixes(model.arch))
       if (key.compare(0, p.size(), p) == 0) ++unused;
   if (!strict && !report.ok())
-    std::fprintf(stderr, "non-strict load of '%s' skipped:\n%s", path.c_str(), report.describe().c_str());
+    std::fprintf(stderr, "non-strict load of '%s' skipped:\n%s", path.c_str(), report.summary().c_str());
   std::string summary =
       "loaded " + std::to_string(report.loaded) + " tensors from " + path + " (" + info.format;
   if (!info.container.empty()) summary += ", " + info.container;

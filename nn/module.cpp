@@ -1,5 +1,7 @@
 #include "nn/module.h"
 
+#include <algorithm>
+#include <cstdint>
 #include <sstream>
 #include <stdexcept>
 
@@ -33,23 +35,40 @@ Tensor Module::forward(const Tensor&) {
   throw std::logic_error("[" + type_name_ + "] has no single-input forward");
 }
 
+namespace {
+
+void list_keys(std::ostringstream& s, const std::vector<std::string>& keys, const char* what,
+               size_t max_listed) {
+  if (keys.empty()) return;
+  s << keys.size() << " " << what << ":";
+  if (keys.size() <= max_listed) {
+    for (const auto& k : keys) s << "\n  " << k;
+  } else {  // per top-level module, in order of first appearance
+    std::vector<std::pair<std::string, size_t>> groups;
+    for (const auto& k : keys) {
+      const std::string top = k.substr(0, k.find_first_of(".:"));
+      auto it = std::find_if(groups.begin(), groups.end(), [&](const auto& g) { return g.first == top; });
+      if (it == groups.end())
+        groups.emplace_back(top, 1);
+      else
+        ++it->second;
+    }
+    for (const auto& [top, n] : groups) s << "\n  " << top << ".* (" << n << ")";
+  }
+  s << "\n";
+}
+
+}  // namespace
+
 std::string LoadReport::describe() const {
+  return summary(SIZE_MAX);
+}
+
+std::string LoadReport::summary(size_t max_listed) const {
   std::ostringstream s;
-  if (!missing.empty()) {
-    s << missing.size() << " missing key(s):";
-    for (const auto& k : missing) s << "\n  " << k;
-    s << "\n";
-  }
-  if (!unexpected.empty()) {
-    s << unexpected.size() << " unexpected key(s):";
-    for (const auto& k : unexpected) s << "\n  " << k;
-    s << "\n";
-  }
-  if (!wrong_shape.empty()) {
-    s << wrong_shape.size() << " key(s) with the wrong shape:";
-    for (const auto& k : wrong_shape) s << "\n  " << k;
-    s << "\n";
-  }
+  list_keys(s, missing, "missing key(s)", max_listed);
+  list_keys(s, unexpected, "unexpected key(s)", max_listed);
+  list_keys(s, wrong_shape, "key(s) with the wrong shape", max_listed);
   return s.str();
 }
 

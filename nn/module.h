@@ -30,6 +30,9 @@ struct LoadReport {
   bool ok() const { return missing.empty() && unexpected.empty() && wrong_shape.empty(); }
   /// One line per problem, for messages.
   std::string describe() const;
+  /// As describe(), but a list longer than `max_listed` is shown per top-level module, e.g.
+  /// "  pose_encoder.* (122)": for the notice of a non-strict load, where whole modules start fresh.
+  std::string summary(size_t max_listed = 8) const;
 };
 
 class Module {

@@ -8,22 +8,28 @@
 #   - test: PETS09-S2L1 frames 601-795 (the trackers start at frame 601) and TUD-Campus 1-71, tracked with
 #     ByteTrack's defaults (DepthMOT mode: DepthMOT's tracker at its defaults) and scored with
 #     depthmot-eval (MOTChallenge protocol);
-#   - pictures: frames 620, 700 and 780 of both trackers side by side.
-# Usage: bash scripts/real_data.sh [--minutes M]   (training minutes per mode, default 20)
+#   - pictures: frames 620, 700 and 780 of HOG and both modes side by side.
+# Usage: bash scripts/real_data.sh [--epochs E] [--depth-epochs D]
+#   FairMOT mode trains E epochs of frames 1-600 (default 10; the lr drops x0.1 for the last two), DepthMOT
+#   mode D more from its weights (default 3; the detector at the lower lr, depth and pose at 1e-4).
 # Environment: DATA (default ../shared/data/mot15), OUT (default output/real_data), SIZE (default 384x288).
 # Outputs in OUT: summary.md (the table), fairmot/ and depthmot/ (the training runs: val_curves.png,
 # loss_curves.png, log.csv, val.csv, checkpoints/), hog/, eval_*.json, side_by_side_*.jpg.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-minutes=20
+epochs=10
+depth_epochs=3
 while [ $# -gt 0 ]; do
   case "$1" in
-    --minutes) minutes="$2"; shift 2 ;;
-    -h|--help) sed -n '2,15p' "$0"; exit 0 ;;
-    *) echo "real_data.sh: unknown argument '$1' (expected --minutes M)" >&2; exit 2 ;;
+    --epochs) epochs="${2:-}"; shift 2 || shift ;;
+    --depth-epochs) depth_epochs="${2:-}"; shift 2 || shift ;;
+    -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
+    *) echo "real_data.sh: unknown argument '$1' (expected --epochs E or --depth-epochs D)" >&2; exit 2 ;;
   esac
 done
-[[ "$minutes" =~ ^[0-9]+([.][0-9]+)?$ ]] || { echo "real_data.sh: --minutes: expected a number, got '$minutes'" >&2; exit 2; }
+for v in "$epochs" "$depth_epochs"; do
+  [[ "$v" =~ ^[1-9][0-9]?$ ]] || { echo "real_data.sh: expected epochs in 1-99, got '$v'" >&2; exit 2; }
+done
 data=${DATA:-../shared/data/mot15}
 out=${OUT:-output/real_data}
 size=${SIZE:-384x288}
@@ -32,10 +38,14 @@ tud="$data/TUD-Campus"
 for f in "$pets/seqinfo.ini" "$pets/gt/gt.txt" "$tud/seqinfo.ini" "$tud/gt/gt.txt"; do
   [ -f "$f" ] || { echo "real_data.sh: $f: no such file (set DATA to the MOT15 folder)" >&2; exit 1; }
 done
-# About 2 min of HOG, tracking and pictures besides the two trainings and their validations (about a
-# fifth of the training time).
-total=$(awk -v m="$minutes" 'BEGIN { printf "%.0f", 2 * m * 1.2 + 4 }')
-echo "real_data.sh: about $total min on 2 cores (2 x $minutes min of training); started $(date +%H:%M), done about $(date -d "+$total min" +%H:%M)"
+# Measured here (2 cores, Zen 5): an epoch (299 steps of batch 2) with its share of validation takes
+# FAIR_EPOCH_MIN minutes in FairMOT mode, DEPTH_EPOCH_MIN in DepthMOT mode; HOG, tracking and pictures
+# about 4 minutes.
+FAIR_EPOCH_MIN=2.9
+DEPTH_EPOCH_MIN=5.8
+total=$(awk -v e="$epochs" -v d="$depth_epochs" -v f=$FAIR_EPOCH_MIN -v g=$DEPTH_EPOCH_MIN \
+  'BEGIN { printf "%.0f", e * f + d * g + 4 }')
+echo "real_data.sh: about $total min on 2 cores ($epochs + $depth_epochs epochs of training); started $(date +%H:%M), done about $(date -d "+$total min" +%H:%M)"
 t_start=$(date +%s)
 stage=0
 stages=6
@@ -79,17 +89,19 @@ train() {
   shift 2
   if [ -d "$out/$mode" ]; then rm -rf "$out/$mode.previous"; mv "$out/$mode" "$out/$mode.previous"; fi
   "$bin/depthmot-train" --data "$data" --layout mot --sequences PETS09-S2L1 --frames 1-600 --arch "$arch" \
-    --input-size "$size" --batch-size 2 --lr 2e-4 --epochs 1000 --max-minutes "$minutes" \
-    --val-sequences PETS09-S2L1,TUD-Campus --val-frames PETS09-S2L1:601-795 --val-every-steps 300 \
-    --out "$out/$mode" "$@"
+    --input-size "$size" --batch-size 2 --ema 0.999 --val-sequences PETS09-S2L1,TUD-Campus \
+    --val-frames PETS09-S2L1:601-795 --val-every-steps 598 --out "$out/$mode" "$@"
 }
-step "depthmot-train, FairMOT mode (DLA-34, detection loss only), $minutes min"
-train fairmot fairmot-dla34 --no-depth
+step "depthmot-train, FairMOT mode (DLA-34, detection loss only), $epochs epochs"
+train fairmot fairmot-dla34 --no-depth --zoom 3 --zoom-prob 0.3 --lr 2e-4 --epochs "$epochs" \
+  --lr-step "$((epochs > 2 ? epochs - 2 : epochs))"
 # As the released DepthMOT starts from a detection checkpoint, DepthMOT mode starts from the FairMOT-mode
-# weights (the shared layers load by name; the depth decoder and PoseNet start fresh) and is validated
-# with DepthMOT's own tracker.
-step "depthmot-train, DepthMOT mode (+ depth decoder, PoseNet, self-supervised depth loss), $minutes min"
-train depthmot depthmot-dla34 --init "$out/fairmot/checkpoints/last.safetensors" --val-tracker depthmot
+# weights (the shared layers load by name; the depth decoder and PoseNet start fresh): the detector goes
+# on at FairMOT mode's last lr, depth and pose learn at monodepth2's 1e-4. Validated with DepthMOT's own
+# tracker.
+step "depthmot-train, DepthMOT mode (+ depth decoder, PoseNet, self-supervised depth loss), $depth_epochs epochs"
+train depthmot depthmot-dla34 --init "$out/fairmot/checkpoints/last.safetensors" --val-tracker depthmot \
+  --zoom 3 --zoom-prob 0.3 --lr 2e-5 --depth-lr 1e-4 --epochs "$depth_epochs" --lr-step "$depth_epochs"
 
 step "the trained networks + ByteTrack on the test frames; pictures"
 for mode in fairmot depthmot; do
@@ -100,15 +112,18 @@ for mode in fairmot depthmot; do
       "${net[@]}" --input-size "$size"
   done
 done
-rm -rf "$out/render_hog" "$out/render_fairmot"
+rm -rf "$out/render_hog" "$out/render_fairmot" "$out/render_depthmot"
 "$bin/depthmot-track" "$pets" --frames 601-795 --detections "$out/hog/PETS09-S2L1_tight.txt" --render "$out/render_hog" --quiet --out "$out/render_hog.txt"
 "$bin/depthmot-track" "$pets" --frames 601-795 --weights "$out/fairmot/checkpoints/last.safetensors" \
   --arch fairmot-dla34 --input-size "$size" --render "$out/render_fairmot" --quiet --out "$out/render_fairmot.txt"
+"$bin/depthmot-track" "$pets" --frames 601-795 --weights "$out/depthmot/checkpoints/last.safetensors" \
+  --arch depthmot-dla34 --tracker depthmot --input-size "$size" --render "$out/render_depthmot" --quiet \
+  --out "$out/render_depthmot.txt"
 for f in 620 700 780; do
   n=$(printf '%06d.jpg' $((f - 600)))
-  "$bin/depthmot-montage" "$out/render_hog/$n" "$out/render_fairmot/$n" \
-    --labels "HOG (tightened) + ByteTrack: frame $f,depthmot-train FairMOT mode + ByteTrack: frame $f" \
-    --scale 0.6 --out "$out/side_by_side_$f.jpg"
+  "$bin/depthmot-montage" "$out/render_hog/$n" "$out/render_fairmot/$n" "$out/render_depthmot/$n" \
+    --labels "HOG (tightened) + ByteTrack: frame $f,FairMOT mode + ByteTrack,DepthMOT mode + its tracker (depth drawn)" \
+    --scale 0.5 --out "$out/side_by_side_$f.jpg"
 done
 
 step "summary"

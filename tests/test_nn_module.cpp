@@ -253,6 +253,18 @@ TEST_CASE("nn::Module: non-strict load_state_dict loads what matches and reports
   CHECK(text.find("wrong shape") != std::string::npos);
   CHECK(nn::LoadReport{}.ok());
   CHECK(nn::LoadReport{}.describe().empty());
+  CHECK(r.summary() == text);  // short lists are listed in full
+
+  // Long lists, as a DepthMOT network started from FairMOT weights: counted per top-level module.
+  nn::LoadReport fresh;
+  for (int i = 0; i < 10; ++i) fresh.missing.push_back("pose_encoder.layer" + std::to_string(i) + ".weight");
+  fresh.missing.push_back("depth_decoder.conv.weight");
+  fresh.missing.push_back("pose_encoder.fc.bias");
+  fresh.wrong_shape.push_back("hm.2.weight: file [2, 256, 1, 1] vs model [1, 256, 1, 1]");
+  CHECK(fresh.summary(8) ==
+        "12 missing key(s):\n  pose_encoder.* (11)\n  depth_decoder.* (1)\n"
+        "1 key(s) with the wrong shape:\n  hm.2.weight: file [2, 256, 1, 1] vs model [1, 256, 1, 1]\n");
+  CHECK(fresh.describe().find("pose_encoder.layer9.weight") != std::string::npos);
 }
 
 TEST_CASE("nn::Module: ignore_prefixes hides checkpoint-only keys such as base.fc.", "[nn][module]") {

@@ -329,3 +329,28 @@ TEST_CASE("depthmot-train --ema: checkpoints hold the average, and a resume cont
   a.ema = 1;
   CHECK_THROWS_WITH(train::check_train_options(a), Contains("--ema in [0, 1)"));
 }
+
+TEST_CASE("depthmot-train --affine: FairMOT's random affine in detection-only runs, refused with depth",
+          "[trainer]") {
+  testing::TempDir d("trainer_affine");
+  const std::string data = tiny_dataset(d);
+  auto detection_run = [&](const std::string& out, bool affine) {
+    train::TrainOptions o = tiny_run(data, d.file(out));
+    o.arch = "fairmot-dla34";
+    o.objective.depth = false;
+    o.affine = affine;
+    o.max_steps = 2;
+    return train::run_training(o);
+  };
+  const train::TrainResult plain = detection_run("plain", false);
+  const train::TrainResult warped = detection_run("warped", true);
+  REQUIRE(plain.losses.size() == 2);
+  REQUIRE(warped.losses.size() == 2);
+  for (size_t i = 0; i < 2; ++i) {
+    CHECK(std::isfinite(warped.losses[i]));
+    CHECK(warped.losses[i] != plain.losses[i]);  // same weights and frames, other pixels and boxes
+  }
+  train::TrainOptions depth = tiny_run(data, d.file("depth"));
+  depth.affine = true;
+  CHECK_THROWS_WITH(train::check_train_options(depth), Contains("--affine with --no-depth"));
+}
