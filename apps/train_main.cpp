@@ -68,6 +68,10 @@ void declare(depthmot::cli::Parser& p, TrainOptions& o, ValOptions& v, int& thre
            "sees it at Z to --zoom times the scale of the whole frame")
       .range(1, 16);
   p.option("--zoom-prob", o.zoom_prob, "P", "probability of a zoomed sample").range(0, 1);
+  p.option("--appearance", o.appearance, "P",
+           "contrast (x0.5-1.5), grayscale and Gaussian blur (sigma 0.5-2 px), each with probability P, the "
+           "same for the three frames: colour and sharpness stop being cues of the training scene (0: off)")
+      .range(0, 1);
   p.flag("--affine", o.affine, true,
          "FairMOT's random affine on every sample: rotation +-5 degrees, scale 0.5-1.2, translation 0.1, "
          "shear +-2 degrees (detection only: needs --no-depth)");

@@ -404,6 +404,59 @@ TEST_CASE("dataset hsv jitter uses the same factors for the three frames", "[dat
   CHECK(changed >= 3);
 }
 
+TEST_CASE("dataset appearance: contrast, grayscale and blur alike on the three frames, geometry untouched",
+          "[dataset]") {
+  testing::TempDir dir("ds_appearance");
+  const std::string file = dir.file("001.png");
+  write_image(file, 32, 32, 5);
+  DatasetIndex index = one_sequence("s", {file, file, file});  // three identical frames
+  Annotation a;
+  a.x = 4, a.y = 6, a.w = 10, a.h = 12;
+  index.sequences[0].frames[1].boxes = {a};
+  SampleOptions o = small_options();
+  o.width = o.height = 32;
+  o.hsv = true;
+  const TrainingSample plain = load_sample(index, {0, {0, 1, 2}}, o, 0, 3);
+  o.appearance_prob = 0;  // off: the samples of earlier versions, draw for draw
+  CHECK(same_bytes(load_sample(index, {0, {0, 1, 2}}, o, 0, 3).images[1], plain.images[1]));
+  o.appearance_prob = 1;  // every part on
+  auto mean = [](const core::Tensor& t, bool luminance) {
+    double sum = 0;
+    const float* p = t.data<float>();
+    const int64_t n = t.size(1) * t.size(2);
+    const double w[3] = {0.299, 0.587, 0.114};
+    for (int c = 0; c < 3; ++c)
+      for (int64_t i = 0; i < n; ++i) sum += (luminance ? w[c] : 1.0 / 3) * p[c * n + i];
+    return sum / double(n);
+  };
+  for (int64_t i = 0; i < 3; ++i) {
+    const TrainingSample s = load_sample(index, {0, {0, 1, 2}}, o, 0, i);
+    const TrainingSample base = [&] {
+      SampleOptions p = o;
+      p.appearance_prob = 0;
+      return load_sample(index, {0, {0, 1, 2}}, p, 0, i);
+    }();
+    CHECK(same_bytes(s.images[0], s.images[1]));
+    CHECK(same_bytes(s.images[1], s.images[2]));
+    CHECK(same_bytes(s.images[1], load_sample(index, {0, {0, 1, 2}}, o, 0, i).images[1]));  // seeded
+    CHECK_FALSE(same_bytes(s.images[1], base.images[1]));
+    const core::Tensor& img = s.images[1];
+    int coloured = 0;
+    for (int64_t y = 0; y < 32; ++y)
+      for (int64_t x = 0; x < 32; ++x)
+        coloured += img.at({0, y, x}) != img.at({1, y, x}) || img.at({1, y, x}) != img.at({2, y, x});
+    CHECK(coloured == 0);  // grayscale
+    // Contrast is about the mean grey, blur and grayscale keep it: the mean moves by rounding and clipping.
+    CHECK(mean(img, false) == Approx(mean(base.images[1], true)).margin(0.03));
+    REQUIRE(s.boxes.size() == 1);
+    CHECK(s.boxes[0].x == base.boxes[0].x);
+    CHECK(s.boxes[0].h == base.boxes[0].h);
+    CHECK(same_bytes(s.K, base.K));
+  }
+  o.appearance_prob = 1.5;
+  CHECK_THROWS_WITH(check_sample_options(o), Catch::Contains("appearance_prob in [0, 1]"));
+}
+
 TEST_CASE("dataset random affine is refused for depth samples", "[dataset]") {
   SampleOptions o = small_options();
   o.affine = true;

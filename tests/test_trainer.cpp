@@ -354,3 +354,26 @@ TEST_CASE("depthmot-train --affine: FairMOT's random affine in detection-only ru
   depth.affine = true;
   CHECK_THROWS_WITH(train::check_train_options(depth), Contains("--affine with --no-depth"));
 }
+
+TEST_CASE("depthmot-train --appearance: contrast, grayscale and blur reach the samples, also with depth",
+          "[trainer]") {
+  testing::TempDir d("trainer_appearance");
+  const std::string data = tiny_dataset(d);
+  auto run = [&](const std::string& out, double appearance) {
+    train::TrainOptions o = tiny_run(data, d.file(out));
+    o.appearance = appearance;
+    o.max_steps = 2;
+    return train::run_training(o);
+  };
+  const train::TrainResult plain = run("plain", 0);
+  const train::TrainResult changed = run("changed", 1);
+  REQUIRE(plain.losses.size() == 2);
+  REQUIRE(changed.losses.size() == 2);
+  for (size_t i = 0; i < 2; ++i) {
+    CHECK(std::isfinite(changed.losses[i]));
+    CHECK(changed.losses[i] != plain.losses[i]);
+  }
+  train::TrainOptions bad = tiny_run(data, d.file("bad"));
+  bad.appearance = 1.5;
+  CHECK_THROWS_WITH(train::check_train_options(bad), Contains("--appearance in [0, 1]"));
+}

@@ -25,6 +25,8 @@ struct Draws {
   double angle = 0, scale = 1, tx = 0, ty = 0, shear_x = 0, shear_y = 0;
   bool flip = false;
   double zoom = 1, crop_x = 0, crop_y = 0;  // crop_x, crop_y in [0, 1): the corner within the free range
+  double contrast = 1, blur_sigma = 0;      // 1, 0: off
+  bool gray = false;
 };
 
 Draws draw(const SampleOptions& o, uint64_t seed) {
@@ -45,6 +47,13 @@ Draws draw(const SampleOptions& o, uint64_t seed) {
   d.crop_x = rng.uniform();
   d.crop_y = rng.uniform();
   if (zoom && o.zoom_max > 1) d.zoom = z;
+  const bool contrast = rng.uniform() < o.appearance_prob;
+  const double c = 0.5 + rng.uniform();
+  d.gray = rng.uniform() < o.appearance_prob;
+  const bool blur = rng.uniform() < o.appearance_prob;
+  const double sigma = 0.5 * std::exp(rng.uniform() * std::log(4.0));
+  if (contrast) d.contrast = c;
+  if (blur) d.blur_sigma = sigma;
   return d;
 }
 
@@ -62,6 +71,21 @@ void hsv_jitter(cv::Mat& bgr, double a_s, double a_v) {
     for (int x = 0; x < hsv.cols; ++x, p += 3) p[1] = ts[p[1]], p[2] = tv[p[2]];
   }
   cv::cvtColor(hsv, bgr, cv::COLOR_HSV2BGR);
+}
+
+// Contrast about the mean grey, grayscale, blur (SampleOptions::appearance_prob), in place on BGR uint8.
+void appearance(cv::Mat& bgr, const Draws& d) {
+  if (d.contrast != 1) {
+    const cv::Scalar mean = cv::mean(bgr);
+    const double m = 0.114 * mean[0] + 0.587 * mean[1] + 0.299 * mean[2];
+    bgr.convertTo(bgr, CV_8U, d.contrast, m * (1 - d.contrast));
+  }
+  if (d.gray) {
+    cv::Mat g;
+    cv::cvtColor(bgr, g, cv::COLOR_BGR2GRAY);
+    cv::cvtColor(g, bgr, cv::COLOR_GRAY2BGR);
+  }
+  if (d.blur_sigma > 0) cv::GaussianBlur(bgr, bgr, cv::Size(0, 0), d.blur_sigma, d.blur_sigma);
 }
 
 cv::Mat resize_frame(const cv::Mat& img, const ResizeMap& m, const SampleOptions& o) {
@@ -184,6 +208,8 @@ void check_sample_options(const SampleOptions& o) {
   if (!(o.zoom_min >= 1 && o.zoom_min <= o.zoom_max))
     bad_option("zoom_min in [1, zoom_max = " + std::to_string(o.zoom_max) + "]", std::to_string(o.zoom_min));
   if (!(o.zoom_prob >= 0 && o.zoom_prob <= 1)) bad_option("zoom_prob in [0, 1]", std::to_string(o.zoom_prob));
+  if (!(o.appearance_prob >= 0 && o.appearance_prob <= 1))
+    bad_option("appearance_prob in [0, 1]", std::to_string(o.appearance_prob));
   if (o.affine && o.for_depth)
     bad_option("affine off for a depth sample (for_depth: the random affine breaks the pinhole model)",
                "affine = true");
@@ -282,6 +308,7 @@ TrainingSample load_sample(const DatasetIndex& index, const SampleRef& ref, cons
     }
     ResizeMap m = resize_map(img.cols, img.rows, o.resize, o.width, o.height);
     img = resize_frame(img, m, o);
+    appearance(img, d);
     // The map of the original frame's pixels: the crop's offset folded into the translation.
     m.tx -= m.sx * crop.x;
     m.ty -= m.sy * crop.y;

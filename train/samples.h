@@ -17,6 +17,12 @@
 //      w > 4, h > 4, area ratio > 0.1 and aspect < 10. Refused with `for_depth` (it breaks the pinhole
 //      model);
 //   5. horizontal flip (`flip`, probability flip_prob) of the three frames and the boxes (x -> W - x);
+//   (between 3 and 4) appearance (`appearance_prob` > 0), each part with that probability, the same for the
+//      three frames, geometry untouched: contrast about the frame's mean grey, x' = m + c (x - m), c uniform
+//      in [0.5, 1.5], saturated to uint8; grayscale (BGR -> grey -> BGR); Gaussian blur, sigma
+//      log-uniform in [0.5, 2] input pixels (cv::GaussianBlur, reflected border). It keeps sharpness and
+//      colour from being cues of one scene: zoomed-in crops are upsampled and soft, near people elsewhere
+//      are sharp;
 //   (between 2 and 3) a random zoom (`zoom_max` > 1, with probability zoom_prob): the same crop of
 //      1 / z of the frame's width and height from the three frames, z log-uniform in [zoom_min, zoom_max],
 //      its top-left corner uniform over the frame, then resized as the whole frame would be. Boxes and K
@@ -37,7 +43,9 @@
 //
 // Randomness: a std::mt19937_64 seeded from (seed, epoch, sample index) via splitmix64, drawn in a fixed
 // order (HSV a_s, a_v; affine angle, scale, tx, ty, shear x, shear y; flip coin, as FairMOT; then zoom coin,
-// zoom factor, crop x, crop y), each draw made whether or not its switch is on; never from time or threads.
+// zoom factor, crop x, crop y; contrast coin, factor; grayscale coin; blur coin, sigma), each draw made
+// whether or not its switch is on (samples without appearance are those of earlier versions); never from
+// time or threads.
 #include <array>
 #include <cstdint>
 #include <map>
@@ -67,6 +75,7 @@ struct SampleOptions {
   bool flip = false;
   double flip_prob = 0.5;
   double zoom_min = 1, zoom_max = 1, zoom_prob = 0.5;  // zoom_max 1: no zoom
+  double appearance_prob = 0;  // contrast, grayscale, blur: each with this probability (0: off)
   bool affine = false;
   double affine_degrees = 5, affine_translate = 0.1, affine_scale_min = 0.5, affine_scale_max = 1.2,
          affine_shear = 2;
@@ -92,7 +101,7 @@ std::map<int, int> single_class_map(const std::vector<int>& classes);
 
 /// Throws std::invalid_argument ("[check_sample_options] expected ..., got ...") for non-positive sizes,
 /// sizes not divisible by down_ratio, frame_gap < 1, num_classes < 1, max_objs < 1, probabilities outside
-/// [0, 1], a mapped class outside [0, num_classes), and affine together with for_depth.
+/// [0, 1] (appearance_prob too), a mapped class outside [0, num_classes), and affine together with for_depth.
 void check_sample_options(const SampleOptions& options);
 
 /// A triplet by position in the DatasetIndex: frames[k] indexes sequences[seq].frames (prev, cur, next).

@@ -162,6 +162,8 @@ void check_train_options(const TrainOptions& o) {
   if (!(o.zoom_min >= 1 && o.zoom_min <= o.zoom))
     bad("expected --zoom-min in [1, --zoom = " + std::to_string(o.zoom) + "], got " +
         std::to_string(o.zoom_min));
+  if (!(o.appearance >= 0 && o.appearance <= 1))
+    bad("expected --appearance in [0, 1], got " + std::to_string(o.appearance));
   if (o.affine && o.objective.depth)
     bad("expected --affine with --no-depth (a random affine breaks the pinhole model of the depth loss)");
   if (!(o.ema >= 0 && o.ema < 1)) bad("expected --ema in [0, 1), got " + std::to_string(o.ema));
@@ -211,6 +213,7 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
   so.zoom_min = o.zoom_min;
   so.zoom_prob = o.zoom_prob;
   so.affine = o.affine;
+  so.appearance_prob = o.appearance;
   so.frame_gap = o.frame_gap;
   so.for_depth = o.objective.depth;
   so.seed = o.seed;

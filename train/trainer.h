@@ -48,7 +48,8 @@ struct TrainOptions {
   double zoom = 1, zoom_prob = 0.5;    // random zoom-in crops (SampleOptions::zoom_max; 1 = off)
   double zoom_min = 1;                 // the smallest zoom of a crop (SampleOptions::zoom_min)
   bool affine = false;                 // FairMOT's random affine (SampleOptions::affine; detection only)
-  int frame_gap = 1;                   // triplets (t - gap, t, t + gap), in frame numbers
+  double appearance = 0;  // contrast / grayscale / blur probability (SampleOptions::appearance_prob)
+  int frame_gap = 1;      // triplets (t - gap, t, t + gap), in frame numbers
   int workers = 2;
   // Optimisation.
   int epochs = 30;
