@@ -17,18 +17,18 @@
 //      w > 4, h > 4, area ratio > 0.1 and aspect < 10. Refused with `for_depth` (it breaks the pinhole
 //      model);
 //   5. horizontal flip (`flip`, probability flip_prob) of the three frames and the boxes (x -> W - x);
-//   (between 3 and 4) appearance (`appearance_prob` > 0), each part with that probability, the same for the
-//      three frames, geometry untouched: contrast about the frame's mean grey, x' = m + c (x - m), c uniform
-//      in [0.5, 1.5], saturated to uint8; grayscale (BGR -> grey -> BGR); Gaussian blur, sigma
-//      log-uniform in [0.5, 2] input pixels (cv::GaussianBlur, reflected border). It keeps sharpness and
-//      colour from being cues of one scene: zoomed-in crops are upsampled and soft, near people elsewhere
-//      are sharp;
 //   (between 2 and 3) a random zoom (`zoom_max` > 1, with probability zoom_prob): the same crop of
 //      1 / z of the frame's width and height from the three frames, z log-uniform in [zoom_min, zoom_max],
 //      its top-left corner uniform over the frame, then resized as the whole frame would be. Boxes and K
 //      follow the crop exactly (a crop and a scale are a change of intrinsics), so it is allowed with
 //      for_depth; it shows a detector trained on small people what near ones look like (PETS09 ->
 //      TUD-Campus);
+//   (between 3 and 4) appearance (`appearance_prob` > 0, on the resized input, a letterbox border included),
+//      each part with that probability, the same for the three frames, geometry untouched: contrast about
+//      the frame's mean grey, x' = m + c (x - m), c uniform in [0.5, 1.5], saturated to uint8; grayscale
+//      (BGR -> grey -> BGR); Gaussian blur, sigma log-uniform in [0.5, 2] input pixels (cv::GaussianBlur,
+//      reflected border). It keeps sharpness and colour from being cues of one scene: zoomed-in crops are
+//      upsampled and soft, near people elsewhere are sharp;
 //   6. BGR -> RGB, / 255 (no mean / std).
 // Boxes follow the image geometry exactly: letterboxed boxes scale by new_w / w, new_h / h and shift by the
 // integer border of the image (FairMOT uses ratio and the fractional dw, dh: up to 0.5 px off). Boxes are not
