@@ -59,6 +59,10 @@ void declare(depthmot::cli::Parser& p, SynthOptions& o, bool& overwrite) {
       .max(89.9);
   p.option("--hfov", o.hfov, "D", "horizontal field of view, degrees").greater_than(1).max(169);
   p.option("--yaw-amplitude", o.yaw_amplitude, "D", "slow heading oscillation, degrees").range(0, 180);
+  p.flag("--street", o.street,
+         "the camera moves along an east-west road 1.5 m beyond its sidewalk, looking 35 degrees across "
+         "it (with --altitude 1.7 --pitch 5 --speed 0: a static camera at eye height, as in "
+         "MOTChallenge's street scenes)");
   p.option(
        "--jerk", o.jerk, "X",
        "sudden camera jerks: rotations up to X degrees per axis and translations up to 0.25 X m per axis, "
@@ -106,7 +110,8 @@ int main(int argc, char** argv) {
   SynthOptions o;
   depthmot::cli::Parser p(
       "depthmot-synth", "--out DIR [--seed S] [options]",
-      "Renders synthetic drone sequences (textured ground with roads, cuboid pedestrians, cars, vans, "
+      "Renders synthetic drone sequences (textured ground with roads, walking pedestrians, cuboid cars, "
+      "vans, "
       "trucks, "
       "buses) with exact depth and camera poses, in the VisDrone2019-MOT layout: "
       "DIR/sequences/<seq>/0000001.jpg, "

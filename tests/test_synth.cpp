@@ -1,6 +1,7 @@
 // The synthetic drone world (train/synth/world.h, render.h) and the depthmot-synth writer (train/synth/io.h).
 #include <omp.h>
 
+#include <array>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <filesystem>
@@ -253,24 +254,171 @@ TEST_CASE("synth world objects have realistic sizes, unique ids and stay on the 
   std::vector<int> ids;
   for (const ObjectState& s : w.objects[0]) {
     ids.push_back(s.id);
-    const double expected_length = s.cls == ObjectClass::kCar     ? 4.5
-                                   : s.cls == ObjectClass::kVan   ? 5.0
-                                   : s.cls == ObjectClass::kTruck ? 8.0
-                                   : s.cls == ObjectClass::kBus   ? 12.0
-                                                                  : 0.5;
-    CHECK(std::abs(s.length - expected_length) <= 0.1 * expected_length + 0.06);
+    if (s.cls == ObjectClass::kPedestrian) {  // square standing, 1.5 times as long walking
+      CHECK(s.width >= 0.45);
+      CHECK(s.width <= 0.6);
+      CHECK(s.length == Approx(s.gait_amplitude > 0 ? 1.5 * s.width : s.width));
+    } else {
+      const double expected_length = s.cls == ObjectClass::kCar     ? 4.5
+                                     : s.cls == ObjectClass::kVan   ? 5.0
+                                     : s.cls == ObjectClass::kTruck ? 8.0
+                                                                    : 12.0;
+      CHECK(std::abs(s.length - expected_length) <= 0.1 * expected_length + 0.06);
+    }
     for (const Eigen::Vector3d& corner : s.corners()) CHECK(corner.z() >= 0);
   }
   std::sort(ids.begin(), ids.end());
   for (size_t i = 0; i < ids.size(); ++i) CHECK(ids[i] == static_cast<int>(i) + 1);
-  // Vehicles move along their heading at road speeds.
+  // Vehicles move along their heading at road speeds; a walking pedestrian's gait advances one cycle per
+  // kStride m walked along its sidewalk.
+  int walking = 0;
   for (size_t i = 0; i < w.objects[0].size(); ++i) {
     const ObjectState &s0 = w.objects[0][i], &s1 = w.objects[1][i];
-    if (s0.cls == ObjectClass::kPedestrian) continue;
+    if (s0.cls == ObjectClass::kPedestrian) {
+      if (s0.gait_amplitude == 0) {
+        CHECK(s1.gait_phase == s0.gait_phase);
+        continue;
+      }
+      ++walking;
+      const double along = std::max(std::abs(s1.x - s0.x), std::abs(s1.y - s0.y));  // roads run along X or Y
+      CHECK(s1.gait_phase - s0.gait_phase == Approx(2 * M_PI * along / kStride).margin(1e-9));
+      continue;
+    }
     const double dx = s1.x - s0.x, dy = s1.y - s0.y, speed = std::hypot(dx, dy) * w.options.fps;
     CHECK(speed > 3);
     CHECK(speed < 20);
     CHECK(std::abs(dx * std::sin(s0.heading) - dy * std::cos(s0.heading)) < 1e-9);
+  }
+  CHECK(walking >= 3);
+}
+
+TEST_CASE("synth pedestrian bodies lie inside their cuboid at every gait phase", "[synth]") {
+  for (double width : {0.45, 0.6}) {
+    for (double amplitude : {0.0, 1.0}) {
+      for (int k = 0; k < 16; ++k) {
+        ObjectState s = make_object(1, ObjectClass::kPedestrian, 0, 0, (amplitude > 0 ? 1.5 : 1) * width,
+                                    width, k % 2 ? 1.6 : 1.9);
+        s.gait_amplitude = amplitude, s.gait_phase = k * M_PI / 8;
+        const std::array<BodyPart, kBodyParts> parts = body_parts(s);
+        double max_swing = 0;
+        for (int i = 0; i < kBodyParts; ++i) {
+          const BodyPart& p = parts[i];
+          const Eigen::Vector3d lo = p.kind == BodyPart::kEllipsoid ? Eigen::Vector3d(p.a - p.radii)
+                                                                    : p.a.cwiseMin(p.b).array() - p.radius;
+          const Eigen::Vector3d hi = p.kind == BodyPart::kEllipsoid ? Eigen::Vector3d(p.a + p.radii)
+                                                                    : p.a.cwiseMax(p.b).array() + p.radius;
+          CHECK(lo.x() >= -s.length / 2 - 1e-12);
+          CHECK(hi.x() <= s.length / 2 + 1e-12);
+          CHECK(lo.y() >= -s.width / 2 - 1e-12);
+          CHECK(hi.y() <= s.width / 2 + 1e-12);
+          CHECK(lo.z() >= -1e-12);
+          CHECK(hi.z() <= s.height + 1e-12);
+          if (i >= kLeftLeg) max_swing = std::max(max_swing, std::abs(p.b.x() - p.a.x()));
+        }
+        CHECK(parts[kHead].a.z() > parts[kTorso].b.z());
+        if (amplitude == 0 || k % 8 == 0) CHECK(max_swing < 1e-12);                           // legs together
+        if (amplitude > 0 && std::abs(std::sin(s.gait_phase)) > 0.9) CHECK(max_swing > 0.2);  // mid-stride
+      }
+    }
+  }
+}
+
+TEST_CASE(
+    "synth pedestrians are drawn as walking bodies: legs apart mid-stride, head narrower than shoulders",
+    "[synth]") {
+  // Seen from the side at eye level, 6 m away: the pedestrian walks along X, the camera looks along +Y.
+  ObjectState walker = make_object(1, ObjectClass::kPedestrian, 0, 0, 0.825, 0.55, 1.8);
+  walker.gait_amplitude = 1, walker.gait_phase = M_PI / 2;  // mid-stride
+  ObjectState box = walker;
+  box.cls = ObjectClass::kCar;  // the same cuboid, drawn as a box
+  const Eigen::Vector3d eye(0, -6, 1.2);
+  const World w = one_frame_world(240, 240, eye, M_PI / 2, 1e-3, {walker});
+  const World wb = one_frame_world(240, 240, eye, M_PI / 2, 1e-3, {box});
+  const Frame f = render_frame(w, 0), fb = render_frame(wb, 0);
+  REQUIRE(f.annotations.size() == 1u);
+  REQUIRE(fb.annotations.size() == 1u);
+  const depthmot::train::Annotation &a = f.annotations[0], &ab = fb.annotations[0];
+  CHECK(a.x == ab.x);  // the annotation bounds the cuboid
+  CHECK(a.w == ab.w);
+  CHECK(a.h == ab.h);
+  const int64_t body = count_id(f, 1), cuboid = count_id(fb, 1);
+  CHECK(body > cuboid / 5);
+  CHECK(body < cuboid / 2);
+  // Per-row runs of body pixels: the feet row has two (the legs apart), the head is narrower than the
+  // shoulders, and no body pixel is nearer than the cuboid's front face at that pixel.
+  auto runs_and_width = [&](const Frame& f, double z_world, int& runs, int& width) {
+    const Eigen::Vector3d p = f.pose.rotation.transpose() * (Eigen::Vector3d(0, 0, z_world) - eye);
+    const int r = static_cast<int>(f.intrinsics.fy * p.y() / p.z() + f.intrinsics.cy);
+    runs = width = 0;
+    bool in = false;
+    for (int c = 0; c < f.width; ++c) {
+      const bool on = f.instance[static_cast<size_t>(r) * f.width + c] == 1;
+      runs += on && !in;
+      width += on;
+      in = on;
+    }
+  };
+  int runs = 0, feet_width = 0, head_width = 0, shoulder_width = 0;
+  runs_and_width(f, 0.15, runs, feet_width);
+  CHECK(runs == 2);
+  ObjectState facing = walker;  // seen from behind: the shoulders' full width
+  facing.heading = M_PI / 2;
+  const Frame ff = render_frame(one_frame_world(240, 240, eye, M_PI / 2, 1e-3, {facing}), 0);
+  runs_and_width(ff, 1.8 - 0.1, runs, head_width);
+  CHECK(runs == 1);
+  runs_and_width(ff, 1.8 * 0.8, runs, shoulder_width);
+  CHECK(head_width > 0);
+  CHECK(shoulder_width > 2 * head_width);
+  for (size_t p = 0; p < f.instance.size(); ++p)
+    if (f.instance[p] == 1) {
+      REQUIRE(fb.instance[p] == 1);
+      CHECK(f.depth[p] >= fb.depth[p] - 1e-4f);
+      CHECK(f.depth[p] <= fb.depth[p] + 0.85f);
+    }
+  // The head's nearest point, where the ray through the head's centre meets it: the ellipsoid's y semi-axis
+  // in front of the centre.
+  const BodyPart head = body_parts(walker)[kHead];
+  const Eigen::Vector3d hc = f.pose.rotation.transpose() * (head.a - eye);
+  const int hcol = static_cast<int>(f.intrinsics.fx * hc.x() / hc.z() + f.intrinsics.cx);
+  const int hrow = static_cast<int>(f.intrinsics.fy * hc.y() / hc.z() + f.intrinsics.cy);
+  CHECK(f.depth[static_cast<size_t>(hrow) * f.width + hcol] == Approx(hc.z() - head.radii.y()).margin(0.01));
+  // Standing, the legs are together: one run at the feet.
+  walker.gait_amplitude = 0, walker.length = walker.width;
+  const Frame fs = render_frame(one_frame_world(240, 240, eye, M_PI / 2, 1e-3, {walker}), 0);
+  const Eigen::Vector3d foot = fs.pose.rotation.transpose() * (Eigen::Vector3d(0, 0, 0.15) - eye);
+  const int foot_row = static_cast<int>(fs.intrinsics.fy * foot.y() / foot.z() + fs.intrinsics.cy);
+  int standing_runs = 0;
+  bool in = false;
+  for (int c = 0; c < fs.width; ++c) {
+    const bool on = fs.instance[static_cast<size_t>(foot_row) * fs.width + c] == 1;
+    standing_runs += on && !in;
+    in = on;
+  }
+  CHECK(standing_runs == 1);
+}
+
+TEST_CASE("synth street camera: beyond a sidewalk, moving along the road, looking 35 degrees across it",
+          "[synth]") {
+  WorldOptions o = tiny_options(3, 10);
+  o.street = true, o.altitude = 1.7, o.pitch_deg = 5, o.speed = 1, o.yaw_amplitude_deg = 10, o.frames = 30;
+  const World w = make_world(o);
+  const double lateral = kRoadHalfWidth + kSidewalkWidth + 1.5;
+  for (int i = 0; i < w.frames(); ++i) {
+    const Pose& p = w.poses[i];
+    CHECK(std::abs(p.translation.y()) == Approx(lateral));
+    CHECK(p.translation.z() == Approx(1.7).epsilon(0.09));
+    const Eigen::Vector3d forward = p.rotation.col(2);
+    const double travel = p.translation.y() < 0 ? 0 : M_PI;  // on the right of the direction of travel
+    double off = std::atan2(forward.y(), forward.x()) - travel;
+    off = std::remainder(off, 2 * M_PI);
+    CHECK(off * 180 / M_PI >= 35 - 10 - 1e-9);
+    CHECK(off * 180 / M_PI <= 35 + 10 + 1e-9);
+    // It looks across the road (towards Y = 0).
+    CHECK(forward.y() * p.translation.y() < 0);
+    if (i > 0) {
+      CHECK(std::abs(p.translation.x() - w.poses[i - 1].translation.x()) == Approx(1.0 / o.fps));
+      CHECK(p.translation.y() == w.poses[i - 1].translation.y());
+    }
   }
 }
 

@@ -162,6 +162,7 @@ synth::WorldOptions synth_world_options(const SynthOptions& o, int index) {
   w.pedestrian_fraction = o.pedestrians;
   w.speed = o.speed, w.altitude = o.altitude, w.pitch_deg = o.pitch, w.hfov_deg = o.hfov;
   w.yaw_amplitude_deg = o.yaw_amplitude;
+  w.street = o.street;
   w.jerk = o.jerk, w.jerk_rate = o.jerk_rate;
   w.ground_image_extent = o.ground_extent;
   return w;
@@ -299,9 +300,9 @@ std::vector<SynthSequenceSummary> write_synth_dataset(const SynthOptions& o, boo
        ", \"fps\": " + fmt("%.10g", o.fps) + ", \"speed\": " + fmt("%.10g", o.speed) +
        ", \"altitude\": " + fmt("%.10g", o.altitude) + ", \"pitch\": " + fmt("%.10g", o.pitch) +
        ", \"hfov\": " + fmt("%.10g", o.hfov) + ", \"yaw_amplitude\": " + fmt("%.10g", o.yaw_amplitude) +
-       ", \"jerk\": " + fmt("%.10g", o.jerk) + ", \"jerk_rate\": " + fmt("%.10g", o.jerk_rate) +
-       ", \"ground\": \"" + core::io::json_escape(o.ground) +
-       "\", \"ground_extent\": " + fmt("%.10g", o.ground_extent) +
+       ", \"street\": " + (o.street ? "true" : "false") + ", \"jerk\": " + fmt("%.10g", o.jerk) +
+       ", \"jerk_rate\": " + fmt("%.10g", o.jerk_rate) + ", \"ground\": \"" +
+       core::io::json_escape(o.ground) + "\", \"ground_extent\": " + fmt("%.10g", o.ground_extent) +
        ", \"quality\": " + std::to_string(o.quality) +
        ", \"detections\": " + (o.detections ? "true" : "false") +
        ", \"det_miss\": " + fmt("%.10g", o.detector.miss_rate) +

@@ -41,6 +41,7 @@ struct SynthOptions {
   double fps = 30;
   double jerk = 0, jerk_rate = 0.05;  // see train::synth::WorldOptions
   double speed = 6, altitude = 40, pitch = 50, hfov = 70, pedestrians = 0.35, yaw_amplitude = 12;
+  bool street = false;                     // the camera moves along a sidewalk (WorldOptions::street)
   std::string ground;                      // optional ground image file (any format OpenCV reads)
   double ground_extent = 300;              // its width on the ground, m
   int quality = 95;                        // JPEG quality 1..100

@@ -94,8 +94,11 @@ Eigen::Vector3f palette(ObjectClass cls, uint32_t look) {
   }
 }
 
-/// Surface colour of an object at local point p on the face with normal axis `axis` (sign `sign`).
-Eigen::Vector3f object_color(const ObjectState& s, int axis, int sign, const Eigen::Vector3d& p) {
+/// Surface colour of a vehicle at local point p on the box face with object-frame normal `normal`.
+Eigen::Vector3f object_color(const ObjectState& s, const Eigen::Vector3d& normal, const Eigen::Vector3d& p) {
+  int axis = 0;
+  normal.cwiseAbs().maxCoeff(&axis);
+  const int sign = normal[axis] > 0 ? 1 : -1;
   const double l = s.length, w = s.width, h = s.height;
   const double zr = p.z() / h;  // 0 bottom .. 1 top
   const Eigen::Vector3f glass(0.12f, 0.16f, 0.22f), dark(0.06f, 0.06f, 0.06f);
@@ -103,16 +106,6 @@ Eigen::Vector3f object_color(const ObjectState& s, int axis, int sign, const Eig
   const double a = axis == 0 ? p.y() : p.x(), b = axis == 2 ? p.y() : p.z();
   const float grain =
       0.88f + 0.24f * noise2(a, b, 0.18, s.look + static_cast<uint32_t>(axis * 2 + (sign > 0)));
-  if (s.cls == ObjectClass::kPedestrian) {
-    const Eigen::Vector3f trousers = palette(s.cls, s.look >> 8) * 0.6f, skin(0.80f, 0.62f, 0.48f);
-    if (axis == 2)
-      c = Eigen::Vector3f(0.15f, 0.10f, 0.07f);  // hair
-    else if (zr > 0.86)
-      c = skin;
-    else if (zr < 0.48)
-      c = trousers;
-    return c * grain;
-  }
   const bool cab_part = s.cls == ObjectClass::kTruck && p.x() > l / 2 - 2.2;
   if (s.cls == ObjectClass::kTruck && !cab_part)
     c = Eigen::Vector3f(0.85f, 0.85f, 0.80f) * (0.8f + 0.2f * (s.look % 3));
@@ -140,6 +133,37 @@ Eigen::Vector3f object_color(const ObjectState& s, int axis, int sign, const Eig
   return c * grain;
 }
 
+/// Colour of a pedestrian's body part at local point p with local normal n.
+Eigen::Vector3f body_color(const ObjectState& s, int part, const Eigen::Vector3d& p,
+                           const Eigen::Vector3d& n) {
+  static const std::array<Eigen::Vector3f, 4> kSkin = {
+      Eigen::Vector3f(0.85f, 0.67f, 0.53f), Eigen::Vector3f(0.70f, 0.52f, 0.38f),
+      Eigen::Vector3f(0.50f, 0.35f, 0.24f), Eigen::Vector3f(0.32f, 0.22f, 0.16f)};
+  static const std::array<Eigen::Vector3f, 3> kHair = {Eigen::Vector3f(0.10f, 0.07f, 0.05f),
+                                                       Eigen::Vector3f(0.35f, 0.22f, 0.10f),
+                                                       Eigen::Vector3f(0.60f, 0.55f, 0.50f)};
+  const Eigen::Vector3f skin = kSkin[(s.look >> 16) % kSkin.size()];
+  const Eigen::Vector3f shirt = palette(s.cls, s.look), trousers = palette(s.cls, s.look >> 8) * 0.6f;
+  const float grain = 0.9f + 0.2f * noise2(p.x() + p.y(), p.z(), 0.05, s.look + static_cast<uint32_t>(part));
+  const double h = s.height;
+  Eigen::Vector3f c;
+  switch (part) {
+    case kHead:
+      c = n.z() > 0.3 || n.x() < -0.2 ? kHair[(s.look >> 20) % kHair.size()] : skin;
+      break;
+    case kTorso:
+      c = shirt;
+      break;
+    case kLeftArm:
+    case kRightArm:
+      c = p.z() < 0.5 * h || ((s.look >> 24) & 1 && p.z() < 0.72 * h) ? skin : shirt;  // hands, short sleeves
+      break;
+    default:
+      c = p.z() < 0.035 * h ? Eigen::Vector3f(0.08f, 0.07f, 0.07f) : trousers;  // shoes
+  }
+  return c * grain;
+}
+
 Eigen::Vector3f sky_color(const Eigen::Vector3d& ray) {
   const float e = static_cast<float>(std::clamp(ray.z() / ray.norm(), 0.0, 1.0));
   return Eigen::Vector3f(0.78f, 0.84f, 0.90f) * (1 - e) + Eigen::Vector3f(0.35f, 0.55f, 0.85f) * e;
@@ -152,6 +176,8 @@ uint8_t to_byte(float v) {
 /// An object prepared for ray casting: camera centre and ray map in the object frame, pixel range.
 struct Caster {
   const ObjectState* state = nullptr;
+  bool has_body = false;  // a pedestrian: the body inside the box is what is drawn
+  std::array<BodyPart, kBodyParts> body;
   Eigen::Vector3d origin;    // camera centre in the object frame
   Eigen::Matrix3d to_local;  // camera direction -> object direction
   Eigen::Matrix3d normal_to_world;
@@ -159,10 +185,51 @@ struct Caster {
   size_t view = 0;
 };
 
-/// Ray (camera frame, z component 1) against the box: entry depth (= camera z) and entry face.
-bool cast(const Caster& c, const Eigen::Vector3d& ray_cam, double& depth, int& axis, int& sign) {
+/// Nearest ray parameter t >= kNearPlane where o + t d meets the part (false if none), and the normal there.
+bool cast_part(const BodyPart& part, const Eigen::Vector3d& o, const Eigen::Vector3d& d, double& t,
+               Eigen::Vector3d& normal) {
+  if (part.kind == BodyPart::kEllipsoid) {
+    const Eigen::Vector3d oc = (o - part.a).cwiseQuotient(part.radii), ds = d.cwiseQuotient(part.radii);
+    const double a = ds.squaredNorm(), b = ds.dot(oc), c = oc.squaredNorm() - 1, disc = b * b - a * c;
+    if (disc < 0) return false;
+    t = (-b - std::sqrt(disc)) / a;
+    if (t < kNearPlane) return false;
+    normal = (o + t * d - part.a).cwiseQuotient(part.radii.cwiseProduct(part.radii)).normalized();
+    return true;
+  }
+  const Eigen::Vector3d ba = part.b - part.a, oa = o - part.a;
+  const double baba = ba.squaredNorm(), bard = ba.dot(d), baoa = ba.dot(oa), dd = d.squaredNorm();
+  const double r2 = part.radius * part.radius;
+  const double qa = baba * dd - bard * bard, qb = baba * d.dot(oa) - baoa * bard;
+  const double qc = baba * oa.squaredNorm() - baoa * baoa - r2 * baba, disc = qb * qb - qa * qc;
+  if (disc < 0) return false;
+  t = -1;
+  if (qa > 1e-12 * baba * dd) {  // the side of the cylinder, where the hit lies between the ends
+    const double ts = (-qb - std::sqrt(disc)) / qa, y = baoa + ts * bard;
+    if (y > 0 && y < baba) t = ts;
+  }
+  if (t < 0) {  // else the nearer end sphere
+    for (const Eigen::Vector3d& oc : {oa, Eigen::Vector3d(o - part.b)}) {
+      const double b2 = d.dot(oc), disc2 = b2 * b2 - dd * (oc.squaredNorm() - r2);
+      if (disc2 < 0) continue;
+      const double ts = (-b2 - std::sqrt(disc2)) / dd;
+      if (ts >= kNearPlane && (t < 0 || ts < t)) t = ts;
+    }
+  }
+  if (t < kNearPlane) return false;
+  const Eigen::Vector3d p = o + t * d;
+  const double u = std::clamp((p - part.a).dot(ba) / baba, 0.0, 1.0);
+  normal = (p - part.a - u * ba).normalized();
+  return true;
+}
+
+/// Ray (camera frame, z component 1) against the object: entry depth (= camera z), object-frame normal and
+/// body part (-1 for a box face).
+bool cast(const Caster& c, const Eigen::Vector3d& ray_cam, double& depth, Eigen::Vector3d& normal,
+          int& part) {
   const Eigen::Vector3d o = c.origin, d = c.to_local * ray_cam;
   const ObjectState& s = *c.state;
+  int axis = 0, sign = 0;
   const double lo[3] = {-s.length / 2, -s.width / 2, 0}, hi[3] = {s.length / 2, s.width / 2, s.height};
   double t_near = -1e300, t_far = 1e300;
   for (int k = 0; k < 3; ++k) {
@@ -176,12 +243,55 @@ bool cast(const Caster& c, const Eigen::Vector3d& ray_cam, double& depth, int& a
     if (t1 > t_near) t_near = t1, axis = k, sign = face_sign;
     t_far = std::min(t_far, t2);
   }
+  if (c.has_body) {  // the box bounds the body; the camera may be inside it
+    if (!(t_near <= t_far) || t_far < kNearPlane) return false;
+    bool hit = false;
+    for (int i = 0; i < kBodyParts; ++i) {
+      double t;
+      Eigen::Vector3d n;
+      if (cast_part(c.body[i], o, d, t, n) && (!hit || t < depth))
+        depth = t, normal = n, part = i, hit = true;
+    }
+    return hit;
+  }
   if (!(t_near <= t_far) || t_near < kNearPlane) return false;
   depth = t_near;
+  normal = Eigen::Vector3d::Zero();
+  normal[axis] = sign;
+  part = -1;
   return true;
 }
 
 }  // namespace
+
+std::array<BodyPart, kBodyParts> body_parts(const ObjectState& s) {
+  const double h = s.height, w = s.width, l = s.length;
+  std::array<BodyPart, kBodyParts> b;
+  const double head_r = std::min(0.062 * h, 0.45 * w);
+  b[kHead].a = Eigen::Vector3d(0, 0, h - head_r);
+  b[kHead].radii = Eigen::Vector3d(0.9, 0.8, 1) * head_r;
+  b[kTorso].kind = BodyPart::kCapsule;  // a rounded block: shoulders above, hips below
+  b[kTorso].radius = std::min(0.32 * w, 0.45 * l);
+  b[kTorso].a = Eigen::Vector3d(0, 0, 0.5 * h + 0.6 * b[kTorso].radius);
+  b[kTorso].b = Eigen::Vector3d(0, 0, h - 2 * head_r - 0.4 * b[kTorso].radius);
+  const double leg_r = 0.14 * w, leg = 0.5 * h - leg_r, arm_r = 0.07 * w, arm = 0.34 * h - arm_r;
+  const double swing =
+      s.gait_amplitude * std::asin(std::clamp((l / 2 - leg_r) / leg, 0.0, 0.35)) * std::sin(s.gait_phase);
+  for (int side = 0; side < 2; ++side) {
+    const double y = side == 0 ? 1 : -1, leg_angle = side == 0 ? swing : -swing;
+    BodyPart& lg = b[kLeftLeg + side];
+    lg.kind = BodyPart::kCapsule;
+    lg.a = Eigen::Vector3d(0, 0.17 * w * y, 0.5 * h);
+    lg.b = lg.a + leg * Eigen::Vector3d(std::sin(leg_angle), 0, -std::cos(leg_angle));
+    lg.radius = leg_r;
+    BodyPart& am = b[kLeftArm + side];
+    am.kind = BodyPart::kCapsule;
+    am.a = Eigen::Vector3d(0, 0.43 * w * y, 0.84 * h);
+    am.b = am.a + arm * Eigen::Vector3d(std::sin(-0.6 * leg_angle), 0, -std::cos(0.6 * leg_angle));
+    am.radius = arm_r;
+  }
+  return b;
+}
 
 int occlusion_level(double occluded) {
   return occluded < 0.01 ? 0 : occluded <= 0.5 ? 1 : 2;
@@ -267,6 +377,8 @@ void render_frame(const World& world, int index, Frame& f) {
     c.origin = ro.transpose() * (pose.translation - Eigen::Vector3d(s.x, s.y, 0));
     c.to_local = ro.transpose() * rc;
     c.normal_to_world = ro;
+    c.has_body = s.cls == ObjectClass::kPedestrian;
+    if (c.has_body) c.body = body_parts(s);
     c.c0 = std::max(0, static_cast<int>(std::floor(v.x0)) - 1);
     c.c1 = std::min(W, static_cast<int>(std::ceil(v.x1)) + 1);
     c.r0 = std::max(0, static_cast<int>(std::floor(v.y0)) - 1);
@@ -305,24 +417,26 @@ void render_frame(const World& world, int index, Frame& f) {
       }
       double best = 1e300;
       int32_t id = 0;
-      int best_i = -1, best_axis = 0, best_sign = 0;
+      int best_i = -1, best_part = -1;
+      Eigen::Vector3d best_normal;
       for (size_t i : row) {
         const Caster& c = casters[i];
         if (col < c.c0 || col >= c.c1) continue;
-        double t;
-        int axis = 0, sign = 0;
-        if (!cast(c, ray_cam, t, axis, sign)) continue;
+        double t = 0;
+        Eigen::Vector3d normal;
+        int part = -1;
+        if (!cast(c, ray_cam, t, normal, part)) continue;
         ++row_alone[i];
-        if (t < best) best = t, best_i = static_cast<int>(i), best_axis = axis, best_sign = sign;
+        if (t < best) best = t, best_i = static_cast<int>(i), best_normal = normal, best_part = part;
       }
       if (best_i >= 0) {
         const Caster& c = casters[best_i];
         ++row_visible[best_i];
         const Eigen::Vector3d local = c.origin + best * (c.to_local * ray_cam);
-        Eigen::Vector3d normal = Eigen::Vector3d::Zero();
-        normal[best_axis] = best_sign;
-        const double shade = 0.45 + 0.55 * std::max(0.0, (c.normal_to_world * normal).dot(light));
-        color = object_color(*c.state, best_axis, best_sign, local) * static_cast<float>(shade);
+        const double shade = 0.45 + 0.55 * std::max(0.0, (c.normal_to_world * best_normal).dot(light));
+        const Eigen::Vector3f base = c.has_body ? body_color(*c.state, best_part, local, best_normal)
+                                                : object_color(*c.state, best_normal, local);
+        color = base * static_cast<float>(shade);
         depth = static_cast<float>(best);
         id = c.state->id;
       }

@@ -1,10 +1,13 @@
 #pragma once
 // Renderer of the synthetic drone world (train/synth/world.h): ground by exact ray-plane intersection,
-// cuboids by exact ray-box intersection with a z-buffer, and VisDrone-style annotations. Rows are rendered
+// vehicles by exact ray-box intersection, pedestrians by exact ray intersection with the ellipsoids and
+// capsules of a walking body inside their cuboid, with a z-buffer, and VisDrone-style annotations (the
+// boxes bound the cuboid, as annotators' boxes bound a person's whole stride). Rows are rendered
 // in parallel (OpenMP); the output does not depend on the number of threads. Eigen only (no OpenCV).
 //
 // Buffers are row-major, H x W (x 3 for RGB); pixel (col, row) samples the ray through its centre
 // (col + 0.5, row + 0.5) (see the image convention in world.h).
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -41,6 +44,20 @@ struct Frame {
   /// occlusion_level(occluded); visibility_pct = round(100 * visible / alone).
   std::vector<Annotation> annotations;
 };
+
+/// One part of a pedestrian's body in its object frame (world.h: x forward, y left, z up): an ellipsoid
+/// (centre `a`, axis-aligned semi-axes `radii`) or a capsule (the points within `radius` of segment a-b).
+struct BodyPart {
+  enum Kind { kEllipsoid, kCapsule } kind = kEllipsoid;
+  Eigen::Vector3d a = Eigen::Vector3d::Zero(), b = Eigen::Vector3d::Zero(), radii = Eigen::Vector3d::Zero();
+  double radius = 0;
+};
+/// Part indices of body_parts().
+enum BodyPartIndex { kHead, kTorso, kLeftArm, kRightArm, kLeftLeg, kRightLeg, kBodyParts };
+/// The body of a pedestrian: head, torso, arms and legs, sized by its cuboid (height, width, length) and
+/// posed by its gait: the legs swing by up to ~20 degrees in opposite phase (within the cuboid's length),
+/// the arms against them. Every part lies inside the cuboid.
+std::array<BodyPart, kBodyParts> body_parts(const ObjectState& s);
 
 /// Camera-frame near plane of the renderer, m.
 inline constexpr double kNearPlane = 0.05;

@@ -303,12 +303,19 @@ struct Lane {
 /// Camera poses into w (with jerks) and `smooth` (without), so that objects do not depend on the jerks.
 void make_camera(const WorldOptions& o, World& w, std::vector<Pose>& smooth) {
   Rng rng(stream_seed(o.seed, 1));
-  const double yaw0 = rng.uniform(0, 2 * kPi);
+  double yaw0 = rng.uniform(0, 2 * kPi);
   const double yaw_period = rng.uniform(18, 32), yaw_phase = rng.uniform(0, 2 * kPi);
   const double alt_period = rng.uniform(20, 40), alt_phase = rng.uniform(0, 2 * kPi);
   const double pitch_period = rng.uniform(10, 20), pitch_phase = rng.uniform(0, 2 * kPi);
   const double roll_period = rng.uniform(6, 12), roll_phase = rng.uniform(0, 2 * kPi);
-  const double sx = rng.uniform(0, o.road_spacing_x), sy = rng.uniform(0, o.road_spacing_y);
+  double sx = rng.uniform(0, o.road_spacing_x), sy = rng.uniform(0, o.road_spacing_y);
+  double travel = 0;  // street: the direction of travel along the road (the heading turns towards it)
+  if (o.street) {     // the same draws: the heading picks the direction and the side of the road
+    const bool east = yaw0 < kPi;
+    travel = east ? 0 : kPi;
+    sy = (east ? -1 : 1) * (kRoadHalfWidth + kSidewalkWidth + 1.5);  // on the right of the travel direction
+    yaw0 = travel + 35 * kDeg;
+  }
   const double amp = o.yaw_amplitude_deg * kDeg;
   auto yaw_at = [&](double s) { return yaw0 + amp * std::sin(2 * kPi * s / yaw_period + yaw_phase); };
 
@@ -331,7 +338,7 @@ void make_camera(const WorldOptions& o, World& w, std::vector<Pose>& smooth) {
   for (int i = 0; i < o.frames; ++i) {
     const double s = i / o.fps;
     if (i > 0) {
-      const double mid = yaw_at((i - 0.5) / o.fps);
+      const double mid = o.street ? travel : yaw_at((i - 0.5) / o.fps);
       px += o.speed / o.fps * std::cos(mid);
       py += o.speed / o.fps * std::sin(mid);
     }
@@ -407,6 +414,8 @@ void make_objects(const WorldOptions& o, const std::vector<Pose>& poses, World& 
         const double wander = standing ? 0 : rng.uniform(0.2, 1.0), wander_w = rng.uniform(0.3, 1.0);
         const double wander_p = rng.uniform(0, 2 * kPi), face = rng.uniform(-kPi, kPi);
         const double s0 = along_q - dir * speed * t0;
+        if (!standing) base.length = 1.5 * base.width, base.gait_amplitude = 1;
+        const double gait0 = 2 * kPi * unit_hash(base.look, 0x6a17u, 0);
         base.id = ++id;
         tracks.push_back([=](double t) {
           ObjectState s = base;
@@ -415,6 +424,7 @@ void make_objects(const WorldOptions& o, const std::vector<Pose>& poses, World& 
           const double v_along = dir * speed, v_lat = wander * wander_w * std::cos(wander_w * t + wander_p);
           s.x = axis == 0 ? along : centre + lat;
           s.y = axis == 0 ? centre + lat : along;
+          s.gait_phase = gait0 + 2 * kPi * speed * t / kStride;
           if (speed > 0) {
             s.heading = axis == 0 ? std::atan2(v_lat, v_along) : std::atan2(v_along, v_lat);
           } else {

@@ -1,8 +1,9 @@
 #pragma once
 // The synthetic drone world of depthmot-synth: a flat textured ground with a road grid, a pinhole camera
-// flying a smooth 6-DoF trajectory (with optional sudden jerks), and cuboid road users (pedestrians, cars,
-// vans, trucks, buses) moving on the ground. Everything is a deterministic function of the options and
-// the seed; rendering lives in train/synth/render.h. Eigen only (no OpenCV).
+// flying a smooth 6-DoF trajectory (with optional sudden jerks; or, with `street`, moving at eye height
+// beside a road), and road users moving on the ground: cuboid cars, vans, trucks and buses, and
+// pedestrians drawn as walking bodies inside their cuboid. Everything is a deterministic function of the
+// options and the seed; rendering lives in train/synth/render.h. Eigen only (no OpenCV).
 //
 // World frame: X east, Y north, Z up, metres; the ground is the plane Z = 0.
 // Camera frame (OpenCV): x right, y down, z forward, metres. A pose is camera-to-world:
@@ -16,6 +17,8 @@
 // speed (6-13 m/s) plus their own small speed oscillation (<= 1 m), and are spaced so that vehicles of a
 // lane never overlap; crossing traffic may pass through each other inside intersections. Pedestrians walk
 // along a sidewalk (0.7-1.6 m/s, or stand still) with a sinusoidal sideways wander; they may overlap.
+// A walking pedestrian's cuboid is 1.5 times as long (along its heading) as it is wide, room for the
+// stride; a standing one's is square.
 // Each object is placed where a random pixel of a random frame sees the ground (snapped to the nearest
 // lane or sidewalk), so most objects enter and leave the view during the sequence. Placement uses the
 // jerk-free trajectory: the jerk options change the camera only.
@@ -30,6 +33,7 @@ namespace depthmot::train::synth {
 inline constexpr double kLaneWidth = 3.5;                 // m
 inline constexpr double kRoadHalfWidth = 2 * kLaneWidth;  // m, centre line to road edge
 inline constexpr double kSidewalkWidth = 3.0;             // m, beyond the road edge
+inline constexpr double kStride = 1.4;                    // m walked per walking cycle (two steps)
 
 /// Object classes with VisDrone category numbers.
 enum class ObjectClass { kPedestrian = 1, kCar = 4, kVan = 5, kTruck = 6, kBus = 9 };
@@ -67,6 +71,9 @@ struct ObjectState {
   double heading = 0;                        // radians counter-clockwise from +X (the object's length axis)
   double length = 0, width = 0, height = 0;  // m, along heading / across / up
   uint32_t look = 0;                         // colour and texture seed
+  /// Pedestrians only: the walking cycle's phase (radians; one cycle is kStride m walked) and its
+  /// amplitude (0 standing still, 1 walking). The body inside the cuboid is drawn from them (render.h).
+  double gait_phase = 0, gait_amplitude = 0;
   /// Object-to-world transform: object frame origin at (x, y, 0), x forward (heading), y left, z up; the
   /// cuboid is [-length/2, length/2] x [-width/2, width/2] x [0, height] in it.
   Eigen::Matrix3d rotation() const;
@@ -94,9 +101,11 @@ struct WorldOptions {
   double pitch_deg = 50;          // mean depression angle of the optical axis below the horizon
   double hfov_deg = 70;           // horizontal field of view (fy = fx: square pixels)
   double yaw_amplitude_deg = 12;  // slow heading oscillation
-  double jerk = 0;                // jerk size: rotation impulses up to `jerk` degrees about each axis and
-                                  // translation impulses up to 0.25 * jerk m per axis; 0 = none
-  double jerk_rate = 0.05;        // probability that a frame (from frame 2 on) starts a jerk
+  bool street = false;      // the camera stands 1.5 m beyond a sidewalk of the road along X at Y = 0, moves
+                            // along the road (east or west) and looks 35 degrees off it, across the road
+  double jerk = 0;          // jerk size: rotation impulses up to `jerk` degrees about each axis and
+                            // translation impulses up to 0.25 * jerk m per axis; 0 = none
+  double jerk_rate = 0.05;  // probability that a frame (from frame 2 on) starts a jerk
   double road_spacing_x = 90, road_spacing_y = 70;  // m
   bool has_ground_image = false;
   GroundImage ground_image;          // used when has_ground_image; an all-zero extent is replaced by a square
