@@ -42,6 +42,12 @@ void declare(depthmot::cli::Parser& p, TrainOptions& o, ValOptions& v, int& thre
   p.choice("--layout", o.layout, {"visdrone", "uavdt", "mot", "jde"},
            "the dataset's layout (train/datasets.h, train/jde_dataset.h)");
   p.option("--sequences", o.sequences, "LIST", "training sequences").default_text("all");
+  p.option("--extra-data", o.extra_data, "DIR",
+           "a second dataset mixed into every epoch (all its sequences; --frames and the class map of "
+           "--layout apply to it too; e.g. depthmot-synth's street scenes beside real video)")
+      .must_exist(PathKind::kDirectory)
+      .no_default();
+  p.choice("--extra-layout", o.extra_layout, {"visdrone", "uavdt", "mot"}, "the layout of --extra-data");
   p.option("--frames", o.frames, "RANGES",
            "frames trained on: A-B for every sequence, or SEQ:A-B items, comma-separated (A-: to the end); "
            "triplets never reach outside them")
@@ -206,6 +212,10 @@ std::optional<ValidationSetup> validation_setup(const TrainOptions& o, const Val
   const depthmot::core::SequenceFrameRanges trained = depthmot::core::parse_sequence_frame_ranges(o.frames);
   std::error_code ec;
   const bool same_root = std::filesystem::equivalent(s.root, o.data, ec);
+  if (!o.extra_data.empty() && std::filesystem::equivalent(s.root, o.extra_data, ec))
+    throw std::invalid_argument(
+        "--val-data '" + s.root +
+        "' is --extra-data, whose sequences are all trained on; validate on another root");
   // A missing sequence or annotation file stops us now.
   for (const std::string& seq : depthmot::pipeline::validation_sequences(s)) {
     if (!same_root) break;

@@ -377,3 +377,38 @@ TEST_CASE("depthmot-train --appearance: contrast, grayscale and blur reach the s
   bad.appearance = 1.5;
   CHECK_THROWS_WITH(train::check_train_options(bad), Contains("--appearance in [0, 1]"));
 }
+
+TEST_CASE("depthmot-train --extra-data: a second dataset's sequences join every epoch", "[trainer]") {
+  testing::TempDir d("trainer_extra");
+  const std::string data = testing::tiny_synth_dataset(d, 2);  // synth_0000, synth_0001
+  train::synth::SynthOptions s;                                // another root with its own synth_0000
+  s.out = d.file("extra"), s.seed = 5, s.sequences = 1, s.frames = 4, s.width = 256, s.height = 192;
+  s.objects = 12;
+  train::synth::write_synth_dataset(s);
+  auto run = [&](const std::string& out, const std::string& extra) {
+    train::TrainOptions o = tiny_run(data, d.file(out));
+    o.sequences = {"synth_0001"};
+    o.extra_data = extra;
+    o.epochs = 1;
+    o.arch = "fairmot-dla34", o.objective.depth = false;  // detection only: what mixing is for, and faster
+    return train::run_training(o);
+  };
+  const train::TrainResult alone = run("alone", "");
+  const train::TrainResult mixed = run("mixed", s.out);
+  CHECK(alone.losses.size() == 2);  // 4 frames: centres 2 and 3; batch 1
+  REQUIRE(mixed.losses.size() == 4);
+  for (double l : mixed.losses) CHECK(std::isfinite(l));
+  // --frames applies to the extra sequences too: frames 1-3 leave one centre in each.
+  train::TrainOptions f = tiny_run(data, d.file("frames"));
+  f.sequences = {"synth_0001"}, f.extra_data = s.out, f.epochs = 1, f.frames = "1-3";
+  f.arch = "fairmot-dla34", f.objective.depth = false;
+  CHECK(train::run_training(f).losses.size() == 2);
+
+  train::TrainOptions clash = tiny_run(data, d.file("clash"));
+  clash.extra_data = s.out;  // synth_0000 in both roots
+  CHECK_THROWS_WITH(train::run_training(clash),
+                    Contains("named apart from --data's, got 'synth_0000' in both"));
+  train::TrainOptions bad = tiny_run(data, d.file("bad"));
+  bad.extra_data = s.out, bad.extra_layout = "jde";
+  CHECK_THROWS_WITH(train::check_train_options(bad), Contains("--extra-layout of visdrone, uavdt or mot"));
+}

@@ -140,6 +140,9 @@ void check_train_options(const TrainOptions& o) {
     bad("expected --split only with the uavdt or jde layout, got --layout " + o.layout);
   if (o.layout == "uavdt" && !o.split.empty()) uavdt_split(o.split);  // throws for an unknown name
   if (!o.jde_base.empty() && o.layout != "jde") bad("expected --jde-base only with --layout jde");
+  if (!o.extra_data.empty() && o.extra_layout != "visdrone" && o.extra_layout != "uavdt" &&
+      o.extra_layout != "mot")
+    bad("expected an --extra-layout of visdrone, uavdt or mot, got '" + o.extra_layout + "'");
   if (o.out.empty()) bad("expected a run folder (--out), got none");
   if (o.arch == "fairmot-dla34" && o.objective.depth)
     bad("expected --no-depth with fairmot-dla34 (it has no depth decoder)");
@@ -195,6 +198,17 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
     index = read_jde(o.data, o.jde_base, jo);
   } else {
     index = load_dataset(o.layout, o.data, dopt);
+  }
+  if (!o.extra_data.empty()) {
+    DatasetOptions eopt;
+    if (o.extra_layout == "mot") eopt.mot_classes = {1};
+    DatasetIndex extra = load_dataset(o.extra_layout, o.extra_data, eopt);
+    for (SequenceRecord& s : extra.sequences) {
+      for (const SequenceRecord& t : index.sequences)
+        if (t.name == s.name)
+          bad("expected --extra-data sequences named apart from --data's, got '" + s.name + "' in both");
+      index.sequences.push_back(std::move(s));
+    }
   }
   keep_frames(index, core::parse_sequence_frame_ranges(o.frames));
   verify_images(index, dopt);  // a bad image stops the run now, not hours in

@@ -35,9 +35,14 @@ enum class OptimizerKind { kAdam, kAdamW, kSgd };
 struct TrainOptions {
   std::string arch = "depthmot-dla34";  // or "fairmot-dla34"
   // Data.
-  std::string layout = "visdrone";     // visdrone (also depthmot-synth's output) | uavdt | mot | jde
-                                       // (data = FairMOT's data config JSON)
-  std::string data;                    // dataset root
+  std::string layout = "visdrone";  // visdrone (also depthmot-synth's output) | uavdt | mot | jde
+                                    // (data = FairMOT's data config JSON)
+  std::string data;                 // dataset root
+  std::string extra_data;           // a second dataset root mixed into every epoch ("" = none): all its
+                                    // sequences, read with extra_layout (visdrone | uavdt | mot); the
+                                    // class map of `layout` applies to its boxes too, and `frames`
+                                    // to its sequences; names must differ from those of `data`
+  std::string extra_layout = "visdrone";
   std::vector<std::string> sequences;  // training sequences (all when empty)
   std::string frames;                  // frames trained on, per sequence (core/frame_range.h; "" = all)
   std::string split;                   // uavdt: a uavdt_split() name; jde: the config's key ("" = default)
