@@ -2,31 +2,39 @@
 # The real-video comparison of docs/real-data.md: OpenCV's HOG people detector + ByteTrack against the
 # network depthmot-train trains here, in FairMOT mode (--no-depth) and in DepthMOT mode (the
 # self-supervised depth on the same frames), on MOT15 video read in place from DATA:
-#   - training: PETS09-S2L1 frames 1-600, pedestrians; FairMOT mode from scratch, DepthMOT mode from the
+#   - the start: none (--start scratch, the default), or with --start synthetic the main job's checkpoint
+#     (scripts/main.sh, built-in drone world; run into OUT/main unless its checkpoint is there already)
+#     followed by 900 steps of detection training on depthmot-synth's street-level world (--street:
+#     walking bodies at eye height); no real image is used before PETS09-S2L1 either way;
+#   - training: PETS09-S2L1 frames 1-600, pedestrians; FairMOT mode from the start, DepthMOT mode from the
 #     FairMOT-mode weights; validation (the learning curve) on PETS09-S2L1 frames 601-795 and all of
 #     TUD-Campus, never trained on;
 #   - test: PETS09-S2L1 frames 601-795 (the trackers start at frame 601) and TUD-Campus 1-71, tracked with
 #     ByteTrack's defaults (DepthMOT mode: DepthMOT's tracker at its defaults) and scored with
 #     depthmot-eval (MOTChallenge protocol);
 #   - pictures: frames 620, 700 and 780 of HOG and both modes side by side.
-# Usage: bash scripts/real_data.sh [--epochs E] [--depth-epochs D]
+# Usage: bash scripts/real_data.sh [--epochs E] [--depth-epochs D] [--start synthetic|scratch]
 #   FairMOT mode trains E epochs of frames 1-600 (default 10; the lr drops x0.1 for the last two), DepthMOT
 #   mode D more from its weights (default 3; the detector at the lower lr, depth and pose at 1e-4).
 # Environment: DATA (default ../shared/data/mot15), OUT (default output/real_data), SIZE (default 384x288).
 # Outputs in OUT: summary.md (the table), fairmot/ and depthmot/ (the training runs: val_curves.png,
-# loss_curves.png, log.csv, val.csv, checkpoints/), hog/, eval_*.json, side_by_side_*.jpg.
+# loss_curves.png, log.csv, val.csv, checkpoints/), main/ and street/ (the synthetic start), hog/,
+# eval_*.json, side_by_side_*.jpg.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 epochs=10
 depth_epochs=3
+start=scratch
 while [ $# -gt 0 ]; do
   case "$1" in
     --epochs) epochs="${2:-}"; shift 2 || shift ;;
     --depth-epochs) depth_epochs="${2:-}"; shift 2 || shift ;;
-    -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
-    *) echo "real_data.sh: unknown argument '$1' (expected --epochs E or --depth-epochs D)" >&2; exit 2 ;;
+    --start) start="${2:-}"; shift 2 || shift ;;
+    -h|--help) sed -n '2,22p' "$0"; exit 0 ;;
+    *) echo "real_data.sh: unknown argument '$1' (expected --epochs E, --depth-epochs D or --start S)" >&2; exit 2 ;;
   esac
 done
+[[ "$start" =~ ^(synthetic|scratch)$ ]] || { echo "real_data.sh: --start: expected synthetic or scratch, got '$start'" >&2; exit 2; }
 for v in "$epochs" "$depth_epochs"; do
   [[ "$v" =~ ^[1-9][0-9]?$ ]] || { echo "real_data.sh: expected epochs in 1-99, got '$v'" >&2; exit 2; }
 done
@@ -40,15 +48,21 @@ for f in "$pets/seqinfo.ini" "$pets/gt/gt.txt" "$tud/seqinfo.ini" "$tud/gt/gt.tx
 done
 # Measured here (2 cores, Zen 5): an epoch (299 steps of batch 2) with its share of validation takes
 # FAIR_EPOCH_MIN minutes in FairMOT mode, DEPTH_EPOCH_MIN in DepthMOT mode; HOG, tracking and pictures
-# about 4 minutes.
+# about 4 minutes; the synthetic start 11 (the main job, unless its checkpoint is there) + 9 minutes.
 FAIR_EPOCH_MIN=2.9
 DEPTH_EPOCH_MIN=5.8
-total=$(awk -v e="$epochs" -v d="$depth_epochs" -v f=$FAIR_EPOCH_MIN -v g=$DEPTH_EPOCH_MIN \
-  'BEGIN { printf "%.0f", e * f + d * g + 4 }')
-echo "real_data.sh: about $total min on 2 cores ($epochs + $depth_epochs epochs of training); started $(date +%H:%M), done about $(date -d "+$total min" +%H:%M)"
+main_ckpt="$out/main/train/checkpoints/last.safetensors"
+start_min=0
+stages=6
+if [ "$start" = synthetic ]; then
+  start_min=9 stages=7
+  [ -f "$main_ckpt" ] || start_min=20
+fi
+total=$(awk -v e="$epochs" -v d="$depth_epochs" -v f=$FAIR_EPOCH_MIN -v g=$DEPTH_EPOCH_MIN -v s=$start_min \
+  'BEGIN { printf "%.0f", e * f + d * g + 4 + s }')
+echo "real_data.sh: about $total min on 2 cores ($start start, $epochs + $depth_epochs epochs of training); started $(date +%H:%M), done about $(date -d "+$total min" +%H:%M)"
 t_start=$(date +%s)
 stage=0
-stages=6
 step() {
   stage=$((stage + 1))
   local el=$(( $(date +%s) - t_start ))
@@ -57,7 +71,7 @@ step() {
 }
 
 step "build"
-BUILD_TARGETS="depthmot-train depthmot-track depthmot-eval depthmot-hog depthmot-montage" bash scripts/build.sh
+BUILD_TARGETS="depthmot-synth depthmot-train depthmot-track depthmot-eval depthmot-hog depthmot-montage" bash scripts/build.sh
 bin="${BUILD_DIR:-build}/apps"
 mkdir -p "$out"
 
@@ -92,8 +106,26 @@ train() {
     --input-size "$size" --batch-size 2 --ema 0.999 --val-sequences PETS09-S2L1,TUD-Campus \
     --val-frames PETS09-S2L1:601-795 --val-every-steps 598 --out "$out/$mode" "$@"
 }
+init=()
+if [ "$start" = synthetic ]; then
+  step "the synthetic start: the main job's checkpoint, then the street-level synthetic world"
+  if [ -f "$main_ckpt" ]; then
+    echo "real_data.sh: the main job's checkpoint $main_ckpt is there (delete $out/main to train it again)"
+  else
+    OUT="$out/main" bash scripts/main.sh
+  fi
+  # Pedestrians at eye height, 2-40 m away, as MOTChallenge's street scenes show them (the drone world
+  # shows them from above): detection only, at the PETS recipe's input size, lr and weight average.
+  "$bin/depthmot-synth" --overwrite --out "$out/street_synth" --seed 21 --sequences 6 --frames 150 --size 640x480 \
+    --street --altitude 1.7 --pitch 5 --speed 0.5 --hfov 60 --yaw-amplitude 10 --objects 30 --pedestrians 0.85
+  if [ -d "$out/street" ]; then rm -rf "$out/street.previous"; mv "$out/street" "$out/street.previous"; fi
+  "$bin/depthmot-train" --data "$out/street_synth" --out "$out/street" --arch fairmot-dla34 --no-depth \
+    --input-size "$size" --batch-size 2 --lr 2e-4 --ema 0.999 --zoom 2 --zoom-prob 0.3 --epochs 100 \
+    --lr-step 100 --seed 1 --max-steps 900 --init "$main_ckpt"
+  init=(--init "$out/street/checkpoints/last.safetensors")
+fi
 step "depthmot-train, FairMOT mode (DLA-34, detection loss only), $epochs epochs"
-train fairmot fairmot-dla34 --no-depth --zoom 3 --zoom-prob 0.3 --lr 2e-4 --epochs "$epochs" \
+train fairmot fairmot-dla34 "${init[@]}" --no-depth --zoom 3 --zoom-prob 0.3 --lr 2e-4 --epochs "$epochs" \
   --lr-step "$((epochs > 2 ? epochs - 2 : epochs))"
 # As the released DepthMOT starts from a detection checkpoint, DepthMOT mode starts from the FairMOT-mode
 # weights (the shared layers load by name; the depth decoder and PoseNet start fresh): the detector goes
