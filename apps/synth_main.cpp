@@ -111,9 +111,8 @@ int main(int argc, char** argv) {
   depthmot::cli::Parser p(
       "depthmot-synth", "--out DIR [--seed S] [options]",
       "Renders synthetic drone sequences (textured ground with roads, walking pedestrians, cuboid cars, "
-      "vans, "
-      "trucks, "
-      "buses) with exact depth and camera poses, in the VisDrone2019-MOT layout: "
+      "vans, trucks, buses; --street: a camera at eye height) with exact depth and camera poses, in the "
+      "VisDrone2019-MOT layout: "
       "DIR/sequences/<seq>/0000001.jpg, "
       "DIR/annotations/<seq>.txt, plus DIR/depth/<seq>/0000001.png (uint16, cm), DIR/poses/<seq>.txt "
       "(camera-to-world 3x4), DIR/calib/<seq>.txt (fx fy cx cy), DIR/preview/<seq>.jpg (four frames with "
