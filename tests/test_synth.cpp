@@ -385,16 +385,9 @@ TEST_CASE(
   // Standing, the legs are together: one run at the feet.
   walker.gait_amplitude = 0, walker.length = walker.width;
   const Frame fs = render_frame(one_frame_world(240, 240, eye, M_PI / 2, 1e-3, {walker}), 0);
-  const Eigen::Vector3d foot = fs.pose.rotation.transpose() * (Eigen::Vector3d(0, 0, 0.15) - eye);
-  const int foot_row = static_cast<int>(fs.intrinsics.fy * foot.y() / foot.z() + fs.intrinsics.cy);
-  int standing_runs = 0;
-  bool in = false;
-  for (int c = 0; c < fs.width; ++c) {
-    const bool on = fs.instance[static_cast<size_t>(foot_row) * fs.width + c] == 1;
-    standing_runs += on && !in;
-    in = on;
-  }
-  CHECK(standing_runs == 1);
+  runs_and_width(fs, 0.15, runs, feet_width);
+  CHECK(runs == 1);
+  CHECK(feet_width > 0);
 }
 
 TEST_CASE("synth street camera: beyond a sidewalk, moving along the road, looking 35 degrees across it",
