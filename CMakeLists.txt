@@ -14,6 +14,8 @@ option(DEPTHMOT_BUILD_TESTS "Build the Catch2 test suite" ON)
 # OpenCV's videoio pulls in FFmpeg and, through it, GCC's libgomp: the ThreadSanitizer build (LLVM's libomp
 # alone) turns video decoding in training off.
 option(DEPTHMOT_VIDEO "Decode training sequences given as a video (train/video_frames.h)" ON)
+# mpirun / srun data parallelism (train/distributed.h); without MPI the binaries are single-process.
+option(DEPTHMOT_MPI "Data-parallel training over MPI when an MPI is found (libopenmpi-dev)" ON)
 set(DEPTHMOT_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,undefined (preset 'sanitize')")
 option(DEPTHMOT_FUZZ "Build only the libFuzzer targets of tests/fuzz (clang; preset 'fuzz', scripts/fuzz.sh)" OFF)
 
@@ -42,6 +44,12 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio video cal
 # The fuzz build compiles only the readers' sources into its targets (tests/fuzz/CMakeLists.txt), not the
 # libraries below, so that it stays a few minutes long.
 find_package(OpenMP REQUIRED)
+if(DEPTHMOT_MPI AND NOT DEPTHMOT_FUZZ)
+  find_package(MPI COMPONENTS CXX)
+  if(NOT MPI_CXX_FOUND)
+    message(STATUS "MPI not found: depthmot-train is single-process (install libopenmpi-dev for mpirun)")
+  endif()
+endif()
 if(DEPTHMOT_FUZZ)
   add_subdirectory(tests/fuzz)
   return()

@@ -41,5 +41,8 @@ int main(int argc, char** argv) {
                bench::declare_ops_options, bench::run_ops),
        command("loader",
                "training batch loader: decode + augment time per batch, consumer wait with prefetching",
-               bench::loader_help, bench::declare_loader_options, bench::run_loader)});
+               bench::loader_help, bench::declare_loader_options, bench::run_loader),
+       command("allreduce",
+               "the gradient sum of data-parallel training over message sizes (under mpirun -np K)",
+               bench::allreduce_help, bench::declare_allreduce_options, bench::run_allreduce)});
 }

@@ -180,7 +180,18 @@ void declare(depthmot::cli::Parser& p, TrainOptions& o, ValOptions& v, int& thre
       .default_text("--input-size");
   p.option("--val-depth-stride", v.depth_stride, "K", "score the depth of every K-th frame (synthetic data)")
       .range(1, 100000);
-  p.option("--threads", threads, "N", "OpenMP threads").range(1, 1024).default_text("all cores");
+  p.group("data parallel (mpirun -np K depthmot-train ..., or srun)");
+  p.flag("--sync-bn", o.sync_bn,
+         "synchronised BatchNorm: training statistics over every rank's batch (torch.nn.SyncBatchNorm)");
+  p.option("--bucket-mb", o.bucket_mb, "MB",
+           "gradient bucket size: each bucket's average starts once its gradients are ready (DDP's "
+           "bucket_cap_mb)")
+      .greater_than(0)
+      .max(4096);
+  p.option("--comm-timeout", o.comm_timeout, "S",
+           "seconds a rank waits for the others (rank 0's validation included) before the job is stopped")
+      .range(1, 1000000);
+  p.option("--threads", threads, "N", "OpenMP threads (per rank)").range(1, 1024).default_text("all cores");
   p.flag("--quiet", o.quiet, "no progress bar");
   p.allow_config();
 }
@@ -257,7 +268,10 @@ int main(int argc, char** argv) {
       "Trains DepthMOT (DLA-34 + depth decoder + PoseNet, the detection loss and the "
       "self-supervised depth and pose loss under the learned uncertainty weighting) or, with "
       "--arch fairmot-dla34 --no-depth, FairMOT, on (t-1, t, t+1) triplets of a VisDrone, "
-      "UAVDT or MOTChallenge dataset. SIGINT / SIGTERM write a checkpoint and exit 130 / 143.");
+      "UAVDT or MOTChallenge dataset. SIGINT / SIGTERM write a checkpoint and exit 130 / 143. Under "
+      "mpirun -np K (or srun), K ranks train data-parallel: rank r reads shard r of every epoch, "
+      "gradients are averaged over the ranks during backward, rank 0 writes the run folder "
+      "(docs/distributed.md).");
   ValOptions v;
   declare(p, o, v, threads);
   return depthmot::cli::run(argc, argv, p, [&] {
@@ -270,14 +284,30 @@ int main(int argc, char** argv) {
       throw depthmot::cli::UsageError(e.what());
     }
     if (threads > 0) omp_set_num_threads(threads);
+    depthmot::train::DistributedRuntime dist(nullptr, nullptr);
+    depthmot::train::ProcessGroup& world = dist.world();
+    const bool lead = world.rank() == 0;
+    if (!lead) o.quiet = true;
+    if (world.size() > 1 && lead)
+      std::fprintf(stderr, "depthmot-train: %d ranks x batch %d (global batch %d)%s\n", world.size(),
+                   o.batch_size, world.size() * o.batch_size, o.sync_bn ? ", synchronised BatchNorm" : "");
     depthmot::train::Validator validate;
-    if (val)
+    if (val && lead)
       validate = [&](const std::string& weights) {
         return depthmot::pipeline::validate_checkpoint(weights, *val).named();
       };
     depthmot::cli::StopOnSignals signals;
-    const depthmot::train::TrainResult r =
-        depthmot::train::run_training(o, &depthmot::cli::stop_signal(), validate);
+    depthmot::train::TrainResult r;
+    try {
+      r = depthmot::train::run_training(o, &depthmot::cli::stop_signal(), validate, &world);
+    } catch (const std::exception& e) {
+      // One rank's error ends the job at once (MPI_Abort), instead of the others waiting in a collective.
+      if (world.size() > 1) world.abort(e.what());
+      throw;
+    }
+    if (!lead)
+      return r.end == depthmot::train::TrainEnd::kSignal ? depthmot::cli::exit_status_for_signal(r.signal)
+                                                         : depthmot::cli::kExitOk;
     std::fprintf(stderr, "depthmot-train: %s after %lld steps (%.1f min of training); weights %s\n",
                  end_text(r.end), static_cast<long long>(r.steps), r.minutes, r.checkpoint.c_str());
     if (!r.best.empty())

@@ -386,6 +386,12 @@ void Tensor::set_grad(const Tensor& grad) const {
   impl_->grad = grad.impl_ptr();
 }
 
+void Tensor::register_post_accumulate_grad_hook(std::function<void(const Tensor&)> hook) const {
+  DM_CHECK(is_leaf() && requires_grad(), "register_post_accumulate_grad_hook",
+           "expected a leaf that requires grad, got ", is_leaf() ? "a leaf without" : "a non-leaf");
+  impl_->post_accumulate_grad_hooks.push_back(std::move(hook));
+}
+
 Tensor Tensor::detach() const {
   return make_view(*this, sizes(), strides(), offset());
 }

@@ -34,6 +34,8 @@ struct TensorImpl {
   std::shared_ptr<TensorImpl> grad;      // accumulated gradient of a leaf
   std::shared_ptr<Node> grad_fn;         // node that produced this tensor (null for leaves)
   std::weak_ptr<Node> grad_accumulator;  // cached AccumulateGrad node of a leaf
+  // A leaf's hooks, run by its AccumulateGrad node once a backward pass has added into its grad.
+  std::vector<std::function<void(const Tensor&)>> post_accumulate_grad_hooks;
 };
 
 class Tensor {
@@ -105,6 +107,12 @@ class Tensor {
   void set_grad(const Tensor& grad) const;
   /// Drops the accumulated gradient (PyTorch's zero_grad(set_to_none=True)).
   void reset_grad() const { impl_->grad.reset(); }
+  /// Runs `hook(leaf)` each time a backward pass has accumulated into this leaf's grad: once per pass,
+  /// after every path to the leaf has been summed (PyTorch's register_post_accumulate_grad_hook). Data
+  /// parallelism starts a gradient's reduction from it while the rest of backward runs. Leaves that
+  /// require grad only; the hook gets the leaf and must not hold a handle to it (a cycle).
+  void register_post_accumulate_grad_hook(std::function<void(const Tensor&)> hook) const;
+  void clear_post_accumulate_grad_hooks() const { impl_->post_accumulate_grad_hooks.clear(); }
   /// A tensor sharing storage, cut from the graph.
   Tensor detach() const;
   /// Backpropagates from this tensor. `grad` defaults to 1 for one-element tensors.

@@ -149,7 +149,7 @@ Tensor BatchNorm2d::forward(const Tensor& x) {
 Tensor BatchNorm2d::forward_act(const Tensor& x, const Tensor& residual, bool relu) {
   const bool training = is_training();
   Tensor y = core::batch_norm2d_act(x, weight, bias, running_mean, running_var, training, momentum, eps,
-                                    residual, relu);
+                                    residual, relu, sync.get());
   if (training) {
     core::NoGradGuard no_grad;
     num_batches_tracked.add_(core::scalar_tensor(1.0, DType::Int64));

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "core/ops/conv.h"
+#include "core/ops/norm.h"
 #include "core/ops/resize.h"
 #include "core/random.h"
 #include "nn/module.h"
@@ -83,6 +84,8 @@ class BatchNorm2d : public Module {
 
   Tensor weight, bias, running_mean, running_var, num_batches_tracked;
   double eps, momentum;
+  /// Set: SyncBatchNorm in training (core::batch_norm2d's sync; train/distributed.h sets it).
+  std::shared_ptr<const core::StatsAllReduce> sync;
 };
 
 /// CharlesShang/DCNv2's `DCN` (modulated deformable conv v2) as FairMOT uses it: conv_offset_mask

@@ -3,9 +3,9 @@
 set -euo pipefail
 # clang-14 with its sanitizer runtimes and libFuzzer (libclang-rt-14-dev, only recommended by clang-14), LLVM's
 # OpenMP runtime with its Archer tool (libomp-14-dev) and llvm-symbolizer (llvm-14): scripts/test_tsan.sh and
-# scripts/fuzz.sh.
+# scripts/fuzz.sh. OpenMPI (libopenmpi-dev, openmpi-bin): depthmot-train under mpirun / srun.
 packages=(build-essential cmake ninja-build libeigen3-dev libopencv-dev catch2
-  clang-14 libclang-rt-14-dev libomp-14-dev llvm-14)
+  clang-14 libclang-rt-14-dev libomp-14-dev llvm-14 libopenmpi-dev openmpi-bin)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -68,10 +68,14 @@ add_executable(depthmot_tests
   test_validation.cpp
   test_fuzz_regressions.cpp
   test_real_video.cpp
+  test_distributed.cpp
 )
 target_link_libraries(depthmot_tests PRIVATE catch_main cli bench pipeline tracker_eval train tracker core nn depth Catch2::Catch2)
 target_compile_definitions(depthmot_tests PRIVATE DEPTHMOT_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures"
                                                  DEPTHMOT_BIN_DIR="${PROJECT_BINARY_DIR}/apps")
+if(MPI_CXX_FOUND)
+  target_compile_definitions(depthmot_tests PRIVATE DEPTHMOT_MPIEXEC="${MPIEXEC_EXECUTABLE}")
+endif()
 # Some tests run the tools themselves (exit codes, --help, end-to-end golden cases).
 add_dependencies(depthmot_tests depthmot-selfcheck depthmot-inspect depthmot-infer depthmot-track depthmot-eval
                  depthmot-bench depthmot-synth depthmot-train depthmot-hog depthmot-montage)

@@ -169,9 +169,13 @@ ToolRun run_tool(const std::string& tool, const std::vector<std::string>& args,
                  const ToolRunOptions& options) {
   const TempDir dir("tool");
   const std::string out_path = dir.file("out"), err_path = dir.file("err");
-  const std::string exe = std::string(DEPTHMOT_BIN_DIR) + "/" + tool;
+  const std::string tool_path = std::string(DEPTHMOT_BIN_DIR) + "/" + tool;
+  const std::string exe = options.launcher.empty() ? tool_path : options.launcher[0];
   std::vector<char*> argv;
   argv.push_back(const_cast<char*>(exe.c_str()));
+  for (size_t i = 1; i < options.launcher.size(); ++i)
+    argv.push_back(const_cast<char*>(options.launcher[i].c_str()));
+  if (!options.launcher.empty()) argv.push_back(const_cast<char*>(tool_path.c_str()));
   for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
   argv.push_back(nullptr);
   const pid_t pid = ::fork();
@@ -189,6 +193,7 @@ ToolRun run_tool(const std::string& tool, const std::vector<std::string>& args,
       const rlimit limit{rlim_t(options.file_size_limit), rlim_t(options.file_size_limit)};
       if (::setrlimit(RLIMIT_FSIZE, &limit) != 0) ::_exit(126);
     }
+    for (const auto& [key, value] : options.env) ::setenv(key.c_str(), value.c_str(), 1);
     ::execv(exe.c_str(), argv.data());
     ::_exit(127);
   }

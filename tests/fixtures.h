@@ -68,6 +68,9 @@ struct ToolRunOptions {
   std::function<bool()> kill_when;
   double kill_delay_ms = 0;
   uint64_t file_size_limit = 0;  // > 0: RLIMIT_FSIZE in bytes, SIGXFSZ ignored (a write past it: EFBIG)
+  // Non-empty: run `launcher[0] launcher[1..] <tool> args` instead (e.g. mpirun -np 2), by absolute path.
+  std::vector<std::string> launcher;
+  std::vector<std::pair<std::string, std::string>> env;  // set in the child before exec
 };
 
 /// Runs DEPTHMOT_BIN_DIR "/" tool with `args` (no shell: arguments are passed as they are), stdin from

@@ -1,5 +1,7 @@
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <string>
+#include <vector>
 
 #include "core/core.h"
 #include "gradcheck.h"
@@ -58,6 +60,56 @@ TEST_CASE("autograd: shared subexpressions accumulate", "[autograd]") {
   Tensor b = a + a;  // the same input on both sides of one node
   sum(b).backward();
   REQUIRE(a.grad().to_vector<double>() == std::vector<double>{2, 2, 2, 2});
+}
+
+TEST_CASE("autograd: post-accumulate-grad hooks run once per pass, after every path is summed",
+          "[autograd]") {
+  Tensor x = from_vector<double>({0.5, -1.0}).set_requires_grad();
+  Tensor w = from_vector<double>({2.0}).set_requires_grad();
+  std::vector<std::vector<double>> seen_x;
+  std::vector<std::string> order;
+  x.register_post_accumulate_grad_hook([&](const Tensor& leaf) {
+    seen_x.push_back(leaf.grad().to_vector<double>());
+    order.push_back("x");
+  });
+  w.register_post_accumulate_grad_hook([&](const Tensor&) { order.push_back("w"); });
+  // x reaches the loss along three paths (s * s, s, exp(s)); w along one, near the root.
+  Tensor s = x * x;
+  sum(s * s + s + exp(s) + w * 3.0).backward();
+  REQUIRE(seen_x.size() == 1);
+  REQUIRE(seen_x[0] == x.grad().to_vector<double>());
+  REQUIRE(seen_x[0][0] == Approx((2 * 0.25 + 1 + std::exp(0.25)) * 2 * 0.5).epsilon(1e-12));
+  REQUIRE(order == std::vector<std::string>{"w", "x"});  // w's gradient is final first
+  // A second pass accumulates and runs the hook again with the sum.
+  sum(x).backward();
+  REQUIRE(seen_x.size() == 2);
+  REQUIRE(seen_x[1][0] == Approx(seen_x[0][0] + 1).epsilon(1e-12));
+  // A pass that does not reach x leaves it alone.
+  sum(w).backward();
+  REQUIRE(seen_x.size() == 2);
+  x.clear_post_accumulate_grad_hooks();
+  sum(x).backward();
+  REQUIRE(seen_x.size() == 2);
+  REQUIRE_THROWS_WITH(s.register_post_accumulate_grad_hook([](const Tensor&) {}),
+                      "[register_post_accumulate_grad_hook] expected a leaf that requires grad, got a "
+                      "non-leaf");
+}
+
+TEST_CASE("autograd: backward runs the newest ready node first and a leaf's AccumulateGrad before any",
+          "[autograd]") {
+  // loss = exp(-s) * chain(x): the small branch of s is created after x's long chain, so s's gradient is
+  // final (its hook runs) before the chain is walked, as in PyTorch; a depth-first order would walk the
+  // chain first.
+  Tensor x = from_vector<double>({0.3, -0.2}).set_requires_grad();
+  Tensor s = from_vector<double>({0.5}).set_requires_grad();
+  std::vector<std::string> order;
+  x.register_post_accumulate_grad_hook([&](const Tensor&) { order.push_back("x"); });
+  s.register_post_accumulate_grad_hook([&](const Tensor&) { order.push_back("s"); });
+  Tensor chain = x;
+  for (int i = 0; i < 20; ++i) chain = tanh(chain) * 1.1;
+  const Tensor loss = sum(exp(neg(s)) * sum(chain));
+  loss.backward();
+  REQUIRE(order == std::vector<std::string>{"s", "x"});
 }
 
 TEST_CASE("autograd: gradient sums add in place only into buffers nothing else holds", "[autograd]") {

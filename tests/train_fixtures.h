@@ -11,13 +11,13 @@
 
 namespace depthmot::testing {
 
-/// `sequences` sequences synth_0000.. of 4 frames, 256x192, 12 objects, in d/synth; returns that root.
-inline std::string tiny_synth_dataset(const TempDir& d, int sequences = 1) {
+/// `sequences` sequences synth_0000.. of `frames` frames, 256x192, 12 objects, in d/synth; returns that root.
+inline std::string tiny_synth_dataset(const TempDir& d, int sequences = 1, int frames = 4) {
   train::synth::SynthOptions s;
   s.out = d.file("synth");
   s.seed = 3;
   s.sequences = sequences;
-  s.frames = 4;
+  s.frames = frames;
   s.width = 256;
   s.height = 192;
   s.objects = 12;

@@ -16,7 +16,12 @@ add_library(train STATIC
   checkpoint.cpp
   run_log.cpp
   trainer.cpp
+  distributed.cpp
 )
+if(MPI_CXX_FOUND)
+  target_compile_definitions(train PUBLIC DEPTHMOT_HAVE_MPI=1)
+  target_link_libraries(train PUBLIC MPI::MPI_CXX)
+endif()
 if(NOT DEPTHMOT_VIDEO)
   target_compile_definitions(train PRIVATE DEPTHMOT_NO_VIDEO=1)
 endif()

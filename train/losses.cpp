@@ -49,7 +49,7 @@ Tensor fairmot_sigmoid(const Tensor& logits) {
   return core::clamp(core::sigmoid(logits), 1e-4, 1.0 - 1e-4);
 }
 
-Tensor focal_loss(const Tensor& hm_logits, const Tensor& target) {
+Tensor focal_loss(const Tensor& hm_logits, const Tensor& target, const LossNormalizers* norm) {
   const std::string op = "focal_loss";
   check_floating(op, "hm_logits", hm_logits);
   check_floating(op, "target", target);
@@ -65,6 +65,10 @@ Tensor focal_loss(const Tensor& hm_logits, const Tensor& target) {
   const Tensor neg_weights = core::pow(1.0 - gt, 4.0);
   const Tensor pos_loss = core::sum(core::log(pred) * core::pow(1.0 - pred, 2.0) * pos);
   const Tensor neg_loss = core::sum(core::log(1.0 - pred) * core::pow(pred, 2.0) * neg_weights * neg);
+  if (norm) {
+    if (norm->num_pos == 0.0) return -norm->ranks * neg_loss;
+    return -(pos_loss + neg_loss) / (norm->num_pos / norm->ranks);
+  }
   const double num_pos = core::sum(pos).item();
   if (num_pos == 0.0) return -neg_loss;
   return -(pos_loss + neg_loss) / num_pos;
@@ -83,7 +87,8 @@ Tensor gather_feat(const Tensor& output, const Tensor& ind) {
   return core::gather(feat, 1, index);
 }
 
-Tensor reg_l1_loss(const Tensor& output, const Tensor& mask, const Tensor& ind, const Tensor& target) {
+Tensor reg_l1_loss(const Tensor& output, const Tensor& mask, const Tensor& ind, const Tensor& target,
+                   const LossNormalizers* norm) {
   const std::string op = "reg_l1_loss";
   const int64_t k = check_gather_args(op, output, mask, ind);
   const core::Shape want{output.size(0), k, output.size(1)};
@@ -93,6 +98,7 @@ Tensor reg_l1_loss(const Tensor& output, const Tensor& mask, const Tensor& ind, 
   const Tensor pred = gather_feat(output, ind);
   const Tensor m = mask.detach().to(output.dtype()).unsqueeze(2).expand(want);
   const Tensor loss = core::sum(core::abs(pred * m - target * m));
+  if (norm) return loss / ((double(output.size(1)) * norm->num_mask + 1e-4) / norm->ranks);
   return loss / (core::sum(m) + 1e-4);
 }
 
@@ -102,7 +108,7 @@ double id_emb_scale(int64_t num_ids) {
 }
 
 Tensor id_loss(const Tensor& id_head, const Tensor& mask, const Tensor& ind, const Tensor& ids,
-               const Tensor& cls_weight, const Tensor& cls_bias) {
+               const Tensor& cls_weight, const Tensor& cls_bias, const LossNormalizers* norm) {
   const std::string op = "id_loss";
   const int64_t k = check_gather_args(op, id_head, mask, ind);
   const int64_t b = id_head.size(0), d = id_head.size(1);
@@ -143,29 +149,47 @@ Tensor id_loss(const Tensor& id_head, const Tensor& mask, const Tensor& ind, con
   const int64_t n = int64_t(rows.size());
   const Tensor feat = gather_feat(id_head, ind).reshape({b * k, d});
   const Tensor head = core::index_select(feat, 0, core::from_vector(rows, {n}));
-  const Tensor norm = core::sqrt(core::sum(head * head, {1}, true));
-  const Tensor emb = emb_scale * (head / core::clamp(norm, 1e-12, std::nullopt));
+  const Tensor length = core::sqrt(core::sum(head * head, {1}, true));
+  const Tensor emb = emb_scale * (head / core::clamp(length, 1e-12, std::nullopt));
   const Tensor logits = core::linear(emb, cls_weight, cls_bias);
-  return core::cross_entropy(logits, core::from_vector(targets, {n}), -1, core::Reduction::Mean);
+  const Tensor target_ids = core::from_vector(targets, {n});
+  if (norm)
+    return core::cross_entropy(logits, target_ids, -1, core::Reduction::Sum) / (norm->num_ids / norm->ranks);
+  return core::cross_entropy(logits, target_ids, -1, core::Reduction::Mean);
 }
 
 Tensor id_loss(const Tensor& id_head, const Tensor& mask, const Tensor& ind, const Tensor& ids,
-               nn::Linear& classifier) {
-  return id_loss(id_head, mask, ind, ids, classifier.weight, classifier.bias);
+               nn::Linear& classifier, const LossNormalizers* norm) {
+  return id_loss(id_head, mask, ind, ids, classifier.weight, classifier.bias, norm);
+}
+
+LossNormalizers batch_normalizers(const DetBatch& batch) {
+  LossNormalizers n;
+  n.num_pos = 0, n.num_mask = 0, n.num_ids = 0;
+  for (double v : batch.hm.to(core::DType::Float64).contiguous().to_vector<double>()) n.num_pos += v == 1.0;
+  const std::vector<double> m = batch.reg_mask.to(core::DType::Float64).contiguous().to_vector<double>();
+  std::vector<int64_t> ids;
+  if (batch.ids.defined()) ids = batch.ids.contiguous().to_vector<int64_t>();
+  for (size_t i = 0; i < m.size(); ++i) {
+    if (!(m[i] > 0)) continue;
+    n.num_mask += 1;
+    n.num_ids += i < ids.size() && ids[i] != -1;
+  }
+  return n;
 }
 
 DetLossParts det_loss(const DetOutputs& outputs, const DetBatch& batch, const DetLossWeights& weights,
-                      nn::Linear* classifier) {
+                      nn::Linear* classifier, const LossNormalizers* norm) {
   DetLossParts parts;
   check_floating("det_loss", "outputs.hm", outputs.hm);
   const Tensor zero = core::scalar_tensor(0.0, outputs.hm.dtype());
-  parts.hm = weights.hm > 0 ? focal_loss(outputs.hm, batch.hm) : zero;
-  parts.wh = weights.wh > 0 ? reg_l1_loss(outputs.wh, batch.reg_mask, batch.ind, batch.wh) : zero;
-  parts.off = weights.off > 0 ? reg_l1_loss(outputs.reg, batch.reg_mask, batch.ind, batch.reg) : zero;
+  parts.hm = weights.hm > 0 ? focal_loss(outputs.hm, batch.hm, norm) : zero;
+  parts.wh = weights.wh > 0 ? reg_l1_loss(outputs.wh, batch.reg_mask, batch.ind, batch.wh, norm) : zero;
+  parts.off = weights.off > 0 ? reg_l1_loss(outputs.reg, batch.reg_mask, batch.ind, batch.reg, norm) : zero;
   parts.det = weights.hm * parts.hm + weights.wh * parts.wh + weights.off * parts.off;
   parts.total = parts.det;
   if (outputs.id.defined() && weights.id > 0 && classifier != nullptr) {
-    parts.id = id_loss(outputs.id, batch.reg_mask, batch.ind, batch.ids, *classifier);
+    parts.id = id_loss(outputs.id, batch.reg_mask, batch.ind, batch.ids, *classifier, norm);
     parts.total = parts.det + weights.id * parts.id;
   }
   return parts;

@@ -16,6 +16,20 @@ namespace depthmot::train {
 
 using core::Tensor;
 
+/// The denominators of the detection losses, for data parallelism: with K ranks each computing its share
+/// of a global batch, a rank divides its sums by (global denominator / K), so that the average of the K
+/// losses, and of their gradients, is the loss of the whole global batch (FairMOT normalises per batch:
+/// by the batch's peaks, masked objects and identities). Negative: the batch's own count.
+struct LossNormalizers {
+  double num_pos = -1;   // heatmap entries equal to 1 (focal_loss's num_pos)
+  double num_mask = -1;  // reg_mask entries > 0 (reg_l1_loss's normaliser is C times this)
+  double num_ids = -1;   // entries with mask > 0 and an id other than -1 (id_loss's mean)
+  double ranks = 1;      // K
+};
+/// This batch's counts (ranks 1): the values to sum over the ranks.
+struct DetBatch;
+LossNormalizers batch_normalizers(const DetBatch& batch);
+
 /// FairMOT's _sigmoid: clamp(sigmoid(x), 1e-4, 1 - 1e-4) (the gradient is 0 where the clamp is active).
 Tensor fairmot_sigmoid(const Tensor& logits);
 
@@ -23,7 +37,8 @@ Tensor fairmot_sigmoid(const Tensor& logits);
 ///   pos_loss = sum log(p) (1 - p)^2 [pos],  neg_loss = sum log(1 - p) p^2 (1 - target)^4 [target < 1],
 ///   loss = -(pos_loss + neg_loss) / num_pos, or -neg_loss when there is no positive.
 /// hm_logits and target: [B, C, H, W] of one floating dtype.
-Tensor focal_loss(const Tensor& hm_logits, const Tensor& target);
+/// With `norm`: / (norm->num_pos / ranks), and -ranks * neg_loss when norm->num_pos is 0.
+Tensor focal_loss(const Tensor& hm_logits, const Tensor& target, const LossNormalizers* norm = nullptr);
 
 /// FairMOT's _tranpose_and_gather_feat: output [B, C, H, W], ind [B, K] -> [B, K, C] with
 /// out[b, k, c] = output[b, c, ind[b, k] / W, ind[b, k] % W]. Index values must lie in [0, H*W).
@@ -32,8 +47,9 @@ Tensor gather_feat(const Tensor& output, const Tensor& ind);
 /// FairMOT's RegL1Loss: pred = gather_feat(output, ind); m = mask broadcast to [B, K, C] (as a float);
 ///   loss = sum |pred * m - target * m| / (sum m + 1e-4)
 /// so the normaliser counts the masked objects times C. output [B, C, H, W], mask [B, K], ind [B, K],
-/// target [B, K, C].
-Tensor reg_l1_loss(const Tensor& output, const Tensor& mask, const Tensor& ind, const Tensor& target);
+/// target [B, K, C]. With `norm`: / ((C norm->num_mask + 1e-4) / ranks).
+Tensor reg_l1_loss(const Tensor& output, const Tensor& mask, const Tensor& ind, const Tensor& target,
+                   const LossNormalizers* norm = nullptr);
 
 /// FairMOT's embedding scale sqrt(2) * ln(nID - 1) (nID >= 3).
 double id_emb_scale(int64_t num_ids);
@@ -44,12 +60,13 @@ double id_emb_scale(int64_t num_ids);
 /// ignore_index -1 averaged over the non-ignored entries. id_head [B, D, H, W]; ids Int64 [B, K].
 /// Deviation from PyTorch: when no masked entry has an id (every one is -1, or there is none) PyTorch gives
 /// NaN (0 / 0); this returns 0 (still connected to the graph, with zero gradients) so one image without
-/// identities does not poison a training step.
+/// identities does not poison a training step. With `norm`: the sum over this batch's entries divided by
+/// (norm->num_ids / ranks), and 0 (connected) when this batch has none.
 Tensor id_loss(const Tensor& id_head, const Tensor& mask, const Tensor& ind, const Tensor& ids,
-               const Tensor& cls_weight, const Tensor& cls_bias);
+               const Tensor& cls_weight, const Tensor& cls_bias, const LossNormalizers* norm = nullptr);
 /// The same with an nn::Linear(D, nID) classifier (its weight and bias).
 Tensor id_loss(const Tensor& id_head, const Tensor& mask, const Tensor& ind, const Tensor& ids,
-               nn::Linear& classifier);
+               nn::Linear& classifier, const LossNormalizers* norm = nullptr);
 
 /// FairMOT's --hm_weight, --wh_weight, --off_weight, --id_weight defaults.
 struct DetLossWeights {
@@ -88,7 +105,8 @@ struct DetLossParts {
 /// and a classifier is given (as MotLoss, a term whose weight is 0 is skipped and stays 0 except id, which
 /// stays undefined). FairMOT's own combinations are built from the parts: '--multi_loss fix' is
 /// det + 0.1 * id; 'uncertainty' is 0.5 (exp(-s_det) det + exp(-s_id) id + s_det + s_id).
+/// `norm` (may be null) as in the terms above.
 DetLossParts det_loss(const DetOutputs& outputs, const DetBatch& batch, const DetLossWeights& weights = {},
-                      nn::Linear* classifier = nullptr);
+                      nn::Linear* classifier = nullptr, const LossNormalizers* norm = nullptr);
 
 }  // namespace depthmot::train

@@ -132,7 +132,8 @@ ObjectiveTerms depthmot_objective(depth::DLADepth& model, const Tensor& s_det, c
   // MotDepthLoss has no ID term; with reid (our extension) FairMOT's joins with its own weight.
   const bool with_id = options.reid && classifier != nullptr && out.heads.count("id") > 0;
   if (with_id) det_out.id = out.heads.at("id");
-  const DetLossParts parts = det_loss(det_out, batch.det, options.det, with_id ? classifier : nullptr);
+  const DetLossParts parts =
+      det_loss(det_out, batch.det, options.det, with_id ? classifier : nullptr, options.det_norm);
 
   ObjectiveTerms t;
   fill_det(t, parts);
@@ -197,7 +198,8 @@ ObjectiveTerms fairmot_objective(nn::DLASeg& model, const Tensor& s_det, const T
   det_out.reg = head(heads, "reg", who);
   const bool with_id = options.reid && classifier != nullptr && heads.count("id") > 0;
   if (with_id) det_out.id = heads.at("id");
-  const DetLossParts parts = det_loss(det_out, batch.det, options.det, with_id ? classifier : nullptr);
+  const DetLossParts parts =
+      det_loss(det_out, batch.det, options.det, with_id ? classifier : nullptr, options.det_norm);
 
   ObjectiveTerms t;
   fill_det(t, parts);

@@ -60,9 +60,10 @@ struct ObjectiveOptions {
   bool depth = true;   // false: --no-depth (detection loss only, FairMOT's weighting)
   bool reid = false;   // the ID loss (MotDepthLoss has none: depthmot_objective's is our extension)
   MultiLoss multi_loss = MultiLoss::Uncertainty;
-  depth::DepthLossOptions depth_loss;  // min/max depth 0.1 / 500, smoothness 1e-3, identity noise
-  double gamma = 50.0;                 // MotDepthLoss's depth_loss *= 50
-  double fix_id_weight = 0.1;          // FairMOT's '--multi_loss fix': det + 0.1 id
+  depth::DepthLossOptions depth_loss;         // min/max depth 0.1 / 500, smoothness 1e-3, identity noise
+  double gamma = 50.0;                        // MotDepthLoss's depth_loss *= 50
+  double fix_id_weight = 0.1;                 // FairMOT's '--multi_loss fix': det + 0.1 id
+  const LossNormalizers* det_norm = nullptr;  // data parallel: the global batch's denominators
 };
 
 /// The terms of one batch. Every tensor is 0-dim; only `total` carries the autograd graph (the others are

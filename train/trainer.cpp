@@ -1,8 +1,10 @@
 #include "train/trainer.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <memory>
 #include <optional>
@@ -170,10 +172,22 @@ void check_train_options(const TrainOptions& o) {
   if (o.affine && o.objective.depth)
     bad("expected --affine with --no-depth (a random affine breaks the pinhole model of the depth loss)");
   if (!(o.ema >= 0 && o.ema < 1)) bad("expected --ema in [0, 1), got " + std::to_string(o.ema));
+  if (!(o.bucket_mb > 0 && o.bucket_mb <= 4096))
+    bad("expected --bucket-mb in (0, 4096], got " + std::to_string(o.bucket_mb));
+  if (!(o.comm_timeout >= 1 && o.comm_timeout <= 1e6))
+    bad("expected --comm-timeout in [1, 1e6] s, got " + std::to_string(o.comm_timeout));
 }
 
-TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, const Validator& validate) {
+TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, const Validator& validate,
+                         ProcessGroup* group) {
   check_train_options(o);
+  ProcessGroup single;
+  ProcessGroup& pg = group ? *group : single;
+  const int ranks = pg.size();
+  const bool dist = ranks > 1;
+  const bool lead = pg.rank() == 0;  // writes OUT and validates
+  pg.set_timeout(o.comm_timeout);
+  pg.set_interrupt(stop);
   struct AnomalyScope {  // restores the process-wide switch, also when the run throws
     bool previous = core::anomaly_detection_enabled();
     explicit AnomalyScope(bool on) { core::set_anomaly_detection(on || previous); }
@@ -241,6 +255,8 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
   lo.batch_size = o.batch_size;
   lo.seed = o.seed;
   lo.workers = o.workers;
+  lo.rank = pg.rank();
+  lo.world_size = ranks;
   DataLoader loader(std::move(index), so, lo);
   if (loader.batches_per_epoch() < 1)
     bad("expected at least one batch of " + std::to_string(o.batch_size) + " triplets, got " +
@@ -254,8 +270,10 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
   std::optional<nn::Linear> classifier;
   if (reid) classifier.emplace(o.reid_dim, num_ids);
   core::Generator gen(o.seed);
-  if (!o.init.empty())
-    std::fprintf(stderr, "depthmot-train: %s\n", depth::load_weights(model, o.init, false).c_str());
+  if (!o.init.empty()) {
+    const std::string report = depth::load_weights(model, o.init, false);
+    if (lead) std::fprintf(stderr, "depthmot-train: %s\n", report.c_str());
+  }
   core::Tensor s_det = core::full({1}, depth::kUncertaintyInitDet).set_requires_grad();
   core::Tensor s_depth = core::full({1}, depth::kUncertaintyInitDepth).set_requires_grad();
   core::Tensor s_id = core::full({1}, kUncertaintyInitId).set_requires_grad();
@@ -305,9 +323,10 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
     }
     gen.set_state(state.rng);
     state.config = o.config_json;
-    std::fprintf(stderr, "depthmot-train: resuming %s at step %lld (epoch %lld, batch %lld)\n",
-                 o.resume.c_str(), static_cast<long long>(state.step),
-                 static_cast<long long>(state.epoch + 1), static_cast<long long>(state.batch_in_epoch));
+    if (lead)
+      std::fprintf(stderr, "depthmot-train: resuming %s at step %lld (epoch %lld, batch %lld)\n",
+                   o.resume.c_str(), static_cast<long long>(state.step),
+                   static_cast<long long>(state.epoch + 1), static_cast<long long>(state.batch_in_epoch));
   }
   const bool resumed = !o.resume.empty();
   // With an average, the loaded weights are the average and the training state holds the trained ones.
@@ -323,7 +342,7 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
         throw std::runtime_error(o.resume + ": the training state has no trained weights for " + name);
       t.copy_(it->second);
     }
-    if (!average)
+    if (!average && lead)
       std::fprintf(stderr,
                    "depthmot-train: note: the run kept an average of the weights (--ema); this one "
                    "continues from the trained weights without one\n");
@@ -331,15 +350,34 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
   ObjectiveOptions objective = o.objective;
   objective.depth_loss.gen = &gen;
 
-  fs::create_directories(o.out);
-  if (!o.config_json.empty())
-    core::io::write_file_atomic((fs::path(o.out) / "config.json").string(), o.config_json + "\n");
+  // Data parallel: rank 0's state everywhere, then the reducer's hooks and synchronised BatchNorm.
+  std::optional<ProcessGroup> bn_group;
+  std::optional<GradientReducer> reducer;
+  if (dist) {
+    std::vector<core::Tensor> shared = {s_det, s_depth, s_id};
+    for (auto& [name, t] : model.module->state_dict()) shared.push_back(t);
+    if (classifier) shared.push_back(classifier->weight), shared.push_back(classifier->bias);
+    broadcast_tensors(pg, shared, 0, "rank 0's initial weights");
+    if (o.sync_bn) {
+      bn_group = pg.duplicate();
+      convert_sync_batchnorm(*model.module, *bn_group);
+    }
+    reducer.emplace(pg, params, int64_t(o.bucket_mb * (1 << 20)));
+  }
+
+  std::optional<CsvLog> csv_log;
+  std::optional<EventWriter> event_log;
   const std::string csv_path = (fs::path(o.out) / "log.csv").string();
   const std::vector<std::string> cols = trainer_log_columns();
-  // A resumed run drops what a crashed one logged after its checkpoint.
-  CsvLog csv(csv_path, cols, {.append = resumed, .keep_until = double(state.step)});
-  EventWriter events((fs::path(o.out) / "tensorboard").string(),
-                     {.purge_from_step = resumed ? state.step + 1 : -1});
+  if (lead) {
+    fs::create_directories(o.out);
+    if (!o.config_json.empty())
+      core::io::write_file_atomic((fs::path(o.out) / "config.json").string(), o.config_json + "\n");
+    // A resumed run drops what a crashed one logged after its checkpoint.
+    csv_log.emplace(csv_path, cols, CsvLogOptions{.append = resumed, .keep_until = double(state.step)});
+    event_log.emplace((fs::path(o.out) / "tensorboard").string(),
+                      EventWriterOptions{.purge_from_step = resumed ? state.step + 1 : -1});
+  }
   // The curves: columns of the step log by panel; a resumed run redraws its whole history.
   const std::vector<std::pair<std::string, int>> curve_panels = {
       {"total", 0}, {"hm", 1}, {"wh", 1}, {"reg", 1}, {"photometric", 2}, {"smoothness", 2}, {"lr", 3}};
@@ -350,7 +388,7 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
     curve_cols.push_back(size_t(std::find(cols.begin(), cols.end(), name) - cols.begin()));
   }
   std::vector<Series> curves(curve_panels.size());
-  if (resumed) curves = read_csv_series(csv_path, "step", curve_names);
+  if (resumed && lead) curves = read_csv_series(csv_path, "step", curve_names);
   for (size_t k = 0; k < curves.size(); ++k)
     curves[k].name = curve_names[k], curves[k].panel = curve_panels[k].second;
   // Training time excludes validation; a resumed run continues the count of the one it resumes.
@@ -361,6 +399,7 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
     state.epoch = epoch;
     state.batch_in_epoch = batch;
     state.train_minutes = minutes_before + train_minutes();
+    if (!lead) return;
     state.optimizer = opt->state_dict();
     state.extra = {{"s_det", s_det.detach()}, {"s_depth", s_depth.detach()}};
     if (reid)
@@ -380,7 +419,7 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
     average->swap();
   };
   auto plot = [&] {
-    if (!curves[0].x.empty())
+    if (lead && !curves[0].x.empty())
       plot_curves((fs::path(o.out) / "loss_curves.png").string(), curves, {.title = o.arch + " training"});
   };
 
@@ -389,20 +428,29 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
   if (fs::exists(weights_path(ckpt_dir, "best")))
     result.best = weights_path(ckpt_dir, "best"), result.best_score = state.best_metric;
   const int64_t per_epoch = loader.batches_per_epoch();
-  core::ProgressBar bar("train", o.quiet ? 0 : (o.epochs - state.epoch) * per_epoch - state.batch_in_epoch,
+  const bool show = lead && !o.quiet;
+  core::ProgressBar bar("train", !show ? 0 : (o.epochs - state.epoch) * per_epoch - state.batch_in_epoch,
                         false);
   int64_t done_here = 0;
   bool ended = false;
   Validation val(o.out, resumed ? state.step : -1);
+  int slowest_rank = 0;
+  double slowest_wait_ms = 0;
+  // Fault injection for the tests: DEPTHMOT_FAULT_NAN=RANK:STEP makes that rank's loss NaN at that step.
+  int fault_nan_rank = -1;
+  long long fault_nan_step = 0;
+  if (const char* f = std::getenv("DEPTHMOT_FAULT_NAN"))
+    if (std::sscanf(f, "%d:%lld", &fault_nan_rank, &fault_nan_step) != 2)
+      bad("expected DEPTHMOT_FAULT_NAN=RANK:STEP, got '" + std::string(f) + "'");
   int64_t validated_step = -1;
   // Scores checkpoints/last, just written at (epoch, batch); a better score keeps it as best and rewrites
   // last so that a resumed run knows the best score.
   int64_t step_epoch = state.epoch;  // the epoch of the last step (log.csv's epoch column)
   auto run_validation = [&](int64_t epoch, int64_t batch) {
-    if (!validate || validated_step == state.step) return;
+    if (!validate || !lead || validated_step == state.step) return;
     const double t0 = core::now_ms();
     const std::vector<std::pair<std::string, double>> v = validate(result.checkpoint);
-    val.add(state.step, step_epoch, state.train_minutes, v, events);
+    val.add(state.step, step_epoch, state.train_minutes, v, *event_log);
     result.last_validation = v;
     validated_step = state.step;
     const bool better = !v.empty() && v[0].second > state.best_metric;
@@ -416,7 +464,7 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
       result.best = weights_path(ckpt_dir, "best");
       val_ms += core::now_ms() - t1;
     }
-    if (!o.quiet)
+    if (show)
       std::fprintf(stderr, "\ndepthmot-train: validation at step %lld: %s (%.0f s)%s\n",
                    static_cast<long long>(state.step), describe_validation(v).c_str(), seconds,
                    better ? ", the best so far" : "");
@@ -426,10 +474,14 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
     Batch batch;
     for (int64_t b = epoch == state.epoch ? state.batch_in_epoch : 0;; ++b) {
       const double minutes = train_minutes();
+      // A stop signal on any rank and rank 0's time budget end the run on every rank at the same step.
+      std::array<double, 2> agreed = {stop && stop->load() != 0 ? 1.0 : 0.0,
+                                      lead && o.max_minutes > 0 && minutes >= o.max_minutes ? 1.0 : 0.0};
+      pg.allreduce_sum(agreed.data(), 2, "the start of step " + std::to_string(state.step + 1));
       TrainEnd why = TrainEnd::kFinished;
-      if (stop && stop->load() != 0)
-        why = TrainEnd::kSignal, result.signal = stop->load();
-      else if (o.max_minutes > 0 && minutes >= o.max_minutes)
+      if (agreed[0] > 0)
+        why = TrainEnd::kSignal, result.signal = stop && stop->load() != 0 ? stop->load() : 15;
+      else if (agreed[1] > 0)
         why = TrainEnd::kTimeBudget;
       else if (o.max_steps > 0 && state.step >= o.max_steps)
         why = TrainEnd::kStepBudget;
@@ -439,7 +491,16 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
         ended = true;
         break;
       }
-      if (!loader.next(&batch)) break;
+      if (!loader.next(&batch)) break;  // every rank has the same number of batches
+      // Data parallel: the detection losses are normalised by the counts of the whole global batch.
+      LossNormalizers norm;
+      if (dist) {
+        norm = batch_normalizers(batch.det);
+        std::array<double, 3> counts = {norm.num_pos, norm.num_mask, norm.num_ids};
+        pg.allreduce_sum(counts.data(), 3, "the loss denominators of step " + std::to_string(state.step + 1));
+        norm = {counts[0], counts[1], counts[2], double(ranks)};
+      }
+      objective.det_norm = dist ? &norm : nullptr;
       const double t0 = core::now_ms();
       model.module->train();
       nn::Linear* cls = classifier ? &*classifier : nullptr;
@@ -447,18 +508,54 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
           depthmot ? depthmot_objective(*model.depthmot, s_det, s_depth, batch, objective, s_id, cls)
                    : fairmot_objective(*model.fairmot, s_det, s_id, batch, objective, cls);
       opt->zero_grad();
-      const double total = t.total.item();
+      // The logged terms are the ranks' average; a non-finite loss on any rank stops every rank.
+      std::vector<double> terms = {
+          t.total.item(),     value_or_nan(t.hm),          value_or_nan(t.wh),        value_or_nan(t.reg),
+          value_or_nan(t.id), value_or_nan(t.photometric), value_or_nan(t.smoothness)};
+      if (fault_nan_step > 0 && fault_nan_step == state.step + 1 && fault_nan_rank == pg.rank())
+        terms[0] = NAN;
+      std::vector<int> bad_ranks;
+      if (dist) {
+        std::vector<double> shared(terms.size() + 2 * size_t(ranks), 0.0);
+        for (size_t k = 0; k < terms.size(); ++k) shared[k] = std::isfinite(terms[k]) ? terms[k] : 0.0;
+        shared[terms.size() + size_t(pg.rank())] = std::isfinite(terms[0]) ? 0.0 : 1.0;
+        shared[terms.size() + size_t(ranks + pg.rank())] = batch.wait_ms;
+        pg.allreduce_sum(shared.data(), int64_t(shared.size()),
+                         "the losses of step " + std::to_string(state.step + 1));
+        for (int r = 0; r < ranks; ++r)
+          if (shared[terms.size() + size_t(r)] > 0) bad_ranks.push_back(r);
+        for (size_t k = 0; k < terms.size(); ++k)
+          if (std::isfinite(terms[k])) terms[k] = shared[k] / ranks;
+        slowest_wait_ms = 0;
+        for (int r = 0; r < ranks; ++r) {
+          const double w = shared[terms.size() + size_t(ranks + r)];
+          if (w >= slowest_wait_ms) slowest_wait_ms = w, slowest_rank = r;
+        }
+      } else if (!std::isfinite(terms[0])) {
+        bad_ranks.push_back(0);
+      }
+      const double total = terms[0];
       auto non_finite = [&](const std::string& what) {
         const std::string last = fs::exists(result.checkpoint)
                                      ? "the last checkpoint, " + result.checkpoint + ", is intact"
                                      : "no checkpoint was written yet";
+        std::string where;
+        if (dist) {
+          where = " on rank";
+          for (size_t k = 0; k < bad_ranks.size(); ++k)
+            where += (k ? ", " : " ") + std::to_string(bad_ranks[k]);
+          where += " of " + std::to_string(ranks) + " (every rank stops)";
+        }
         return std::runtime_error("depthmot-train: non-finite " + what + " at step " +
-                                  std::to_string(state.step + 1) + " (" + describe_terms(t) + "); " + last);
+                                  std::to_string(state.step + 1) + where + " (" + describe_terms(t) + "); " +
+                                  last);
       };
-      if (!std::isfinite(total)) throw non_finite("loss");
+      if (!bad_ranks.empty()) throw non_finite("loss");
+      if (reducer) reducer->begin();
       t.total.backward();
-      const double norm = clip_grad_norm(params, o.clip_grad > 0 ? o.clip_grad : INFINITY);
-      if (!std::isfinite(norm)) throw non_finite("gradient norm");
+      if (reducer) reducer->finish();
+      const double norm2 = clip_grad_norm(params, o.clip_grad > 0 ? o.clip_grad : INFINITY);
+      if (!std::isfinite(norm2)) throw non_finite("gradient norm");
       const double factor = schedule.factor(state.step, epoch);
       opt->set_lr_factor(factor);
       opt->step();
@@ -472,30 +569,38 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
       const std::vector<double> row = {double(state.step),
                                        double(epoch),
                                        total,
-                                       value_or_nan(t.hm),
-                                       value_or_nan(t.wh),
-                                       value_or_nan(t.reg),
-                                       value_or_nan(t.id),
-                                       value_or_nan(t.photometric),
-                                       value_or_nan(t.smoothness),
+                                       terms[1],
+                                       terms[2],
+                                       terms[3],
+                                       terms[4],
+                                       terms[5],
+                                       terms[6],
                                        t.s_det,
                                        t.s_depth,
                                        lr,
-                                       norm,
-                                       1000.0 * o.batch_size / (step_ms + batch.wait_ms),
+                                       norm2,
+                                       1000.0 * o.batch_size * ranks / (step_ms + batch.wait_ms),
                                        batch.wait_ms};
-      csv.row(row);
-      std::vector<std::pair<std::string, double>> scalars;
-      for (size_t k = 2; k < cols.size(); ++k)
-        if (std::isfinite(row[k])) scalars.emplace_back("train/" + cols[k], row[k]);
-      events.add_scalars(state.step, scalars);
-      for (size_t k = 0; k < curves.size(); ++k) {
-        curves[k].x.push_back(double(state.step));
-        curves[k].y.push_back(row[curve_cols[k]]);
+      if (lead) {
+        csv_log->row(row);
+        std::vector<std::pair<std::string, double>> scalars;
+        for (size_t k = 2; k < cols.size(); ++k)
+          if (std::isfinite(row[k])) scalars.emplace_back("train/" + cols[k], row[k]);
+        event_log->add_scalars(state.step, scalars);
+        if (dist) csv_log->flush(), event_log->flush();  // a failing rank ends the job by MPI_Abort
+        for (size_t k = 0; k < curves.size(); ++k) {
+          curves[k].x.push_back(double(state.step));
+          curves[k].y.push_back(row[curve_cols[k]]);
+        }
       }
-      char suffix[96];
-      std::snprintf(suffix, sizeof suffix, "epoch %lld  loss %.4f", static_cast<long long>(epoch + 1), total);
-      if (!o.quiet) bar.update(done_here, suffix);
+      char suffix[160];
+      if (dist)
+        std::snprintf(suffix, sizeof suffix, "epoch %lld  loss %.4f  %d ranks, slowest data r%d %.0f ms",
+                      static_cast<long long>(epoch + 1), total, ranks, slowest_rank, slowest_wait_ms);
+      else
+        std::snprintf(suffix, sizeof suffix, "epoch %lld  loss %.4f", static_cast<long long>(epoch + 1),
+                      total);
+      if (show) bar.update(done_here, suffix);
       const bool validate_now = o.val_every_steps > 0 && state.step % o.val_every_steps == 0;
       if (validate_now || (o.checkpoint_every > 0 && state.step % o.checkpoint_every == 0))
         save(epoch, b + 1);
@@ -507,12 +612,11 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
       if (o.val_every > 0 && (epoch + 1) % o.val_every == 0) run_validation(epoch + 1, 0);
     }
   }
-  if (!o.quiet) bar.finish();
+  if (show) bar.finish();
   if (ended) plot();  // a finished run drew them at its last epoch's end
   // The weights a run ends with are always scored (not after a signal: the user wants out).
   if (result.end != TrainEnd::kSignal) run_validation(state.epoch, state.batch_in_epoch);
-  events.flush();
-  csv.flush();
+  if (lead) event_log->flush(), csv_log->flush();
   result.steps = state.step;
   result.epoch = state.epoch;
   result.minutes = train_minutes();

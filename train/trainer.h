@@ -26,6 +26,7 @@
 #include <utility>
 #include <vector>
 
+#include "train/distributed.h"
 #include "train/objective.h"
 
 namespace depthmot::train {
@@ -83,7 +84,11 @@ struct TrainOptions {
   int val_every = 0;               // validate at the end of every val_every-th epoch; 0 = not by epoch
   int64_t val_every_steps = 0;     // validate every val_every_steps steps; 0 = not by step
   bool quiet = false;              // no progress bar
-  std::string config_json;         // the resolved options, saved in OUT/config.json and the checkpoints
+  // Data parallelism (run_training's group; train/distributed.h).
+  bool sync_bn = false;        // SyncBatchNorm: training statistics over every rank's batch
+  double bucket_mb = 25;       // gradient bucket size (DDP's bucket_cap_mb)
+  double comm_timeout = 1800;  // seconds a collective may wait before the job is stopped
+  std::string config_json;     // the resolved options, saved in OUT/config.json and the checkpoints
 };
 
 /// Why a run ended.
@@ -117,7 +122,15 @@ void check_train_options(const TrainOptions& options);
 /// best so far, the checkpoint is kept as checkpoints/best. A non-finite loss or gradient norm throws
 /// std::runtime_error naming the step, the loss terms and the last checkpoint written (which stays intact).
 /// Data errors propagate as the readers and the loader throw them (naming the file).
+///
+/// Data parallel (a `group` of K > 1 ranks, all calling with the same options): rank r trains on the
+/// loader's shard r (LoaderOptions::rank), so K ranks at batch size B see the batches of one rank at batch
+/// K B; the weights, buffers and loss scalars of rank 0 are broadcast at the start; gradients are averaged
+/// by a GradientReducer during backward; the detection losses are normalised by the counts of the whole
+/// global batch (LossNormalizers) and the logged losses are the ranks' average. Stop signals, the time
+/// budget (rank 0's clock) and non-finite losses are agreed on every step, so all ranks stop together.
+/// Rank 0 alone writes OUT and validates; the others write nothing and return their own result.
 TrainResult run_training(const TrainOptions& options, const std::atomic<int>* stop = nullptr,
-                         const Validator& validate = {});
+                         const Validator& validate = {}, ProcessGroup* group = nullptr);
 
 }  // namespace depthmot::train

@@ -73,6 +73,19 @@ CommandHelp tracker_help();
 void declare_tracker_options(cli::Parser& p, TrackerOptions& o);
 int run_tracker(const TrackerOptions& o);
 
+/// `depthmot-bench allreduce`: the gradient sum over the ranks of an mpirun job (apps/bench/allreduce.cpp).
+struct AllreduceOptions {
+  std::vector<int64_t> sizes = {4, 1024, 16384, 262144, 1048576, 4194304, 26214400, 104857600};
+  int runs = 20;
+  std::string json;
+  // The overlap profile of a training step: buckets, when each is ready in backward, the wait after it.
+  std::string model;  // "" = no profile; else an arch (fairmot-dla34, depthmot-dla34)
+  int width = 1088, height = 608, batch = 1, steps = 3;
+};
+CommandHelp allreduce_help();
+void declare_allreduce_options(cli::Parser& p, AllreduceOptions& o);
+int run_allreduce(const AllreduceOptions& o);
+
 /// `depthmot-bench loader`: batch build time and consumer wait of the training DataLoader
 /// (apps/bench/loader.cpp).
 struct LoaderOptions {

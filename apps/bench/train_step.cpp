@@ -39,7 +39,9 @@ train::Batch random_batch(int n, int width, int height, int64_t classes, core::G
 
 }  // namespace
 
-std::function<void()> make_train_step(depth::Model& model, int batch, int width, int height, uint64_t seed) {
+std::function<void()> make_train_step(depth::Model& model, int batch, int width, int height, uint64_t seed,
+                                      train::ProcessGroup* group,
+                                      std::shared_ptr<train::GradientReducer>* reducer_out) {
   core::Generator gen(seed);
   int64_t classes = 1;
   for (const auto& [name, t] : model.module->named_parameters())
@@ -56,12 +58,17 @@ std::function<void()> make_train_step(depth::Model& model, int batch, int width,
   train::ObjectiveOptions objective;
   objective.depth = model.depthmot != nullptr;
   objective.depth_loss.identity_noise = false;
-  return [&model, data, s_det, s_depth, opt, params, objective] {
+  std::shared_ptr<train::GradientReducer> reducer;
+  if (group) reducer = std::make_shared<train::GradientReducer>(*group, params);
+  if (reducer_out) *reducer_out = reducer;
+  return [&model, data, s_det, s_depth, opt, params, objective, reducer] {
     const train::ObjectiveTerms t =
         model.depthmot ? train::depthmot_objective(*model.depthmot, *s_det, *s_depth, *data, objective)
                        : train::fairmot_objective(*model.fairmot, *s_det, core::Tensor(), *data, objective);
     opt->zero_grad();
+    if (reducer) reducer->begin();
     t.total.backward();
+    if (reducer) reducer->finish();
     train::clip_grad_norm(params, INFINITY);
     opt->step();
   };

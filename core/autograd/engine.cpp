@@ -1,6 +1,7 @@
 #include "core/autograd/engine.h"
 
 #include <algorithm>
+#include <queue>
 #include <stdexcept>
 #include <unordered_map>
 #include <unordered_set>
@@ -96,9 +97,18 @@ void run_backward(const std::vector<Tensor>& roots, const std::vector<Tensor>& g
   for (auto& [n, g] : seeds)
     if (dependencies[n] == 0 && std::find(ready.begin(), ready.end(), n) == ready.end()) ready.push_back(n);
 
-  while (!ready.empty()) {
-    Node* n = ready.back();
-    ready.pop_back();
+  // PyTorch's order: of the ready nodes, the one created last runs first, and nodes without inputs that
+  // need a gradient (a leaf's AccumulateGrad above all) before any. A leaf's gradient is then final, and
+  // its hooks run (data parallelism starts its bucket's sum), at the earliest point of the pass.
+  auto later = [](Node* a, Node* b) {
+    const bool sa = a->next_edges().empty(), sb = b->next_edges().empty();
+    return sa != sb ? sb : a->sequence_nr() < b->sequence_nr();
+  };
+  std::priority_queue<Node*, std::vector<Node*>, decltype(later)> queue(later, std::move(ready));
+  auto push_ready = [&](Node* n) { queue.push(n); };
+  while (!queue.empty()) {
+    Node* n = queue.top();
+    queue.pop();
     Tensor g;
     if (auto it = buffers.find(n); it != buffers.end()) {
       g = std::move(it->second);
@@ -130,7 +140,7 @@ void run_backward(const std::vector<Tensor>& roots, const std::vector<Tensor>& g
                                  " " + dtype_name(meta.dtype));
         accumulate(next, outs[i]);
       }
-      if (--dependencies[next] == 0) ready.push_back(next);
+      if (--dependencies[next] == 0) push_ready(next);
     }
   }
 }

@@ -37,6 +37,10 @@ std::shared_ptr<Node> gradient_edge(const Tensor& t) {
           } else {
             Tensor(impl->grad).add_(g);
           }
+          if (!impl->post_accumulate_grad_hooks.empty()) {
+            const Tensor leaf_handle(impl);
+            for (const auto& hook : impl->post_accumulate_grad_hooks) hook(leaf_handle);
+          }
         }
         return std::vector<Tensor>{};
       },

@@ -131,9 +131,10 @@ void batch_norm_forward(const BatchNormParams& p, const T* x, const double* mean
 template <class T>
 void batch_norm_backward(const BatchNormParams& p, bool training, const T* grad_out, const T* x,
                          const double* mean, const double* invstd, const T* weight, T* grad_x, T* grad_weight,
-                         T* grad_bias, const T* relu_out) {
+                         T* grad_bias, const T* relu_out, const BatchNormSync* sync) {
   const int64_t rows = p.n * p.c;
-  const double m = double(p.n * p.hw);
+  if (!training) sync = nullptr;
+  const double m = sync ? sync->count : double(p.n * p.hw);
   const bool need_sums = training ? grad_x || grad_weight || grad_bias : grad_weight || grad_bias;
   std::vector<double> sum_g(size_t(p.c), 0.0), sum_gx(size_t(p.c), 0.0);  // sum(g), sum(g (x - mean))
   if (need_sums) {
@@ -151,6 +152,13 @@ void batch_norm_backward(const BatchNormParams& p, bool training, const T* grad_
   for (int64_t c = 0; c < p.c; ++c) {
     if (grad_weight) grad_weight[c] = T(sum_gx[size_t(c)] * invstd[c]);
     if (grad_bias) grad_bias[c] = T(sum_g[size_t(c)]);
+  }
+  if (sync && (grad_x || grad_weight || grad_bias)) {  // every process takes part, whatever it needs
+    std::vector<double> both(sum_g);
+    both.insert(both.end(), sum_gx.begin(), sum_gx.end());
+    sync->reduce(both.data(), int64_t(both.size()));
+    std::copy(both.begin(), both.begin() + p.c, sum_g.begin());
+    std::copy(both.begin() + p.c, both.end(), sum_gx.begin());
   }
   if (!grad_x) return;
   parallel_for(rows, plane_grain(p), [&](int64_t begin, int64_t end) {
@@ -267,16 +275,16 @@ void batch_norm_backward_ref(const BatchNormParams& p, bool training, const T* g
   }
 }
 
-#define DM_INSTANTIATE(T)                                                                                   \
-  template void batch_norm_stats<T>(const BatchNormParams&, const T*, double*, double*);                    \
-  template void batch_norm_stats_ref<T>(const BatchNormParams&, const T*, double*, double*);                \
-  template void batch_norm_forward<T>(const BatchNormParams&, const T*, const double*, const double*,       \
-                                      const T*, const T*, T*, const T*, bool);                              \
-  template void batch_norm_forward_ref<T>(const BatchNormParams&, const T*, const double*, const double*,   \
-                                          const T*, const T*, T*);                                          \
-  template void batch_norm_backward<T>(const BatchNormParams&, bool, const T*, const T*, const double*,     \
-                                       const double*, const T*, T*, T*, T*, const T*);                      \
-  template void batch_norm_backward_ref<T>(const BatchNormParams&, bool, const T*, const T*, const double*, \
+#define DM_INSTANTIATE(T)                                                                                    \
+  template void batch_norm_stats<T>(const BatchNormParams&, const T*, double*, double*);                     \
+  template void batch_norm_stats_ref<T>(const BatchNormParams&, const T*, double*, double*);                 \
+  template void batch_norm_forward<T>(const BatchNormParams&, const T*, const double*, const double*,        \
+                                      const T*, const T*, T*, const T*, bool);                               \
+  template void batch_norm_forward_ref<T>(const BatchNormParams&, const T*, const double*, const double*,    \
+                                          const T*, const T*, T*);                                           \
+  template void batch_norm_backward<T>(const BatchNormParams&, bool, const T*, const T*, const double*,      \
+                                       const double*, const T*, T*, T*, T*, const T*, const BatchNormSync*); \
+  template void batch_norm_backward_ref<T>(const BatchNormParams&, bool, const T*, const T*, const double*,  \
                                            const double*, const T*, T*, T*, T*);
 DM_INSTANTIATE(float)
 DM_INSTANTIATE(double)

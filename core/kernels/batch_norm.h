@@ -5,11 +5,19 @@
 // The `*_ref` twins are naive loops (two-pass statistics) used as test oracles.
 
 #include <cstdint>
+#include <functional>
 
 namespace depthmot::core::kernels {
 
 struct BatchNormParams {
   int64_t n = 0, c = 0, hw = 0;  // x is [n, c, hw], contiguous
+};
+
+/// Synchronised statistics (SyncBatchNorm): `reduce` sums n doubles over every process in place, and
+/// `count` is the number of values per channel over all of them.
+struct BatchNormSync {
+  std::function<void(double* data, int64_t n)> reduce;
+  double count = 0;
 };
 
 /// Batch statistics: mean[c] and biased variance var[c] (sum (x - mean)^2 / M). M must be positive.
@@ -34,11 +42,13 @@ void batch_norm_forward_ref(const BatchNormParams& p, const T* x, const double* 
 /// otherwise they are constants (running statistics) and grad_x = w invstd g. In both modes
 /// grad_weight[c] = sum(g xhat) and grad_bias[c] = sum(g). weight may be null (1); any of grad_x,
 /// grad_weight and grad_bias may be null (not computed). With relu_out (the output of a fused ReLU, same
-/// layout) grad_out counts only where relu_out > 0, as if ReLU's backward had run first.
+/// layout) grad_out counts only where relu_out > 0, as if ReLU's backward had run first. With `sync` (in
+/// training), grad_x uses sum(g) and sum(g xhat) over every process and M = sync->count (mean and invstd
+/// are then the global statistics); grad_weight and grad_bias stay this process's sums.
 template <class T>
 void batch_norm_backward(const BatchNormParams& p, bool training, const T* grad_out, const T* x,
                          const double* mean, const double* invstd, const T* weight, T* grad_x, T* grad_weight,
-                         T* grad_bias, const T* relu_out = nullptr);
+                         T* grad_bias, const T* relu_out = nullptr, const BatchNormSync* sync = nullptr);
 template <class T>
 void batch_norm_backward_ref(const BatchNormParams& p, bool training, const T* grad_out, const T* x,
                              const double* mean, const double* invstd, const T* weight, T* grad_x,

@@ -1,6 +1,8 @@
 #include "core/ops/norm.h"
 
+#include <algorithm>
 #include <cmath>
+#include <optional>
 #include <vector>
 
 #include "core/autograd/grad_mode.h"
@@ -35,12 +37,13 @@ namespace {
 
 Tensor batch_norm_impl(const char* op, const Tensor& x, const Tensor& weight, const Tensor& bias,
                        const Tensor& running_mean, const Tensor& running_var, bool training, double momentum,
-                       double eps, const Tensor& residual, bool relu) {
+                       double eps, const Tensor& residual, bool relu, const StatsAllReduce* sync) {
   DM_PROFILE_OP(op);
   DM_CHECK(x.defined(), op, "expected a defined input, got an undefined one");
   DM_CHECK(x.dim() == 4, op, "expected a 4-D input [N, C, H, W], got ", x.sizes());
   DM_CHECK(is_floating(x.dtype()), op, "expected a float32 or float64 tensor, got ", dtype_name(x.dtype()));
-  const int64_t c = x.size(1), m = x.size(0) * x.size(2) * x.size(3);
+  const int64_t c = x.size(1);
+  int64_t m = x.size(0) * x.size(2) * x.size(3);
   check_channel_param(op, "weight", weight, c, "input", x);
   check_channel_param(op, "bias", bias, c, "input", x);
   check_channel_param(op, "running_mean", running_mean, c, "input", x);
@@ -50,7 +53,8 @@ Tensor batch_norm_impl(const char* op, const Tensor& x, const Tensor& weight, co
            running_mean.defined() ? "running_mean" : "running_var");
   DM_CHECK(training || running_mean.defined(), op,
            "expected running_mean and running_var in eval mode, got neither");
-  DM_CHECK(!training || m > 1, op, "expected more than 1 value per channel when training, got input ",
+  if (!training) sync = nullptr;
+  DM_CHECK(!training || sync || m > 1, op, "expected more than 1 value per channel when training, got input ",
            x.sizes());
   if (residual.defined()) {
     DM_CHECK(residual.sizes() == x.sizes() && residual.dtype() == x.dtype(), op,
@@ -69,6 +73,22 @@ Tensor batch_norm_impl(const char* op, const Tensor& x, const Tensor& weight, co
       using T = decltype(tag);
       kernels::batch_norm_stats<T>(p, xc.data<T>(), mp, var.data());
     });
+    if (sync) {
+      // [sum x, sum x^2, M] over the processes (in double, from each one's exact two-pass statistics).
+      std::vector<double> sums(size_t(2 * c + 1));
+      for (int64_t i = 0; i < c; ++i) {
+        sums[size_t(i)] = double(m) * mp[i];
+        sums[size_t(c + i)] = double(m) * (var[size_t(i)] + mp[i] * mp[i]);
+      }
+      sums[size_t(2 * c)] = double(m);
+      (*sync)(sums.data(), int64_t(sums.size()));
+      m = int64_t(sums[size_t(2 * c)]);
+      DM_CHECK(m > 1, op, "expected more than 1 value per channel over all processes, got ", m);
+      for (int64_t i = 0; i < c; ++i) {
+        mp[i] = sums[size_t(i)] / double(m);
+        var[size_t(i)] = std::max(0.0, sums[size_t(c + i)] / double(m) - mp[i] * mp[i]);
+      }
+    }
     for (int64_t i = 0; i < c; ++i) ip[i] = 1.0 / std::sqrt(var[size_t(i)] + eps);
     if (running_mean.defined()) {
       Tensor rm = owned_f64(running_mean), rv = owned_f64(running_var);
@@ -107,9 +127,11 @@ Tensor batch_norm_impl(const char* op, const Tensor& x, const Tensor& weight, co
   // The residual's gradient is the (ReLU-masked) output gradient itself; without one the mask is applied
   // inside the kernel, so no masked copy is made.
   const bool track = needs_grad({x, weight, bias, residual});
+  std::optional<kernels::BatchNormSync> bsync;
+  if (sync) bsync = kernels::BatchNormSync{*sync, double(m)};
   return record(op, y, {x, weight, bias, residual},
                 [xd = save(xc), wd = save(wc), yd = relu && track ? save(y) : SavedTensor(), mean, invstd, p,
-                 training, need_x, need_w, need_b, need_r](const Tensor& grad) {
+                 training, need_x, need_w, need_b, need_r, bsync](const Tensor& grad) {
                   Tensor g = grad.contiguous();
                   Tensor gr;
                   if (need_r) g = gr = yd.defined() ? relu_backward(g, yd.get()) : g;
@@ -125,7 +147,7 @@ Tensor batch_norm_impl(const char* op, const Tensor& x, const Tensor& weight, co
                         p, training, g.data<T>(), xs.data<T>(), mean.data<double>(), invstd.data<double>(),
                         ws.defined() ? ws.data<T>() : nullptr, need_x ? gx.data<T>() : nullptr,
                         need_w ? gw.data<T>() : nullptr, need_b ? gb.data<T>() : nullptr,
-                        mask.defined() ? mask.data<T>() : nullptr);
+                        mask.defined() ? mask.data<T>() : nullptr, bsync ? &*bsync : nullptr);
                   });
                   return std::vector<Tensor>{gx, gw, gb, gr};
                 });
@@ -134,17 +156,19 @@ Tensor batch_norm_impl(const char* op, const Tensor& x, const Tensor& weight, co
 }  // namespace
 
 Tensor batch_norm2d(const Tensor& x, const Tensor& weight, const Tensor& bias, const Tensor& running_mean,
-                    const Tensor& running_var, bool training, double momentum, double eps) {
+                    const Tensor& running_var, bool training, double momentum, double eps,
+                    const StatsAllReduce* sync) {
   return batch_norm_impl("batch_norm2d", x, weight, bias, running_mean, running_var, training, momentum, eps,
-                         Tensor(), false);
+                         Tensor(), false, sync);
 }
 
 Tensor batch_norm2d_act(const Tensor& x, const Tensor& weight, const Tensor& bias, const Tensor& running_mean,
                         const Tensor& running_var, bool training, double momentum, double eps,
-                        const Tensor& residual, bool relu) {
+                        const Tensor& residual, bool relu, const StatsAllReduce* sync) {
   return batch_norm_impl(relu ? (residual.defined() ? "batch_norm2d_add_relu" : "batch_norm2d_relu")
                               : (residual.defined() ? "batch_norm2d_add" : "batch_norm2d"),
-                         x, weight, bias, running_mean, running_var, training, momentum, eps, residual, relu);
+                         x, weight, bias, running_mean, running_var, training, momentum, eps, residual, relu,
+                         sync);
 }
 
 FoldedConv fold_batch_norm(const Tensor& conv_weight, const Tensor& conv_bias, const Tensor& bn_weight,

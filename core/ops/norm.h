@@ -2,6 +2,8 @@
 // Batch normalisation over NCHW activations (PyTorch's F.batch_norm on 4-D input) and its folding into a
 // preceding convolution.
 
+#include <functional>
+
 #include "core/tensor.h"
 
 namespace depthmot::core {
@@ -17,8 +19,15 @@ namespace depthmot::core {
 /// eval: normalises with the running statistics.
 /// y = (x - mean) / sqrt(var + eps) * weight + bias. Differentiable in x, weight and bias: in training the
 /// gradient runs through the batch statistics (the fused three-term formula), in eval they are constants.
+///
+/// sync (training only; may be null): SyncBatchNorm. It sums a vector of doubles over all processes in place;
+/// the statistics (mean, biased variance, the count M of the unbiased running variance) are then those of
+/// every process's batch together, and so is the gradient through them, as torch.nn.SyncBatchNorm. Every
+/// process must make the same calls.
+using StatsAllReduce = std::function<void(double* data, int64_t n)>;
 Tensor batch_norm2d(const Tensor& x, const Tensor& weight, const Tensor& bias, const Tensor& running_mean,
-                    const Tensor& running_var, bool training, double momentum = 0.1, double eps = 1e-5);
+                    const Tensor& running_var, bool training, double momentum = 0.1, double eps = 1e-5,
+                    const StatsAllReduce* sync = nullptr);
 
 /// batch_norm2d with a fused epilogue: relu(batch_norm2d(x, ...) + residual) when relu, else
 /// batch_norm2d(x, ...) + residual; residual (x's shape and dtype) may be undefined. One pass over the
@@ -26,7 +35,7 @@ Tensor batch_norm2d(const Tensor& x, const Tensor& weight, const Tensor& bias, c
 /// gradients of the unfused ops (residual included).
 Tensor batch_norm2d_act(const Tensor& x, const Tensor& weight, const Tensor& bias, const Tensor& running_mean,
                         const Tensor& running_var, bool training, double momentum, double eps,
-                        const Tensor& residual, bool relu);
+                        const Tensor& residual, bool relu, const StatsAllReduce* sync = nullptr);
 
 /// A convolution's parameters: weight [C_out, C_in / groups, kH, kW] (OIHW) and bias [C_out].
 struct FoldedConv {
