@@ -1,6 +1,7 @@
 // Data parallelism (train/distributed.h): the loss normalisers, the gradient reducer and synchronised
-// BatchNorm in one process; with MPI, depthmot-train under `mpirun -np 2` against one rank at twice the
-// batch, resumes across world sizes, and the faults (a killed rank, a NaN on one rank).
+// BatchNorm in one process; with MPI, 20 float64 training steps of DLA-34 on 2 ranks against 1,
+// depthmot-train under `mpirun -np 2` against one rank at twice the batch, resumes across world sizes, and
+// the faults (a killed rank, a hung rank, a NaN on one rank).
 #include <array>
 #include <barrier>
 #include <catch2/catch.hpp>
@@ -34,6 +35,7 @@
 #include "train/loader.h"
 #include "train/losses.h"
 #include "train/objective.h"
+#include "train/optim.h"
 
 using namespace depthmot;
 using Catch::Matchers::Contains;
@@ -413,13 +415,22 @@ std::map<int64_t, double> loss_differences(const std::string& a, const std::stri
 
 }  // namespace
 
+namespace {
+
+// MPI starts once per process: the [.mpi-inner] cases share one runtime, finalised at exit.
+train::ProcessGroup& mpi_world() {
+  static train::DistributedRuntime runtime(nullptr, nullptr);
+  return runtime.world();
+}
+
+}  // namespace
+
 // Run by the next test inside `mpirun -np 2 depthmot_tests "[.mpi-inner]"`: each rank is a process of the
 // job.
 TEST_CASE(
     "inside mpirun: the reducer averages the ranks' gradients, synchronised BatchNorm sums their batches",
     "[.mpi-inner]") {
-  train::DistributedRuntime runtime(nullptr, nullptr);
-  train::ProcessGroup& g = runtime.world();
+  train::ProcessGroup& g = mpi_world();
   REQUIRE(g.size() == 2);
   const int r = g.rank();
   // Parameters over several buckets (1 MiB first, then 64 kB), one unused by rank 1 only, one by both.
@@ -472,11 +483,128 @@ TEST_CASE(
   testing::require_close(w1.grad(), gw1, 1e-10, 1e-12);
 }
 
-TEST_CASE("data parallel over mpirun: the reducer and synchronised BatchNorm across 2 processes",
-          "[distributed][mpi]") {
+namespace {
+
+// FairMOT's DLA-34 with an ID head and its loss in float64: the model, the uncertainty weights and the ID
+// classifier, all trained by one Adam, as run_training builds them.
+struct Fairmot64 {
+  core::Generator gen{11};
+  std::shared_ptr<nn::DLASeg> model;
+  nn::Linear classifier{128, 5, true, &gen};
+  Tensor s_det = core::full({1}, depth::kUncertaintyInitDet, DType::Float64).set_requires_grad();
+  Tensor s_id = core::full({1}, train::kUncertaintyInitId, DType::Float64).set_requires_grad();
+  std::vector<Tensor> params;
+  std::unique_ptr<train::Adam> adam;
+
+  Fairmot64() {
+    nn::DLASegOptions mo;
+    mo.gen = &gen;
+    model = std::make_shared<nn::DLASeg>(mo);
+    testing::module_to_float64(*model);
+    testing::module_to_float64(classifier);
+    params = model->parameters();
+    params.insert(params.end(), {s_det, s_id, classifier.weight, classifier.bias});
+    adam = std::make_unique<train::Adam>(std::vector<train::ParamGroup>{{"all", params, 2e-5}});
+  }
+  train::ObjectiveTerms loss(const Tensor& images, const train::DetBatch& det,
+                             const train::LossNormalizers* n) {
+    train::Batch b;
+    b.images[1] = images;
+    b.det = det;
+    train::ObjectiveOptions o;
+    o.depth = false;
+    o.reid = true;
+    o.det_norm = n;
+    return train::fairmot_objective(*model, s_det, s_id, b, o, &classifier);
+  }
+};
+
+// Step `step`'s global batch: 2 images 32x64 and their targets at 8x16 (exact peaks, 3 object slots each).
+std::pair<Tensor, train::DetBatch> dla_batch(int step) {
+  core::Generator gen(uint64_t(100 + step));
+  const Tensor images = core::rand({2, 3, 32, 64}, DType::Float64, &gen);
+  train::DetBatch b;
+  std::vector<double> hm = (core::rand({2, 1, 8, 16}, DType::Float64, &gen) * 0.9).to_vector<double>();
+  std::vector<int64_t> ind, ids;
+  for (int64_t i = 0; i < 6; ++i) {
+    const int64_t at = (i * 37 + step * 11) % 128;
+    hm[size_t((i / 3) * 128 + at)] = 1.0;
+    ind.push_back(at), ids.push_back((i + step) % 5);
+  }
+  b.hm = core::from_vector(hm, {2, 1, 8, 16});
+  b.reg_mask = core::from_vector<double>({1, 1, 0, 1, 1, 1}, {2, 3});
+  b.ind = core::from_vector(ind, {2, 3});
+  b.ids = core::from_vector(ids, {2, 3});
+  b.wh = core::rand({2, 3, 4}, DType::Float64, &gen) * 8.0;
+  b.reg = core::rand({2, 3, 2}, DType::Float64, &gen);
+  return {images, b};
+}
+
+}  // namespace
+
+// The equivalence, in float64: rank r trains on image r of each global batch with synchronised
+// BatchNorm, the global loss normalisers and the reducer, and keeps step with a 1-rank twin on the whole
+// batch for 20 Adam steps at FairMOT's lr for a batch of 2 (1e-4 x 2 / 12). Float64, because training
+// DLA-34 at this batch amplifies any difference 2-10x a step: in float32 rounding alone (2 ranks sum
+// otherwise than 1) parts the runs after one update, here and in PyTorch, and at Adam 5e-4 so does a
+// 1e-12 perturbation of the start in float64 (docs/distributed.md).
+TEST_CASE("inside mpirun: in float64, 2 ranks x 1 image train FairMOT's DLA-34 as 1 rank x 2 for 20 steps",
+          "[.mpi-inner]") {
+  train::ProcessGroup& g = mpi_world();
+  REQUIRE(g.size() == 2);
+  const int r = g.rank();
+  Fairmot64 start, one, two;
+  train::ProcessGroup bn = g.duplicate();
+  REQUIRE(train::convert_sync_batchnorm(*two.model, bn) > 0);
+  train::GradientReducer reducer(g, two.params);
+  for (int step = 1; step <= 20; ++step) {
+    INFO("step " << step);
+    const auto [pics, det] = dla_batch(step);
+    one.adam->zero_grad();
+    const train::ObjectiveTerms a = one.loss(pics, det, nullptr);
+    a.total.backward();
+    one.adam->step();
+
+    const train::DetBatch mine = images(det, r, 1);
+    train::LossNormalizers n = train::batch_normalizers(mine);
+    std::array<double, 3> counts = {n.num_pos, n.num_mask, n.num_ids};
+    g.allreduce_sum(counts.data(), 3, "test");
+    n = {counts[0], counts[1], counts[2], 2.0};
+    two.adam->zero_grad();
+    reducer.begin();
+    const train::ObjectiveTerms b = two.loss(pics.narrow(0, r, 1).contiguous(), mine, &n);
+    b.total.backward();
+    reducer.finish();
+    two.adam->step();
+    // The logged loss is the ranks' average (run_training).
+    std::array<double, 4> terms = {b.total.item(), b.hm.item(), b.wh.item(), b.id.item()};
+    g.allreduce_sum(terms.data(), 4, "test");
+    CHECK(terms[0] / 2 == Approx(a.total.item()).epsilon(1e-5));
+    CHECK(terms[1] / 2 == Approx(a.hm.item()).epsilon(1e-5));
+    CHECK(terms[2] / 2 == Approx(a.wh.item()).epsilon(1e-5));
+    CHECK(terms[3] / 2 == Approx(a.id.item()).epsilon(1e-5));
+  }
+  // Every parameter after 20 steps, relative to the distance it moved. The DCN biases in front of a
+  // training-mode BatchNorm have no gradient but rounding (BatchNorm removes any constant) and are left out.
+  const nn::NamedTensors named = one.model->named_parameters();
+  for (size_t i = 0; i < one.params.size(); ++i) {
+    const std::string name = i < named.size() ? named[i].first : "loss parameter " + std::to_string(i);
+    if (name.find("_up.") != std::string::npos && name.size() > 10 &&
+        name.rfind(".conv.bias") == name.size() - 10)
+      continue;
+    INFO(name);
+    const Tensor apart = two.params[i] - one.params[i], moved = one.params[i] - start.params[i];
+    CHECK(std::sqrt(core::sum(apart * apart).item()) <= 1e-5 * std::sqrt(core::sum(moved * moved).item()));
+  }
+}
+
+TEST_CASE(
+    "data parallel over mpirun: the reducer and synchronised BatchNorm across 2 processes, and 20 float64 "
+    "training steps of DLA-34 on 2 ranks as on 1",
+    "[distributed][mpi]") {
   testing::ToolRunOptions o;
   o.launcher = mpirun(2);
-  o.kill_after_ms = 120000;
+  o.kill_after_ms = 400000;
   const testing::ToolRun r = testing::run_tool("../tests/depthmot_tests", {"[.mpi-inner]"}, o);
   INFO(r.out << r.err);
   CHECK(r.exit_code == 0);
@@ -489,31 +617,33 @@ TEST_CASE(
     "[distributed][mpi]") {
   testing::TempDir d("mpi_equiv");
   const std::string data = mpi_dataset(d);
-  train_run(1, train_args(data, d.file("one"), 2));
-  train_run(2, train_args(data, d.file("two_sync"), 1, {"--sync-bn"}));
-  train_run(2, train_args(data, d.file("two"), 1));
+  const std::vector<std::string> steps = {"--max-steps", "11"};
+  train_run(1, train_args(data, d.file("one"), 2, steps));
+  train_run(2, train_args(data, d.file("two_sync"), 1, {"--sync-bn", "--max-steps", "11"}));
+  train_run(2, train_args(data, d.file("two"), 1, {"--max-steps", "1"}));
   // Rank 0 alone wrote the run folder; the ranks' average loss was logged once per step.
-  CHECK(testing::lines_of(d.file("two_sync/log.csv")).size() == 21);
+  CHECK(testing::lines_of(d.file("two_sync/log.csv")).size() == 12);
   const auto sync = loss_differences(d.file("one"), d.file("two_sync"));
   const auto plain = loss_differences(d.file("one"), d.file("two"));
-  REQUIRE(sync.size() == 20);
-  REQUIRE(plain.size() == 20);
+  REQUIRE(sync.size() == 11);
+  REQUIRE(plain.size() == 1);
   // The first step, from the same weights: the global batch's loss, with the batch statistics of both images.
   CHECK(sync.at(1) < 1e-5);
   CHECK(plain.at(1) > 1e-4);  // each rank's BatchNorm sees its own image only
-  // Later steps part: DLA-34's gradient of a batch is not yet the sum of its images' gradients to float
-  // rounding (docs/distributed.md), so the trajectories separate after the first update.
+  // Later float32 steps part by rounding, amplified by the training itself (docs/distributed.md); the
+  // 20-step equivalence is the float64 test inside mpirun above.
 
   // A 2-rank run resumed on 1 rank, and a 1-rank run resumed on 2: the first step after the resume has the
-  // loss the uninterrupted run had at that step (same weights, same batch), and the run ends at step 20.
+  // loss the uninterrupted run had at that step (same weights, optimiser state and batch).
   train_run(2, train_args(data, d.file("r21"), 1, {"--sync-bn", "--max-steps", "10"}));
-  train_run(1, train_args(data, d.file("r21"), 2, {"--resume", d.file("r21")}));
+  train_run(1, train_args(data, d.file("r21"), 2, {"--resume", d.file("r21"), "--max-steps", "11"}));
   train_run(1, train_args(data, d.file("r12"), 2, {"--max-steps", "10"}));
-  train_run(2, train_args(data, d.file("r12"), 1, {"--sync-bn", "--resume", d.file("r12")}));
+  train_run(
+      2, train_args(data, d.file("r12"), 1, {"--sync-bn", "--resume", d.file("r12"), "--max-steps", "11"}));
   const auto r21 = loss_differences(d.file("two_sync"), d.file("r21"));
   const auto r12 = loss_differences(d.file("one"), d.file("r12"));
-  REQUIRE(r21.size() == 20);
-  REQUIRE(r12.size() == 20);
+  REQUIRE(r21.size() == 11);
+  REQUIRE(r12.size() == 11);
   for (int64_t step = 1; step <= 10; ++step) {
     INFO("step " << step);
     CHECK(r21.at(step) == 0);  // the same 2-rank run up to the stop
