@@ -255,6 +255,41 @@ void check_random_cases(uint64_t seed) {
 
 }  // namespace
 
+// A trained DCN starts from zero offsets, so many stay within a rounding error of 0, where bilinear
+// interpolation has its kinks. Base + offset rounded in float32 can land on the integer from below (at row
+// 20, any offset in (-1e-6, 0)) and take the slope of the wrong side: up to 1% off in grad_offset at offsets
+// of 1e-3 before the kernels split the offset into floor and fraction. The reference samples in double.
+TEST_CASE("deform_conv2d: offsets within a rounding error of 0 keep their side of the integer",
+          "[deform_conv2d]") {
+  Generator gen(23);
+  const Case c{2, 16, 16, 1, 24, 32, 3, 3, 1, 1, 1, 1, 1, 1, 0.0};
+  const ConvGeometry p = geometry_of(c);
+  const int64_t np = p.out_h * p.out_w, n_in = c.n * c.c_in * c.h * c.w, n_w = c.c_out * c.c_in * 9;
+  const int64_t n_out = c.n * c.c_out * np, n_off = c.n * 18 * np, n_mask = c.n * 9 * np;
+  auto x = uniform<float>(n_in, -1, 1, gen), w = uniform<float>(n_w, -1, 1, gen);
+  auto gy = uniform<float>(n_out, -1, 1, gen), m = uniform<float>(n_mask, 0.05, 0.95, gen);
+  std::vector<float> off(static_cast<size_t>(n_off));
+  const float tiny[] = {0.0f, 1e-9f, -1e-9f, 3e-8f, -3e-8f, 4e-7f, -4e-7f, 1e-3f, -1e-3f};
+  for (auto& o : off) o = tiny[gen.integer(0, 8)] * float(0.5 + gen.uniform());
+  std::vector<float> y(static_cast<size_t>(n_out)), y_ref(y.size());
+  kernels::deform_conv2d_forward<float>(p, x.data(), off.data(), m.data(), w.data(), nullptr, y.data());
+  kernels::deform_conv2d_forward_ref<float>(p, x.data(), off.data(), m.data(), w.data(), nullptr,
+                                            y_ref.data());
+  require_close(y, y_ref, "output");
+  std::vector<float> gx(static_cast<size_t>(n_in)), goff(static_cast<size_t>(n_off)),
+      gm(static_cast<size_t>(n_mask)), gw(static_cast<size_t>(n_w));
+  std::vector<float> gx_ref(gx.size()), goff_ref(goff.size()), gm_ref(gm.size()), gw_ref(gw.size());
+  kernels::deform_conv2d_backward<float>(p, x.data(), off.data(), m.data(), w.data(), gy.data(), gx.data(),
+                                         goff.data(), gm.data(), gw.data(), nullptr);
+  kernels::deform_conv2d_backward_ref<float>(p, x.data(), off.data(), m.data(), w.data(), gy.data(),
+                                             gx_ref.data(), goff_ref.data(), gm_ref.data(), gw_ref.data(),
+                                             nullptr);
+  require_close(gx, gx_ref, "grad_input");
+  require_close(goff, goff_ref, "grad_offset");
+  require_close(gm, gm_ref, "grad_mask");
+  require_close(gw, gw_ref, "grad_weight");
+}
+
 TEST_CASE("deform_conv2d: randomized shapes, groups and ReLU match the reference", "[deform_conv2d]") {
   check_random_cases<float>(41);
 }

@@ -387,29 +387,35 @@ void make_tile(const ConvGeometry& p, const Padded& g, int64_t n, const T* offse
     T* w = t.w + k * 4 * cap;
 #if defined(__AVX512F__)
     if constexpr (kVec<T>) {
-      const __m512 one = _mm512_set1_ps(1), neg = _mm512_set1_ps(-1), fh = _mm512_set1_ps(float(p.in_h)),
-                   fw = _mm512_set1_ps(float(p.in_w)), fdy = _mm512_set1_ps(float(dy)),
-                   fdx = _mm512_set1_ps(float(dx));
+      const __m512 one = _mm512_set1_ps(1), neg = _mm512_set1_ps(-1), zero = _mm512_setzero_ps(),
+                   fh = _mm512_set1_ps(float(p.in_h)), fw = _mm512_set1_ps(float(p.in_w)),
+                   fdy = _mm512_set1_ps(float(dy)), fdx = _mm512_set1_ps(float(dx));
       const __m512i two = _mm512_set1_epi32(2), wp = _mm512_set1_epi32(int32_t(g.wp));
       for (int64_t l = 0; l < t.size; l += 16) {
         const __mmask16 lm = simd::lanes(t.size - l);
-        const __m512 y = _mm512_add_ps(_mm512_add_ps(_mm512_maskz_loadu_ps(lm, t.by + l), fdy),
-                                       _mm512_maskz_loadu_ps(lm, oy + l));
-        const __m512 x = _mm512_add_ps(_mm512_add_ps(_mm512_maskz_loadu_ps(lm, t.bx + l), fdx),
-                                       _mm512_maskz_loadu_ps(lm, ox + l));
+        const __m512 vy = _mm512_maskz_loadu_ps(lm, oy + l), vx = _mm512_maskz_loadu_ps(lm, ox + l);
+        const __m512 fy = _mm512_roundscale_ps(vy, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC),
+                     fx = _mm512_roundscale_ps(vx, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
+        const __m512 yf = _mm512_add_ps(_mm512_add_ps(_mm512_maskz_loadu_ps(lm, t.by + l), fdy), fy),
+                     xf = _mm512_add_ps(_mm512_add_ps(_mm512_maskz_loadu_ps(lm, t.bx + l), fdx), fx);
+        const __m512 ly = _mm512_sub_ps(vy, fy), lx = _mm512_sub_ps(vx, fx);
         const __m512 m = mk ? _mm512_maskz_loadu_ps(lm, mk + l) : one;
-        const __mmask16 in = lm & _mm512_cmp_ps_mask(y, neg, _CMP_GT_OQ) &
-                             _mm512_cmp_ps_mask(x, neg, _CMP_GT_OQ) & _mm512_cmp_ps_mask(y, fh, _CMP_LT_OQ) &
-                             _mm512_cmp_ps_mask(x, fw, _CMP_LT_OQ);
-        const __m512 yf = _mm512_roundscale_ps(y, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC),
-                     xf = _mm512_roundscale_ps(x, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
-        const __m512 lh = _mm512_maskz_sub_ps(in, y, yf), lw = _mm512_maskz_sub_ps(in, x, xf);
+        // -1 < yf + ly < H, with yf an integer and 0 <= ly <= 1.
+        const __mmask16 in =
+            lm &
+            (_mm512_cmp_ps_mask(yf, neg, _CMP_GT_OQ) |
+             (_mm512_cmp_ps_mask(yf, neg, _CMP_EQ_OQ) & _mm512_cmp_ps_mask(ly, zero, _CMP_GT_OQ))) &
+            (_mm512_cmp_ps_mask(xf, neg, _CMP_GT_OQ) |
+             (_mm512_cmp_ps_mask(xf, neg, _CMP_EQ_OQ) & _mm512_cmp_ps_mask(lx, zero, _CMP_GT_OQ))) &
+            _mm512_cmp_ps_mask(yf, fh, _CMP_LT_OQ) & _mm512_cmp_ps_mask(xf, fw, _CMP_LT_OQ);
+        const __m512 lh = _mm512_maskz_mov_ps(in, ly), lw = _mm512_maskz_mov_ps(in, lx);
         const __m512 s = _mm512_maskz_mov_ps(in, masked ? m : one);
         const __m512i row = _mm512_add_epi32(_mm512_cvttps_epi32(yf), two);
         const __m512i at =
             _mm512_add_epi32(_mm512_mullo_epi32(row, wp), _mm512_add_epi32(_mm512_cvttps_epi32(xf), two));
         _mm512_mask_storeu_epi32(idx + l, lm, _mm512_maskz_mov_epi32(in, at));
-        const __m512 hh = _mm512_sub_ps(one, lh), hw = _mm512_sub_ps(one, lw);
+        const __m512 hh = _mm512_maskz_sub_ps(in, _mm512_add_ps(fy, one), vy),
+                     hw = _mm512_maskz_sub_ps(in, _mm512_add_ps(fx, one), vx);
         _mm512_mask_storeu_ps(w + l, lm, _mm512_mul_ps(_mm512_mul_ps(hh, hw), s));
         _mm512_mask_storeu_ps(w + cap + l, lm, _mm512_mul_ps(_mm512_mul_ps(hh, lw), s));
         _mm512_mask_storeu_ps(w + 2 * cap + l, lm, _mm512_mul_ps(_mm512_mul_ps(lh, hw), s));
@@ -425,22 +431,27 @@ void make_tile(const ConvGeometry& p, const Padded& g, int64_t n, const T* offse
 #endif
     for (int64_t l = 0; l < t.size; ++l) {
       const T m = mk ? mk[l] : T(1);
-      const T y = (t.by[l] + T(dy)) + oy[l], x = (t.bx[l] + T(dx)) + ox[l];
+      // The integer part and the fraction apart, so that the fraction is exact and a small negative
+      // offset stays below its integer (a rounded (base + offset) could land on it).
+      const T fy = std::floor(oy[l]), fx = std::floor(ox[l]);
+      const T yf = (t.by[l] + T(dy)) + fy, xf = (t.bx[l] + T(dx)) + fx, ly = oy[l] - fy, lx = ox[l] - fx;
       // Each entry is stored once: a zero-fill followed by conditional overwrites is miscompiled by GCC 12's
       // loop distribution at -O3 -march=native.
-      T lh = 0, lw = 0, s = 0;
+      T lh = 0, lw = 0, hh = 0, hw = 0, s = 0;
       int32_t at = 0;
-      if (y > T(-1) && x > T(-1) && y < T(p.in_h) && x < T(p.in_w)) {
-        const T yf = std::floor(y), xf = std::floor(x);
-        lh = y - yf;
-        lw = x - xf;
+      if ((yf > T(-1) || (yf == T(-1) && ly > 0)) && (xf > T(-1) || (xf == T(-1) && lx > 0)) &&
+          yf < T(p.in_h) && xf < T(p.in_w)) {
+        lh = ly;
+        lw = lx;
+        hh = (fy + 1) - oy[l];
+        hw = (fx + 1) - ox[l];
         at = int32_t((int64_t(yf) + 2) * g.wp + int64_t(xf) + 2);
         s = masked ? m : T(1);
       }
       idx[l] = at;
-      w[l] = (1 - lh) * (1 - lw) * s;
-      w[cap + l] = (1 - lh) * lw * s;
-      w[2 * cap + l] = lh * (1 - lw) * s;
+      w[l] = hh * hw * s;
+      w[cap + l] = hh * lw * s;
+      w[2 * cap + l] = lh * hw * s;
       w[3 * cap + l] = lh * lw * s;
       if (!masked) {
         t.lh[k * cap + l] = lh;
