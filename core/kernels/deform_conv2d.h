@@ -10,6 +10,10 @@
 // the image taken as 0, and 0 altogether unless -1 < y < H and -1 < x < W (DCNv2's rules). The sample is
 // multiplied by the mask, and output = sum over (ci in the group, k) of weight * sample, plus bias.
 //
+// Sampling splits each offset into floor and fraction before the integer base is added, so that the
+// fraction is exact in float32 and a sample within a rounding error of an integer keeps its side (as the
+// reference, which samples in double; the gradient's kinks lie there).
+//
 // The fast kernels work on tiles of output pixels of one image. The input is first copied into a
 // zero-bordered channels-last image, so that a bilinear sample of all the channels of a group at one point
 // is four contiguous vector loads (no bounds checks) times four weights computed once per (pixel, tap).
