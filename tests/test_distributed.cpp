@@ -557,6 +557,18 @@ TEST_CASE("inside mpirun: in float64, 2 ranks x 1 image train FairMOT's DLA-34 a
   train::ProcessGroup bn = g.duplicate();
   REQUIRE(train::convert_sync_batchnorm(*two.model, bn) > 0);
   train::GradientReducer reducer(g, two.params);
+  // The DCN biases in front of a training-mode BatchNorm have no gradient but rounding (BatchNorm removes
+  // any constant): left out of the parameter checks.
+  const nn::NamedTensors named = one.model->named_parameters();
+  auto checked = [&](size_t i) {
+    if (i >= named.size()) return true;  // the loss's own parameters
+    const std::string& name = named[i].first;
+    return !(name.find("_up.") != std::string::npos && name.size() > 10 &&
+             name.compare(name.size() - 10, 10, ".conv.bias") == 0);
+  };
+  auto name_of = [&](size_t i) {
+    return i < named.size() ? named[i].first : "loss parameter " + std::to_string(i);
+  };
   for (int step = 1; step <= 20; ++step) {
     INFO("step " << step);
     const auto [pics, det] = dla_batch(step);
@@ -575,6 +587,16 @@ TEST_CASE("inside mpirun: in float64, 2 ranks x 1 image train FairMOT's DLA-34 a
     const train::ObjectiveTerms b = two.loss(pics.narrow(0, r, 1).contiguous(), mine, &n);
     b.total.backward();
     reducer.finish();
+    // While the weights are still equal, the averaged gradient is the whole batch's (Adam would hide a
+    // wrong scale).
+    for (size_t i = 0; step <= 2 && i < one.params.size(); ++i) {
+      if (!checked(i)) continue;
+      INFO(name_of(i));
+      REQUIRE(two.params[i].grad().defined() ==
+              one.params[i].grad().defined());  // unused: base.level3.project
+      if (one.params[i].grad().defined())
+        testing::require_rel_close(two.params[i].grad(), one.params[i].grad(), 1e-8, 0.0);
+    }
     two.adam->step();
     // The logged loss is the ranks' average (run_training).
     std::array<double, 4> terms = {b.total.item(), b.hm.item(), b.wh.item(), b.id.item()};
@@ -584,15 +606,10 @@ TEST_CASE("inside mpirun: in float64, 2 ranks x 1 image train FairMOT's DLA-34 a
     CHECK(terms[2] / 2 == Approx(a.wh.item()).epsilon(1e-5));
     CHECK(terms[3] / 2 == Approx(a.id.item()).epsilon(1e-5));
   }
-  // Every parameter after 20 steps, relative to the distance it moved. The DCN biases in front of a
-  // training-mode BatchNorm have no gradient but rounding (BatchNorm removes any constant) and are left out.
-  const nn::NamedTensors named = one.model->named_parameters();
+  // Every parameter after 20 steps, relative to the distance it moved.
   for (size_t i = 0; i < one.params.size(); ++i) {
-    const std::string name = i < named.size() ? named[i].first : "loss parameter " + std::to_string(i);
-    if (name.find("_up.") != std::string::npos && name.size() > 10 &&
-        name.rfind(".conv.bias") == name.size() - 10)
-      continue;
-    INFO(name);
+    if (!checked(i)) continue;
+    INFO(name_of(i));
     const Tensor apart = two.params[i] - one.params[i], moved = one.params[i] - start.params[i];
     CHECK(std::sqrt(core::sum(apart * apart).item()) <= 1e-5 * std::sqrt(core::sum(moved * moved).item()));
   }
