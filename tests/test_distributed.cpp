@@ -413,10 +413,6 @@ std::map<int64_t, double> loss_differences(const std::string& a, const std::stri
   return out;
 }
 
-}  // namespace
-
-namespace {
-
 // MPI starts once per process: the [.mpi-inner] cases share one runtime, finalised at exit.
 train::ProcessGroup& mpi_world() {
   static train::DistributedRuntime runtime(nullptr, nullptr);
