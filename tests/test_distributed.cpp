@@ -574,10 +574,7 @@ TEST_CASE("inside mpirun: in float64, 2 ranks x 1 image train FairMOT's DLA-34 a
     one.adam->step();
 
     const train::DetBatch mine = images(det, r, 1);
-    train::LossNormalizers n = train::batch_normalizers(mine);
-    std::array<double, 3> counts = {n.num_pos, n.num_mask, n.num_ids};
-    g.allreduce_sum(counts.data(), 3, "test");
-    n = {counts[0], counts[1], counts[2], 2.0};
+    const train::LossNormalizers n = train::global_normalizers(mine, g, "test");
     two.adam->zero_grad();
     reducer.begin();
     const train::ObjectiveTerms b = two.loss(pics.narrow(0, r, 1).contiguous(), mine, &n);

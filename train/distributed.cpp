@@ -1,5 +1,6 @@
 #include "train/distributed.h"
 
+#include <array>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -406,6 +407,13 @@ void GradientReducer::finish() {
     }
   }
   wait_ms_ = core::now_ms() - t0;
+}
+
+LossNormalizers global_normalizers(const DetBatch& mine, ProcessGroup& group, const std::string& what) {
+  const LossNormalizers n = batch_normalizers(mine);
+  std::array<double, 3> counts = {n.num_pos, n.num_mask, n.num_ids};
+  group.allreduce_sum(counts.data(), 3, what);
+  return {counts[0], counts[1], counts[2], double(group.size())};
 }
 
 }  // namespace depthmot::train

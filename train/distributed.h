@@ -21,6 +21,7 @@
 
 #include "core/tensor.h"
 #include "nn/module.h"
+#include "train/losses.h"
 
 namespace depthmot::train {
 
@@ -95,6 +96,10 @@ int launcher_world_size();
 /// Root's values of `tensors` (contiguous, any dtype, same shapes on every rank) written into every rank's.
 void broadcast_tensors(ProcessGroup& group, const std::vector<core::Tensor>& tensors, int root,
                        const std::string& what);
+
+/// The detection losses' denominators of the whole global batch: this rank's batch_normalizers(mine)
+/// summed over `group`, with ranks = its size (LossNormalizers). Every rank must call it at the same step.
+LossNormalizers global_normalizers(const DetBatch& mine, ProcessGroup& group, const std::string& what);
 
 /// torch.nn.SyncBatchNorm.convert_sync_batchnorm: every BatchNorm2d of `module` reduces its training
 /// statistics over `group`, which must outlive the module's forward and backward passes (use a

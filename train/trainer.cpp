@@ -494,12 +494,9 @@ TrainResult run_training(const TrainOptions& o, const std::atomic<int>* stop, co
       if (!loader.next(&batch)) break;  // every rank has the same number of batches
       // Data parallel: the detection losses are normalised by the counts of the whole global batch.
       LossNormalizers norm;
-      if (dist) {
-        norm = batch_normalizers(batch.det);
-        std::array<double, 3> counts = {norm.num_pos, norm.num_mask, norm.num_ids};
-        pg.allreduce_sum(counts.data(), 3, "the loss denominators of step " + std::to_string(state.step + 1));
-        norm = {counts[0], counts[1], counts[2], double(ranks)};
-      }
+      if (dist)
+        norm = global_normalizers(batch.det, pg,
+                                  "the loss denominators of step " + std::to_string(state.step + 1));
       objective.det_norm = dist ? &norm : nullptr;
       const double t0 = core::now_ms();
       model.module->train();
